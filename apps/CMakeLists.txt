@@ -1,0 +1,8 @@
+# apps: the `fiore` command line. CLI11 is included only by main.cpp (it is heavy).
+add_executable(fiore
+  main.cpp
+  world_commands.cpp
+  kin_commands.cpp
+)
+target_link_libraries(fiore PRIVATE fiore::core fiore::robots fiore::worlds
+  CLI11::CLI11 nlohmann_json::nlohmann_json)

@@ -1,0 +1,105 @@
+// The `fiore` command line. Only this file includes CLI11: commands take plain option structs.
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <exception>
+#include <string>
+
+#include "apps/exit_codes.hpp"
+#include "apps/kin_commands.hpp"
+#include "apps/world_commands.hpp"
+#include "core/error.hpp"
+#include "core/log.hpp"
+
+namespace {
+
+int exitCodeFor(fiore::ErrorCode code) {
+  using fiore::ErrorCode;
+  switch (code) {
+    case ErrorCode::kNoSolution: return fiore::apps::kExitNoSolution;
+    case ErrorCode::kInternal: return fiore::apps::kExitInternal;
+    default: return fiore::apps::kExitBadInput;
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  using namespace fiore::apps;
+  CLI::App app{
+      "fiore: digital twin and planning service for a zucchini-flower harvesting robot.\n"
+      "Frames follow REP-103/105; units are SI. Exit codes: 0 ok, 1 job failed, 2 usage,\n"
+      "3 rejected input, 4 no solution, 70 internal error."};
+  app.require_subcommand(1);
+  bool verbose = false;
+  app.add_flag("-v,--verbose", verbose, "Debug logging on stderr");
+  app.set_version_flag("--version", std::string("fiore ") + FIORE_VERSION);
+
+  // fiore world ...
+  auto* world = app.add_subcommand("world", "Greenhouse worlds: generate, describe");
+  world->require_subcommand(1);
+  WorldGenerateOptions gen;
+  auto* generate = world->add_subcommand(
+      "generate", "Generate URDFs, ground truth, floor map and map.png from a spec");
+  generate->add_option("--spec", gen.specPath, "Greenhouse spec (JSON); default: embedded world")
+      ->check(CLI::ExistingFile);
+  generate->add_option("--out", gen.outDir, "Output directory")->capture_default_str();
+  generate->add_option("--seed", gen.seed, "Override the spec's random seed");
+  generate->add_option("--map-resolution", gen.mapPixelsPerMetre, "map.png pixels per metre")
+      ->capture_default_str()
+      ->check(CLI::Range(5.0, 400.0));
+  WorldDescribeOptions desc;
+  auto* describe = world->add_subcommand(
+      "describe", "Counts, bounds and a top-down map of a spec or a generated world directory");
+  describe->add_option("source", desc.specPath,
+                       "Spec file or generated world directory; default: embedded world");
+  describe->add_option("--png", desc.mapPng, "Write the top-down map PNG here");
+  describe->add_flag("--json", desc.json, "Print the summary as JSON");
+  describe->add_option("--map-resolution", desc.mapPixelsPerMetre, "PNG pixels per metre")
+      ->capture_default_str()
+      ->check(CLI::Range(5.0, 400.0));
+  auto* defaultSpec = world->add_subcommand("default-spec", "Print the embedded default spec");
+
+  // fiore kin ...
+  auto* kin = app.add_subcommand("kin", "Arm kinematics of fiore_mm (JSON on stdout)");
+  kin->require_subcommand(1);
+  KinFkOptions fk;
+  auto* fkCmd = kin->add_subcommand("fk", "Forward kinematics: tool0 pose in arm_base_link");
+  fkCmd->add_option("q", fk.q, "Six joint angles in radians")->required()->expected(6);
+  KinIkOptions ik;
+  auto* ikCmd = kin->add_subcommand("ik", "All closed-form inverse kinematics solutions");
+  ikCmd->add_option("--xyz", ik.position, "tool0 position in arm_base_link, m")
+      ->required()
+      ->expected(3);
+  auto* quatOpt = ikCmd->add_option("--quat", ik.quaternion, "Orientation x y z w")->expected(4);
+  auto* rpyOpt = ikCmd->add_option("--rpy", ik.rpy, "Orientation roll pitch yaw, rad")->expected(3);
+  quatOpt->excludes(rpyOpt);
+  ikCmd->add_option("--seed", ik.seed, "Sort solutions by distance to these 6 angles")->expected(6);
+  ikCmd->add_flag("--ignore-limits", ik.ignoreLimits, "Keep solutions outside joint limits");
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int rc = app.exit(e);
+    return rc == 0 ? kExitOk : kExitUsage;
+  }
+  fiore::log::setLevel(verbose ? fiore::log::Level::kDebug : fiore::log::Level::kInfo);
+
+  try {
+    if (*generate) return worldGenerate(gen);
+    if (*describe) return worldDescribe(desc);
+    if (*defaultSpec) return worldDefaultSpec();
+    if (*fkCmd) return kinFk(fk);
+    if (*ikCmd) {
+      if (ik.quaternion.empty() && ik.rpy.empty()) ik.quaternion = {0, 0, 0, 1};
+      return kinIk(ik);
+    }
+  } catch (const fiore::Error& e) {
+    std::fprintf(stderr, "fiore: error [%s]: %s\n", std::string(toString(e.code())).c_str(),
+                 e.what());
+    return exitCodeFor(e.code());
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "fiore: internal error: %s\n", e.what());
+    return kExitInternal;
+  }
+  return kExitUsage;
+}

@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# Install what is missing from Debian 12, configure and build fiore (Release, into build/).
+# Idempotent: when every package is present and the build is current it takes seconds.
+#   scripts/setup.sh            install + configure + build
+#   scripts/setup.sh --no-build install only
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+# Exactly the Debian packages the project builds and tests with.
+PACKAGES=(
+  build-essential cmake pkg-config ccache clang-format
+  libeigen3-dev liburdfdom-dev libtinyxml2-dev
+  nlohmann-json3-dev libspdlog-dev libcli11-dev
+  libopencv-core-dev libopencv-imgproc-dev libopencv-imgcodecs-dev
+  libgtest-dev libgmock-dev libbenchmark-dev
+)
+
+missing=()
+for p in "${PACKAGES[@]}"; do
+  if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+    missing+=("$p")
+  fi
+done
+if ((${#missing[@]})); then
+  echo "setup: installing ${missing[*]}"
+  SUDO=""
+  if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+else
+  echo "setup: all ${#PACKAGES[@]} Debian packages present"
+fi
+
+if [ "${1:-}" = "--no-build" ]; then exit 0; fi
+
+cmake --preset release >/dev/null
+cmake --build --preset release -j "$(nproc)"
+echo "setup: build ready in build/"
