@@ -7,6 +7,7 @@ add_library(fiore_core
   mesh.cpp
   model.cpp
   srdf.cpp
+  text_util.cpp
 )
 add_library(fiore::core ALIAS fiore_core)
 target_link_libraries(fiore_core
