@@ -29,8 +29,8 @@ struct DhRow {
 struct ArmJointLimits {
   Joints6 lower = Joints6::Constant(-M_PI);
   Joints6 upper = Joints6::Constant(M_PI);
-  Joints6 velocity = Joints6::Constant(1.4);       // rad/s
-  Joints6 acceleration = Joints6::Constant(3.0);   // rad/s^2
+  Joints6 velocity = Joints6::Constant(1.4);      // rad/s
+  Joints6 acceleration = Joints6::Constant(3.0);  // rad/s^2
 };
 
 struct ArmParameters {
@@ -42,14 +42,16 @@ struct ArmParameters {
 struct IkSolution {
   Joints6 q;
   bool shoulderFront = true;  // theta1 = atan2(py, px) (true) or the back solution
-  bool elbowUp = true;        // sign of s3
-  bool wristFlip = false;     // theta5 < 0 branch
+  // Elbow above the shoulder-wrist-centre line: with Table 4.1's q3, c3 > 0 for the front
+  // shoulder and c3 < 0 for the back one (s3' < 0 in the thesis' Table 4.2 angle q3 - pi/2).
+  bool elbowUp = true;
+  bool wristFlip = false;  // theta5 < 0 branch
 };
 
 struct IkQuery {
-  bool filterLimits = true;               // drop solutions outside the joint limits
-  std::optional<Joints6> seed;            // sort by distance to it (nearest first)
-  double wrapTolerance = 1e-9;            // a solution may be shifted by 2*pi to fit limits
+  bool filterLimits = true;     // drop solutions outside the joint limits
+  std::optional<Joints6> seed;  // sort by distance to it (nearest first)
+  double wrapTolerance = 1e-9;  // a solution may be shifted by 2*pi to fit limits
 };
 
 class ArmKinematics {
