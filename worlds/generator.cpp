@@ -1,0 +1,807 @@
+// World generator: spec -> URDF text, leaf/flower meshes, ground truth and floor map.
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <random>
+
+#include "core/error.hpp"
+#include "worlds/internal.hpp"
+#include "worlds/world.hpp"
+
+namespace fiore::worlds {
+
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+constexpr double kDeg = kPi / 180.0;
+
+// Uniform and integer draws from raw mt19937_64 bits (the engine is fully specified by the
+// standard; std distributions are not, and differ between library implementations).
+class Rng {
+ public:
+  explicit Rng(std::uint64_t seed) : g_(seed) {}
+  double uniform01() { return static_cast<double>(g_() >> 11) * 0x1.0p-53; }
+  double uniform(double a, double b) { return a + (b - a) * uniform01(); }
+  double uniform(Range r) { return uniform(r.min, r.max); }
+  int uniformInt(int lo, int hi) {  // inclusive, unbiased by rejection
+    const std::uint64_t n = static_cast<std::uint64_t>(hi - lo) + 1;
+    const std::uint64_t limit =
+        std::numeric_limits<std::uint64_t>::max() - std::numeric_limits<std::uint64_t>::max() % n;
+    std::uint64_t x;
+    do
+      x = g_();
+    while (x >= limit);
+    return lo + static_cast<int>(x % n);
+  }
+  int uniformInt(IntRange r) { return uniformInt(r.min, r.max); }
+  bool bernoulli(double p) { return uniform01() < p; }
+
+ private:
+  std::mt19937_64 g_;
+};
+
+// splitmix64 finalizer: independent streams per plant, so editing one bed does not reshuffle
+// every other plant of the world.
+std::uint64_t mixSeed(std::uint64_t seed, std::uint64_t a, std::uint64_t b) {
+  std::uint64_t z = seed ^ (a * 0x9E3779B97F4A7C15ull) ^ (b * 0xC2B2AE3D27D4EB4Full);
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  return z ^ (z >> 31);
+}
+
+// ---------------------------------------------------------------- URDF building blocks
+enum class PartType { kBox, kCylinder, kMesh };
+struct Part {
+  PartType type = PartType::kBox;
+  Vec3 size = Vec3::Zero();
+  double radius = 0.0, length = 0.0;
+  std::string mesh;  // file name relative to the URDF
+  double scale = 1.0;
+  Vec3 xyz = Vec3::Zero(), rpy = Vec3::Zero();
+  std::string material;
+};
+struct ULink {
+  std::string name;
+  std::vector<Part> visuals, collisions;
+  double mass = 0.0;
+  Vec3 com = Vec3::Zero();
+  Vec3 inertia = Vec3::Zero();  // principal moments along the link axes
+};
+struct UJoint {
+  std::string name, parent, child;
+  Vec3 xyz = Vec3::Zero(), rpy = Vec3::Zero();
+};
+struct UModel {
+  std::string name;
+  std::vector<std::pair<std::string, Vec4>> materials;
+  std::vector<ULink> links;
+  std::vector<UJoint> joints;
+};
+
+Vec3 boxInertia(double m, const Vec3& s) {
+  return Vec3(m * (s.y() * s.y() + s.z() * s.z()) / 12.0,
+              m * (s.x() * s.x() + s.z() * s.z()) / 12.0,
+              m * (s.x() * s.x() + s.y() * s.y()) / 12.0);
+}
+Vec3 cylInertia(double m, double r, double l) {
+  const double t = m * (3.0 * r * r + l * l) / 12.0;
+  return Vec3(t, t, 0.5 * m * r * r);
+}
+
+Part box(const Vec3& size, const Vec3& xyz, const std::string& mat, double yaw = 0.0) {
+  Part p;
+  p.type = PartType::kBox;
+  p.size = size;
+  p.xyz = xyz;
+  p.rpy = Vec3(0, 0, yaw);
+  p.material = mat;
+  return p;
+}
+Part cyl(double r, double l, const Vec3& xyz, const std::string& mat,
+         const Vec3& rpy = Vec3::Zero()) {
+  Part p;
+  p.type = PartType::kCylinder;
+  p.radius = r;
+  p.length = l;
+  p.xyz = xyz;
+  p.rpy = rpy;
+  p.material = mat;
+  return p;
+}
+Part meshPart(const std::string& file, double scale, const Vec3& xyz, const Vec3& rpy,
+              const std::string& mat) {
+  Part p;
+  p.type = PartType::kMesh;
+  p.mesh = file;
+  p.scale = scale;
+  p.xyz = xyz;
+  p.rpy = rpy;
+  p.material = mat;
+  return p;
+}
+
+using detail::num;
+// Masses and inertias of gram-scale parts need significant digits, not fixed decimals
+// (a peduncle's axial moment is ~5e-8 kg m^2).
+std::string sig(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.6g", v);
+  return buf;
+}
+std::string v3(const Vec3& v) {
+  return num(v.x()) + " " + num(v.y()) + " " + num(v.z());
+}
+
+void appendGeometry(std::string& s, const Part& p, bool visual) {
+  s += "      <origin xyz=\"" + v3(p.xyz) + "\" rpy=\"" + v3(p.rpy) + "\"/>\n";
+  s += "      <geometry>";
+  switch (p.type) {
+    case PartType::kBox: s += "<box size=\"" + v3(p.size) + "\"/>"; break;
+    case PartType::kCylinder:
+      s += "<cylinder radius=\"" + num(p.radius) + "\" length=\"" + num(p.length) + "\"/>";
+      break;
+    case PartType::kMesh:
+      s += "<mesh filename=\"" + p.mesh + "\" scale=\"" + v3(Vec3::Constant(p.scale)) + "\"/>";
+      break;
+  }
+  s += "</geometry>\n";
+  if (visual && !p.material.empty()) s += "      <material name=\"" + p.material + "\"/>\n";
+}
+
+std::string toUrdf(const UModel& m) {
+  std::string s = "<?xml version=\"1.0\"?>\n<!-- Generated by fiore worlds: do not edit. -->\n";
+  s += "<robot name=\"" + m.name + "\">\n";
+  for (const auto& [name, c] : m.materials)
+    s += "  <material name=\"" + name + "\"><color rgba=\"" + num(c[0]) + " " + num(c[1]) + " " +
+         num(c[2]) + " " + num(c[3]) + "\"/></material>\n";
+  for (const auto& l : m.links) {
+    s += "  <link name=\"" + l.name + "\">\n";
+    s += "    <inertial>\n      <origin xyz=\"" + v3(l.com) + "\" rpy=\"0 0 0\"/>\n";
+    s += "      <mass value=\"" + sig(l.mass) + "\"/>\n";
+    s += "      <inertia ixx=\"" + sig(l.inertia.x()) + "\" ixy=\"0\" ixz=\"0\" iyy=\"" +
+         sig(l.inertia.y()) + "\" iyz=\"0\" izz=\"" + sig(l.inertia.z()) +
+         "\"/>\n    </inertial>\n";
+    for (std::size_t i = 0; i < l.visuals.size(); ++i) {
+      s += "    <visual name=\"" + l.name + "_v" + std::to_string(i) + "\">\n";
+      appendGeometry(s, l.visuals[i], true);
+      s += "    </visual>\n";
+    }
+    for (std::size_t i = 0; i < l.collisions.size(); ++i) {
+      s += "    <collision name=\"" + l.name + "_c" + std::to_string(i) + "\">\n";
+      appendGeometry(s, l.collisions[i], false);
+      s += "    </collision>\n";
+    }
+    s += "  </link>\n";
+  }
+  for (const auto& j : m.joints) {
+    s += "  <joint name=\"" + j.name + "\" type=\"fixed\">\n";
+    s += "    <parent link=\"" + j.parent + "\"/>\n    <child link=\"" + j.child + "\"/>\n";
+    s += "    <origin xyz=\"" + v3(j.xyz) + "\" rpy=\"" + v3(j.rpy) + "\"/>\n  </joint>\n";
+  }
+  s += "</robot>\n";
+  return s;
+}
+
+// ---------------------------------------------------------------- mesh templates
+// Unit leaf along +x (petiole base at the origin, tip at x = 1), top face +z, both faces
+// emitted so it renders with back-face culling on: 36 triangles.
+TriangleMesh leafTemplate(bool broad) {
+  const double t[6] = {0.0, 0.3, 0.45, 0.62, 0.8, 1.0};
+  const double wa[6] = {0.012, 0.05, 0.32, 0.40, 0.30, 0.0};
+  const double wb[6] = {0.012, 0.08, 0.38, 0.46, 0.36, 0.0};
+  TriangleMesh m;
+  for (int k = 0; k < 5; ++k) {
+    const double w = broad ? wb[k] : wa[k];
+    const double zc = -0.22 * t[k] * t[k];            // the blade droops toward its tip
+    m.vertices.emplace_back(t[k], w, zc - 0.2 * w);   // left edge (cupped)
+    m.vertices.emplace_back(t[k], 0.0, zc);           // midrib
+    m.vertices.emplace_back(t[k], -w, zc - 0.2 * w);  // right edge
+  }
+  m.vertices.emplace_back(1.0, 0.0, -0.22);  // tip, index 15
+  auto L = [](int k) { return static_cast<std::uint32_t>(3 * k); };
+  auto M = [](int k) { return static_cast<std::uint32_t>(3 * k + 1); };
+  auto R = [](int k) { return static_cast<std::uint32_t>(3 * k + 2); };
+  std::vector<std::array<std::uint32_t, 3>> top;
+  for (int k = 0; k < 4; ++k) {
+    top.push_back({M(k), M(k + 1), L(k + 1)});
+    top.push_back({M(k), L(k + 1), L(k)});
+    top.push_back({R(k), R(k + 1), M(k + 1)});
+    top.push_back({R(k), M(k + 1), M(k)});
+  }
+  top.push_back({M(4), 15u, L(4)});
+  top.push_back({R(4), 15u, M(4)});
+  for (const auto& tri : top)
+    m.triangles.push_back(tri);
+  for (const auto& tri : top)
+    m.triangles.push_back({tri[0], tri[2], tri[1]});
+  return m;
+}
+
+// Open male flower: a five-pointed cup, base at z = -0.035, rim at z = +0.035 (38 triangles).
+TriangleMesh openFlowerTemplate() {
+  TriangleMesh m;
+  const int n = 10;
+  for (int i = 0; i < n; ++i) {
+    const double a = 2.0 * kPi * i / n;
+    m.vertices.emplace_back(0.007 * std::cos(a), 0.007 * std::sin(a), -0.035);
+  }
+  for (int i = 0; i < n; ++i) {
+    const double a = 2.0 * kPi * i / n;
+    const double r = (i % 2 == 0) ? 0.045 : 0.027;  // petal tips and the notches between
+    m.vertices.emplace_back(r * std::cos(a), r * std::sin(a), (i % 2 == 0) ? 0.038 : 0.030);
+  }
+  m.vertices.emplace_back(0.0, 0.0, 0.0);  // stamen, inside the cup
+  const auto c = static_cast<std::uint32_t>(2 * n);
+  for (int i = 0; i < n; ++i) {
+    const auto b0 = static_cast<std::uint32_t>(i), b1 = static_cast<std::uint32_t>((i + 1) % n);
+    const auto r0 = b0 + n, r1 = b1 + n;
+    m.triangles.push_back({b0, b1, r1});
+    m.triangles.push_back({b0, r1, r0});
+    m.triangles.push_back({c, r0, r1});
+  }
+  for (std::uint32_t i = 1; i + 1 < static_cast<std::uint32_t>(n); ++i)
+    m.triangles.push_back({0u, i + 1, i});
+  return m;
+}
+
+// Closed bud: an elongated spindle from z = -0.04 to z = +0.045 (24 triangles).
+TriangleMesh budTemplate() {
+  TriangleMesh m;
+  const int n = 6;
+  m.vertices.emplace_back(0.0, 0.0, -0.04);
+  for (int i = 0; i < n; ++i) {
+    const double a = 2.0 * kPi * i / n;
+    m.vertices.emplace_back(0.010 * std::cos(a), 0.010 * std::sin(a), -0.02);
+  }
+  for (int i = 0; i < n; ++i) {
+    const double a = 2.0 * kPi * (i + 0.5) / n;  // twisted: closed petals spiral
+    m.vertices.emplace_back(0.014 * std::cos(a), 0.014 * std::sin(a), 0.012);
+  }
+  m.vertices.emplace_back(0.0, 0.0, 0.045);
+  const std::uint32_t tip = 1 + 2 * n;
+  for (int i = 0; i < n; ++i) {
+    const auto a0 = static_cast<std::uint32_t>(1 + i),
+               a1 = static_cast<std::uint32_t>(1 + (i + 1) % n);
+    const auto u0 = a0 + n, u1 = a1 + n;
+    m.triangles.push_back({0u, a1, a0});
+    m.triangles.push_back({a0, a1, u0});
+    m.triangles.push_back({a1, u1, u0});
+    m.triangles.push_back({tip, u0, u1});
+  }
+  return m;
+}
+
+// ---------------------------------------------------------------- flowers
+struct FlowerShape {
+  double back;    // from the link origin to the flower base (= peduncle end), along -z
+  double front;   // from the origin to the farthest point, along +z
+  double radius;  // lateral radius
+  double mass;    // kg
+};
+FlowerShape shapeOf(FlowerType t) {
+  switch (t) {
+    case FlowerType::kMaleOpen: return {0.035, 0.038, 0.045, 0.008};
+    case FlowerType::kMaleClosed: return {0.040, 0.045, 0.014, 0.005};
+    case FlowerType::kFemale: return {0.050, 0.095, 0.028, 0.035};
+  }
+  return {0.035, 0.038, 0.045, 0.008};
+}
+
+Mat3 peduncleRotation(double azimuth, double elevation) {
+  return rotationFromRpy(0.0, kPi / 2.0 - elevation, azimuth);  // maps +z to the peduncle axis
+}
+
+// Distance between segments [p0,p1] and [q0,q1] (sampled: exactness is not needed here).
+double segmentDistance(const Vec3& p0, const Vec3& p1, const Vec3& q0, const Vec3& q1) {
+  double best = 1e9;
+  for (int i = 0; i <= 8; ++i)
+    for (int j = 0; j <= 8; ++j)
+      best = std::min(best, ((p0 + (p1 - p0) * (i / 8.0)) - (q0 + (q1 - q0) * (j / 8.0))).norm());
+  return best;
+}
+
+struct PlacedFlower {
+  FlowerType type;
+  double length, elevation, azimuth, spin;
+  double attachZ;  // plant frame
+  int side;        // +1 faces +y, -1 faces -y
+  Vec3 start, dir, center;
+  std::string touching;
+};
+
+struct Layout {
+  double x0, x1, y0, y1;  // wall inner faces
+  double bedLength;
+  std::vector<double> bedY;       // centre of bed b
+  std::vector<double> sectionX0;  // start x of section s
+  std::vector<Aisle> aisles;
+};
+
+Layout computeLayout(const GreenhouseSpec& s) {
+  Layout L;
+  const auto& b = s.beds;
+  L.bedLength = (b.plantsPerBed - 1) * b.plantSpacing + 2.0 * b.endMargin;
+  // y from the lowest wall, shifted afterwards so the dock aisle centre is y = 0.
+  std::vector<double> bedLo(b.count);
+  for (int i = 0; i < b.count; ++i)
+    bedLo[i] = s.walls.sideMargin + i * (b.tubWidth + b.aisleWidth);
+  const double width = bedLo.back() + b.tubWidth + s.walls.sideMargin;
+  std::vector<std::pair<double, double>> aisleSpan;
+  aisleSpan.emplace_back(0.0, s.walls.sideMargin);
+  for (int i = 1; i < b.count; ++i)
+    aisleSpan.emplace_back(bedLo[i - 1] + b.tubWidth, bedLo[i]);
+  aisleSpan.emplace_back(bedLo.back() + b.tubWidth, width);
+  const double shift = -0.5 * (aisleSpan[s.dock.aisle].first + aisleSpan[s.dock.aisle].second);
+  L.y0 = shift;
+  L.y1 = width + shift;
+  L.x0 = -s.dock.wallGap;
+  const double xs = L.x0 + s.walls.frontMargin;
+  for (int k = 0; k < b.segments; ++k)
+    L.sectionX0.push_back(xs + k * (L.bedLength + b.crossAisleWidth));
+  L.x1 = L.sectionX0.back() + L.bedLength + s.walls.backMargin;
+  for (int i = 0; i < b.count; ++i)
+    L.bedY.push_back(bedLo[i] + shift + 0.5 * b.tubWidth);
+  const double overhang = std::max(0.0, s.plants.lateralSpread - 0.5 * b.tubWidth);
+  for (int j = 0; j <= b.count; ++j) {
+    Aisle a;
+    a.index = j;
+    a.yMin = aisleSpan[j].first + shift;
+    a.yMax = aisleSpan[j].second + shift;
+    a.yCenter = 0.5 * (a.yMin + a.yMax);
+    a.xMin = L.x0;
+    a.xMax = L.x1;
+    a.driveYMin = a.yMin + (j > 0 ? overhang : 0.0);
+    a.driveYMax = a.yMax - (j < b.count ? overhang : 0.0);
+    L.aisles.push_back(a);
+  }
+  return L;
+}
+
+std::vector<Vec2> rect(double cx, double cy, double sx, double sy, double yaw = 0.0) {
+  const double c = std::cos(yaw), sn = std::sin(yaw);
+  std::vector<Vec2> v;
+  const double hx = sx / 2, hy = sy / 2;
+  const double px[4] = {-hx, hx, hx, -hx}, py[4] = {-hy, -hy, hy, hy};  // CCW
+  for (int i = 0; i < 4; ++i)
+    v.emplace_back(cx + c * px[i] - sn * py[i], cy + sn * px[i] + c * py[i]);
+  return v;
+}
+
+const char* kMatFloor = "soil";
+const char* kMatWall = "wall";
+const char* kMatTub = "tub";
+const char* kMatCatwalk = "catwalk";
+const char* kMatDock = "dock";
+const char* kMatObstacle = "crate";
+const char* kMatStem = "stem";
+const char* kMatLeaf = "leaf";
+const char* kMatString = "string";
+const char* kMatCoir = "coir";
+const char* kMatPeduncle = "peduncle";
+const char* kMatOpen = "male_open_petals";
+const char* kMatClosed = "male_closed_bud";
+const char* kMatFemale = "female_petals";
+const char* kMatFruit = "fruit";
+
+std::size_t partTriangles(const Part& p, const std::map<std::string, TriangleMesh>& meshes) {
+  Shape sh;
+  switch (p.type) {
+    case PartType::kBox: sh.type = ShapeType::kBox; break;
+    case PartType::kCylinder: sh.type = ShapeType::kCylinder; break;
+    case PartType::kMesh: {
+      auto it = meshes.find("models/" + p.mesh);
+      return it == meshes.end() ? 0 : it->second.triangles.size();
+    }
+  }
+  return renderTriangles(sh);
+}
+
+std::size_t modelTriangles(const UModel& m, const std::map<std::string, TriangleMesh>& meshes) {
+  std::size_t n = 0;
+  for (const auto& l : m.links)
+    for (const auto& v : l.visuals)
+      n += partTriangles(v, meshes);
+  return n;
+}
+
+}  // namespace
+
+const char* toString(FlowerType type) {
+  switch (type) {
+    case FlowerType::kMaleOpen: return "male_open";
+    case FlowerType::kMaleClosed: return "male_closed";
+    case FlowerType::kFemale: return "female";
+  }
+  return "male_open";
+}
+
+GeneratedWorld generateWorld(const GreenhouseSpec& spec) {
+  const auto& b = spec.beds;
+  if (spec.dock.aisle < 0 || spec.dock.aisle > b.count)
+    throw Error(ErrorCode::kInvalidSpec, spec.name, "dock.aisle",
+                "must be in [0, beds.count = " + std::to_string(b.count) + "], got " +
+                    std::to_string(spec.dock.aisle));
+  const Layout L = computeLayout(spec);
+  for (std::size_t i = 0; i < spec.obstacles.size(); ++i) {
+    const auto& o = spec.obstacles[i];
+    if (o.center.x() < L.x0 || o.center.x() > L.x1 || o.center.y() < L.y0 || o.center.y() > L.y1)
+      throw Error(ErrorCode::kInvalidSpec, spec.name, "obstacles[" + std::to_string(i) + "].center",
+                  "must lie inside the walls: x in [" + num(L.x0) + ", " + num(L.x1) + "], y in [" +
+                      num(L.y0) + ", " + num(L.y1) + "], got [" + num(o.center.x()) + ", " +
+                      num(o.center.y()) + "]");
+  }
+
+  GeneratedWorld out;
+  WorldData& w = out.data;
+  w.name = spec.name;
+  w.seed = spec.seed;
+  w.spec = spec;
+
+  out.meshFiles["models/meshes/leaf_a.obj"] = leafTemplate(false);
+  out.meshFiles["models/meshes/leaf_b.obj"] = leafTemplate(true);
+  out.meshFiles["models/meshes/flower_open.obj"] = openFlowerTemplate();
+  out.meshFiles["models/meshes/flower_bud.obj"] = budTemplate();
+  for (auto& [path, mesh] : out.meshFiles) {
+    mesh.sourcePath = path;
+    for (auto& v : mesh.vertices)  // tidy OBJ text; the templates need no more than 1 um
+      v = Vec3(detail::round6(v.x()), detail::round6(v.y()), detail::round6(v.z()));
+  }
+
+  // ------------------------------------------------------------ the static greenhouse
+  UModel gh;
+  gh.name = "greenhouse";
+  gh.materials = {
+      {kMatFloor, Vec4(0.45, 0.36, 0.26, 1)}, {kMatWall, Vec4(0.88, 0.88, 0.86, 1)},
+      {kMatTub, Vec4(0.55, 0.75, 0.92, 1)},   {kMatCatwalk, Vec4(0.62, 0.62, 0.60, 1)},
+      {kMatDock, Vec4(0.15, 0.30, 0.70, 1)},  {kMatObstacle, Vec4(0.80, 0.45, 0.15, 1)}};
+  ULink root;
+  root.name = "greenhouse_root";
+  root.mass = 1.0;
+  root.inertia = Vec3::Constant(0.01);
+  gh.links.push_back(root);
+  FloorMap& map = w.floorMap;
+  map.boundsMin = Vec2(L.x0, L.y0);
+  map.boundsMax = Vec2(L.x1, L.y1);
+  map.aisles = L.aisles;
+  auto addStatic = [&](const std::string& name, const Vec3& size, const Vec3& center,
+                       const std::string& mat, bool collide, double yaw, const std::string& kind,
+                       bool inMap) {
+    ULink l;
+    l.name = name;
+    l.visuals.push_back(box(size, Vec3::Zero(), mat));
+    if (collide) l.collisions.push_back(box(size, Vec3::Zero(), ""));
+    l.mass = std::max(1.0, 50.0 * size.prod());
+    l.inertia = boxInertia(l.mass, size);
+    gh.links.push_back(l);
+    UJoint j;
+    j.name = name + "_joint";
+    j.parent = root.name;
+    j.child = name;
+    j.xyz = center;
+    j.rpy = Vec3(0, 0, yaw);
+    gh.joints.push_back(j);
+    if (inMap) {
+      MapPolygon p{name, kind, rect(center.x(), center.y(), size.x(), size.y(), yaw)};
+      (kind == "catwalk" ? map.regions : map.obstacles).push_back(p);
+    }
+  };
+  const double t = spec.walls.thickness, H = spec.walls.height;
+  const double outerX = L.x1 - L.x0 + 2 * t, outerY = L.y1 - L.y0 + 2 * t;
+  const double cx = 0.5 * (L.x0 + L.x1), cy = 0.5 * (L.y0 + L.y1);
+  addStatic("floor", Vec3(outerX, outerY, 0.05), Vec3(cx, cy, -0.025), kMatFloor, true, 0, "",
+            false);
+  addStatic("wall_front", Vec3(t, outerY, H), Vec3(L.x0 - t / 2, cy, H / 2), kMatWall, true, 0,
+            "wall", true);
+  addStatic("wall_back", Vec3(t, outerY, H), Vec3(L.x1 + t / 2, cy, H / 2), kMatWall, true, 0,
+            "wall", true);
+  addStatic("wall_right", Vec3(outerX, t, H), Vec3(cx, L.y0 - t / 2, H / 2), kMatWall, true, 0,
+            "wall", true);
+  addStatic("wall_left", Vec3(outerX, t, H), Vec3(cx, L.y1 + t / 2, H / 2), kMatWall, true, 0,
+            "wall", true);
+  const double bedsX0 = L.sectionX0.front(), bedsX1 = L.sectionX0.back() + L.bedLength;
+  if (spec.catwalks.enabled) {
+    // Visual only: the plates are flush enough to drive over; the base planner sees them as
+    // drivable regions, not obstacles.
+    const double len = bedsX1 - bedsX0 + 1.0;
+    for (const auto& a : L.aisles) {
+      const double wdt = std::min(spec.catwalks.width, a.yMax - a.yMin - 0.1);
+      addStatic("catwalk_" + std::to_string(a.index), Vec3(len, wdt, spec.catwalks.thickness),
+                Vec3(0.5 * (bedsX0 + bedsX1), a.yCenter, spec.catwalks.thickness / 2), kMatCatwalk,
+                false, 0, "catwalk", true);
+    }
+  }
+  const double overhang = std::max(0.0, spec.plants.lateralSpread - 0.5 * b.tubWidth);
+  auto bedName = [&](int bed, int sec) {
+    return b.segments == 1 ? "b" + std::to_string(bed)
+                           : "b" + std::to_string(bed) + "_s" + std::to_string(sec);
+  };
+  for (int i = 0; i < b.count; ++i)
+    for (int k = 0; k < b.segments; ++k) {
+      const double x = L.sectionX0[k] + 0.5 * L.bedLength;
+      addStatic("tub_" + bedName(i, k), Vec3(L.bedLength, b.tubWidth, b.tubHeight),
+                Vec3(x, L.bedY[i], b.tubHeight / 2), kMatTub, true, 0, "tub", true);
+      map.obstacles.push_back({"canopy_" + bedName(i, k), "canopy",
+                               rect(x, L.bedY[i], L.bedLength, b.tubWidth + 2 * overhang)});
+    }
+  const Vec3& ds = spec.dock.stationSize;
+  addStatic("dock_station", ds, Vec3(L.x0 + ds.x() / 2, 0.0, ds.z() / 2), kMatDock, true, 0, "dock",
+            true);
+  for (const auto& o : spec.obstacles)
+    addStatic("obstacle_" + o.name, o.size, Vec3(o.center.x(), o.center.y(), o.size.z() / 2),
+              kMatObstacle, true, o.yaw, "obstacle", true);
+  out.textFiles["models/greenhouse.urdf"] = toUrdf(gh);
+  w.models.push_back({"greenhouse", "models/greenhouse.urdf", Pose::Identity(), true});
+  w.triangles["greenhouse"] = modelTriangles(gh, out.meshFiles);
+
+  // ------------------------------------------------------------ plants and flowers
+  const auto& P = spec.plants;
+  const auto& F = spec.flowers;
+  const double mixTotal = F.maleOpen + F.maleClosed + F.female;
+  const double rs = P.stemRadius;
+  const double xLimit = 0.5 * b.plantSpacing - 0.01;  // keep neighbouring plants apart
+  for (int bed = 0; bed < b.count; ++bed)
+    for (int sec = 0; sec < b.segments; ++sec)
+      for (int pi = 0; pi < b.plantsPerBed; ++pi) {
+        Rng rng(mixSeed(spec.seed, static_cast<std::uint64_t>(bed * 1000 + sec) + 1,
+                        static_cast<std::uint64_t>(pi) + 1));
+        char idbuf[48];
+        std::snprintf(idbuf, sizeof idbuf, "%s_p%02d", bedName(bed, sec).c_str(), pi);
+        const std::string pid = idbuf;
+        const Vec3 base(L.sectionX0[sec] + b.endMargin + pi * b.plantSpacing, L.bedY[bed],
+                        b.tubHeight);
+        const double height = rng.uniform(P.height);
+        const double Ls = height - b.tubHeight;
+
+        UModel pm;
+        pm.name = pid;
+        pm.materials = {
+            {kMatStem, Vec4(0.30, 0.55, 0.18, 1)},     {kMatLeaf, Vec4(0.18, 0.48, 0.16, 1)},
+            {kMatString, Vec4(0.92, 0.92, 0.86, 1)},   {kMatCoir, Vec4(0.40, 0.26, 0.13, 1)},
+            {kMatPeduncle, Vec4(0.35, 0.60, 0.20, 1)}, {kMatOpen, Vec4(1.0, 220.0 / 255.0, 0.0, 1)},
+            {kMatClosed, Vec4(0.80, 0.84, 0.42, 1)},   {kMatFemale, Vec4(1.0, 0.80, 0.05, 1)},
+            {kMatFruit, Vec4(0.22, 0.45, 0.12, 1)}};
+        ULink lb;  // root: coir plug around the stem base
+        lb.name = pid + "_base";
+        lb.visuals.push_back(cyl(0.05, 0.02, Vec3(0, 0, 0.01), kMatCoir));
+        lb.mass = 0.2;
+        lb.com = Vec3(0, 0, 0.01);
+        lb.inertia = cylInertia(0.2, 0.05, 0.02);
+        pm.links.push_back(lb);
+        auto attach = [&](const std::string& child, const std::string& parent, const Vec3& xyz,
+                          const Vec3& rpy) {
+          pm.joints.push_back({child + "_joint", parent, child, xyz, rpy});
+        };
+        ULink ls;
+        ls.name = pid + "_stem";
+        ls.visuals.push_back(cyl(rs, Ls, Vec3(0, 0, Ls / 2), kMatStem));
+        ls.collisions.push_back(cyl(rs, Ls, Vec3(0, 0, Ls / 2), ""));
+        ls.mass = 0.15;
+        ls.com = Vec3(0, 0, Ls / 2);
+        ls.inertia = cylInertia(0.15, rs, Ls);
+        pm.links.push_back(ls);
+        attach(ls.name, lb.name, Vec3::Zero(), Vec3::Zero());
+        ULink lstr;  // visual only: a string must not stop the arm in the planner
+        lstr.name = pid + "_string";
+        const double strLen = P.stringHeight - b.tubHeight;
+        lstr.visuals.push_back(cyl(0.0015, strLen, Vec3(rs + 0.002, 0, strLen / 2), kMatString));
+        lstr.mass = 0.005;
+        lstr.com = Vec3(rs + 0.002, 0, strLen / 2);
+        lstr.inertia = cylInertia(0.005, 0.0015, strLen);
+        pm.links.push_back(lstr);
+        attach(lstr.name, lb.name, Vec3::Zero(), Vec3::Zero());
+
+        // Leaves: spiral phyllotaxis, each scaled down until it fits the canopy envelope.
+        ULink ll;
+        ll.name = pid + "_leaves";
+        const int nLeaves = rng.uniformInt(P.leaves);
+        double az = rng.uniform(0.0, 2.0 * kPi);
+        const TriangleMesh& leafA = out.meshFiles["models/meshes/leaf_a.obj"];
+        const TriangleMesh& leafB = out.meshFiles["models/meshes/leaf_b.obj"];
+        for (int k = 0; k < nLeaves; ++k) {
+          const double z = Ls * (0.08 + 0.8 * (k + rng.uniform(0.2, 0.8)) / nLeaves);
+          az = std::remainder(az + 137.5 * kDeg + rng.uniform(-20.0, 20.0) * kDeg, 2.0 * kPi);
+          const double pitch = rng.uniform(10.0, 35.0) * kDeg;
+          const double roll = rng.uniform(-15.0, 15.0) * kDeg;
+          double len = rng.uniform(P.leafLength);
+          const bool broad = rng.bernoulli(0.5);
+          const Vec3 rpy(roll, -pitch, az);
+          const Mat3 R = rotationFromRpy(rpy.x(), rpy.y(), rpy.z());
+          const Vec3 at(rs * std::cos(az), rs * std::sin(az), z);
+          double maxY = 0, maxX = 0, minZ = 0;
+          for (const auto& v : (broad ? leafB : leafA).vertices) {
+            const Vec3 q = R * v;
+            maxY = std::max(maxY, std::abs(q.y()));
+            maxX = std::max(maxX, std::abs(q.x()));
+            minZ = std::min(minZ, q.z());
+          }
+          const double fitY = (P.lateralSpread - std::abs(at.y()) - 0.003) / std::max(maxY, 1e-9);
+          const double fitX = (xLimit - std::abs(at.x())) / std::max(maxX, 1e-9);
+          const double fitZ = minZ < 0 ? (z - 0.02) / -minZ : 1e9;
+          len = std::min({len, fitY, fitX, fitZ});
+          if (len < 0.03) continue;  // no room for a visible leaf here
+          ll.visuals.push_back(
+              meshPart(broad ? "meshes/leaf_b.obj" : "meshes/leaf_a.obj", len, at, rpy, kMatLeaf));
+          ll.collisions.push_back(ll.visuals.back());
+          ll.collisions.back().material.clear();
+        }
+        ll.mass = 0.02 * std::max<std::size_t>(1, ll.visuals.size());
+        ll.com = Vec3(0, 0, Ls / 2);
+        ll.inertia = cylInertia(ll.mass, 0.15, Ls);
+        pm.links.push_back(ll);
+        attach(ll.name, lb.name, Vec3::Zero(), Vec3::Zero());
+
+        // Flowers.
+        PlantTruth pt;
+        pt.id = pid;
+        pt.bed = bed;
+        pt.section = sec;
+        pt.index = pi;
+        pt.base = base;
+        pt.height = height;
+        const int nFlowers = rng.uniformInt(F.perPlant);
+        const bool touchingPair = nFlowers >= 2 && rng.bernoulli(F.touchingFraction);
+        std::vector<PlacedFlower> placed;
+        auto fits = [&](const PlacedFlower& f) {
+          const FlowerShape sh = shapeOf(f.type);
+          const Vec3 back = f.center - sh.back * f.dir, front = f.center + sh.front * f.dir;
+          for (const Vec3& q : {back, front}) {
+            if (std::abs(q.y()) > P.lateralSpread - sh.radius - 0.003) return false;
+            if (std::abs(q.x()) > xLimit - sh.radius) return false;
+          }
+          const double zc = f.center.z() + b.tubHeight;
+          if (zc < F.band.min || zc > F.band.max) return false;
+          if (f.attachZ < 0.05 || f.attachZ > Ls - 0.03) return false;
+          for (const auto& o : placed) {
+            if (o.touching == f.touching && !f.touching.empty()) continue;
+            const FlowerShape so = shapeOf(o.type);
+            const double d = segmentDistance(back, front, o.center - so.back * o.dir,
+                                             o.center + so.front * o.dir);
+            if (d < sh.radius + so.radius + 0.005) return false;
+            if (segmentDistance(f.start, back, o.start, o.center) < 0.01) return false;
+          }
+          return true;
+        };
+        auto make = [&](FlowerType type, double len, double elev, double azim, double zcMap) {
+          PlacedFlower f;
+          f.type = type;
+          f.length = len;
+          f.elevation = elev;
+          f.azimuth = azim;
+          f.side = std::sin(azim) >= 0 ? 1 : -1;
+          f.dir = peduncleRotation(azim, elev) * Vec3::UnitZ();
+          const double reach = len + shapeOf(type).back;
+          f.attachZ = zcMap - b.tubHeight - reach * f.dir.z();
+          f.start = Vec3(rs * std::cos(azim), rs * std::sin(azim), f.attachZ);
+          f.center = f.start + reach * f.dir;
+          return f;
+        };
+        for (int fi = 0; fi < nFlowers; ++fi) {
+          FlowerType type;
+          const double u = rng.uniform(0.0, mixTotal);
+          type = u < F.maleOpen                  ? FlowerType::kMaleOpen
+                 : u < F.maleOpen + F.maleClosed ? FlowerType::kMaleClosed
+                                                 : FlowerType::kFemale;
+          if (touchingPair && fi < 2) type = FlowerType::kMaleOpen;
+          const double spin = rng.uniform(0.0, 2.0 * kPi);
+          bool ok = false;
+          PlacedFlower f;
+          if (touchingPair && fi == 1 && !placed.empty()) {
+            // Same stem height, length and elevation as flower 0, rotated about the stem until
+            // the two blooms' rims meet: a pair the perception stage must split.
+            const PlacedFlower& f0 = placed[0];
+            const double rc = rs + (f0.length + shapeOf(f0.type).back) * std::cos(f0.elevation);
+            const double chord = 2.0 * shapeOf(FlowerType::kMaleOpen).radius;
+            if (chord < 2.0 * rc) {
+              const double delta = 2.0 * std::asin(chord / (2.0 * rc));
+              for (double sgn : {1.0, -1.0}) {
+                f = make(type, f0.length, f0.elevation, f0.azimuth + sgn * delta,
+                         f0.center.z() + b.tubHeight);
+                f.touching = "pair";
+                placed[0].touching = "pair";
+                if (fits(f)) {
+                  ok = true;
+                  break;
+                }
+                placed[0].touching.clear();
+              }
+            }
+          }
+          for (int attempt = 0; !ok && attempt < 64; ++attempt) {
+            const double len = rng.uniform(F.peduncleLength);
+            const double elev = rng.uniform(F.elevationDeg) * kDeg;
+            const double side = rng.bernoulli(0.5) ? 1.0 : -1.0;
+            const double azim = side * kPi / 2 + rng.uniform(-1.0, 1.0) * F.azimuthSpreadDeg * kDeg;
+            f = make(type, len, elev, azim, rng.uniform(F.band));
+            f.touching.clear();
+            ok = fits(f);
+          }
+          if (!ok) continue;  // crowded plant: fewer flowers rather than overlapping ones
+          f.spin = spin;
+          placed.push_back(f);
+        }
+        for (std::size_t fi = 0; fi < placed.size(); ++fi) {
+          const PlacedFlower& f = placed[fi];
+          const std::string fid = pid + "_f" + std::to_string(fi);
+          const FlowerShape sh = shapeOf(f.type);
+          ULink lp;
+          lp.name = fid + "_peduncle";
+          const double pr = F.peduncleRadius;
+          lp.visuals.push_back(cyl(pr, f.length, Vec3(0, 0, f.length / 2), kMatPeduncle));
+          lp.collisions.push_back(cyl(pr, f.length, Vec3(0, 0, f.length / 2), ""));
+          lp.mass = 1000.0 * kPi * pr * pr * f.length;  // green tissue ~ water density
+          lp.com = Vec3(0, 0, f.length / 2);
+          lp.inertia = cylInertia(lp.mass, pr, f.length);
+          pm.links.push_back(lp);
+          attach(lp.name, ls.name, f.start, Vec3(0.0, kPi / 2 - f.elevation, f.azimuth));
+          ULink lf;
+          lf.name = fid;
+          lf.mass = sh.mass;
+          switch (f.type) {
+            case FlowerType::kMaleOpen:
+              lf.visuals.push_back(
+                  meshPart("meshes/flower_open.obj", 1.0, Vec3::Zero(), Vec3::Zero(), kMatOpen));
+              lf.collisions.push_back(cyl(0.03, 0.07, Vec3::Zero(), ""));
+              lf.inertia = cylInertia(sh.mass, 0.03, 0.07);
+              break;
+            case FlowerType::kMaleClosed:
+              lf.visuals.push_back(
+                  meshPart("meshes/flower_bud.obj", 1.0, Vec3::Zero(), Vec3::Zero(), kMatClosed));
+              lf.collisions.push_back(cyl(0.012, 0.08, Vec3::Zero(), ""));
+              lf.inertia = cylInertia(sh.mass, 0.012, 0.08);
+              break;
+            case FlowerType::kFemale:
+              lf.visuals.push_back(cyl(0.015, 0.10, Vec3::Zero(), kMatFruit));
+              lf.visuals.push_back(meshPart("meshes/flower_open.obj", 0.6, Vec3(0, 0, 0.071),
+                                            Vec3::Zero(), kMatFemale));
+              lf.collisions.push_back(cyl(0.015, 0.10, Vec3::Zero(), ""));
+              lf.collisions.push_back(cyl(0.02, 0.04, Vec3(0, 0, 0.071), ""));
+              lf.inertia = cylInertia(sh.mass, 0.018, 0.14);
+              break;
+          }
+          pm.links.push_back(lf);
+          attach(lf.name, lp.name, Vec3(0, 0, f.length + sh.back), Vec3(0, 0, f.spin));
+
+          FlowerTruth ft;
+          ft.id = fid;
+          ft.plantId = pid;
+          ft.type = f.type;
+          ft.ripe = f.type == FlowerType::kMaleOpen;
+          ft.bed = bed;
+          ft.section = sec;
+          ft.aisle = f.side > 0 ? bed + 1 : bed;
+          ft.center = base + f.center;
+          ft.peduncleStart = base + f.start;
+          ft.peduncleAxis = f.dir;
+          ft.cutPoint = base + f.start + (f.length - F.cutFromFlower) * f.dir;
+          ft.peduncleLength = f.length;
+          ft.peduncleRadius = pr;
+          ft.model = pid;
+          ft.link = fid;
+          ft.peduncleLink = lp.name;
+          if (!f.touching.empty()) {
+            for (std::size_t o = 0; o < placed.size(); ++o)
+              if (o != fi && placed[o].touching == f.touching)
+                ft.touching = pid + "_f" + std::to_string(o);
+          }
+          pt.flowerIds.push_back(fid);
+          w.truth.flowers.push_back(ft);
+        }
+        w.truth.plants.push_back(pt);
+        const std::string urdf = "models/" + pid + ".urdf";
+        out.textFiles[urdf] = toUrdf(pm);
+        Pose X = Pose::Identity();
+        X.translation() = base;
+        w.models.push_back({pid, urdf, X, true});
+        w.triangles[pid] = modelTriangles(pm, out.meshFiles);
+      }
+
+  // Round-trip through the file formats so the in-memory world equals what loadWorld reads.
+  w.truth = detail::truthFromJson(detail::truthToJson(w.truth), "<generated ground truth>");
+  w.floorMap = detail::floorMapFromJson(detail::floorMapToJson(w.floorMap), "<generated map>");
+  out.textFiles["ground_truth.json"] = detail::truthToJson(w.truth);
+  out.textFiles["floor_map.json"] = detail::floorMapToJson(w.floorMap);
+  out.textFiles["world.json"] = detail::manifestToJson(w);
+  return out;
+}
+
+}  // namespace fiore::worlds
