@@ -1,0 +1,110 @@
+#pragma once
+// 3D localization (thesis 4.3.4): registration of a colour detection to the depth image, a
+// depth estimate, pinhole back-projection, and the pre-approach pose at a distance eta from
+// the flower with the tool z axis pointing at it (eqs. 4.41-4.51, derived afresh: see below).
+
+#include <opencv2/core.hpp>
+#include <optional>
+#include <vector>
+
+#include "core/geometry.hpp"
+#include "perception/types.hpp"
+
+namespace fiore::perception {
+
+enum class Registration {
+  kScale,      // thesis: shrink the colour image to the depth resolution (same optical centre)
+  kReproject,  // each valid depth pixel is back-projected, moved by X_ColorDepth and projected
+               // into the colour image: exact for any intrinsics and extrinsic
+};
+
+enum class DepthEstimate {
+  kCentroidPixel,  // thesis: D(X_I, Y_I) at the registered centroid
+  kRobustMedian,   // median of the mask's valid depths after a MAD outlier rejection
+};
+
+// Eq. 4.41 puts the pre-approach point eta closer along the optical axis (z - eta), which on
+// the viewing ray is eta * |ray| / z away from the flower; kViewingRay keeps exactly eta.
+enum class OffsetMode { kOpticalAxis, kViewingRay };
+
+// Roll about the approach axis. The thesis' R = Rz(phi) Ry(theta) (ZYZ with psi = 0) rolls the
+// frame by phi, which jumps by pi when the flower crosses the optical axis; kMinimal uses
+// Rz(phi) Ry(theta) Rz(-phi), the smallest rotation taking z onto the ray (continuous there).
+enum class ApproachRoll { kThesisPsiZero, kMinimal };
+
+struct LocalizationParams {
+  Registration registration = Registration::kReproject;
+  DepthEstimate depth = DepthEstimate::kRobustMedian;
+  double min_depth = 0.05, max_depth = 6.0;  // m; returns outside are rejected
+  double mad_k = 3.0;       // inliers: |z - median| <= max(mad_k * 1.4826 * MAD, mad_floor)
+  double mad_floor = 0.01;  // m
+  int erode_px = 1;         // erode the registered mask (depth px) to avoid edge mixing
+  double eta = 0.35;        // m, pre-approach offset (thesis: 0.30-0.40)
+  OffsetMode offset = OffsetMode::kViewingRay;
+  ApproachRoll roll = ApproachRoll::kMinimal;
+};
+
+// X = (u - cx) Z / fx, Y = (v - cy) Z / fy, Z: pinhole back-projection (eqs. 4.42-4.43 with
+// eta = 0). Z is depth along the optical axis (REP-118), not range along the ray.
+Vec3 backProject(const CameraIntrinsics& k, const cv::Point2d& px, double z);
+// Inverse: pixel of a point in front of the camera (z > 0).
+cv::Point2d project(const CameraIntrinsics& k, const Vec3& p);
+
+// Colour pixel (rounded, CV_32SC2 at depth size; (-1, -1) behind the colour camera) seen by
+// each depth pixel: back-project with the depth intrinsics at the measured depth (1 m where
+// there is no return, exact when the two frames share an origin), move by X_ColorDepth,
+// project with the colour intrinsics. Computed once per frame, shared by its detections.
+cv::Mat depthToColorMap(const RgbdFrame& f);
+
+// The detection's mask at the depth resolution (CV_8U 0/255, depth image size). kReproject
+// uses `map` from depthToColorMap() when given, else computes it.
+cv::Mat registerMask(const Detection& d, const RgbdFrame& f, Registration mode,
+                     const cv::Mat* map = nullptr);
+
+struct DepthStats {
+  double depth = 0;  // m
+  int valid = 0;     // valid returns inside the mask
+  int inliers = 0;   // of those, kept by the outlier rejection
+};
+// Median depth over the valid pixels of `mask` (0/NaN/inf and out-of-range values skipped),
+// then the median of the inliers of a MAD test. Throws fiore::Error(kNoSolution) when the mask
+// holds no valid depth.
+DepthStats robustDepth(const cv::Mat& depth, const cv::Mat& mask, const LocalizationParams& p);
+
+struct FlowerLocation {
+  Vec3 p_Camera_Flower = Vec3::Zero();  // colour optical frame
+  cv::Point2d centroid_depth;           // registered centroid, depth px
+  DepthStats depth;
+};
+// Registration + depth + back-projection at the depth resolution, moved into the colour
+// optical frame by X_ColorDepth. Validates the frame. `map`: as for registerMask().
+FlowerLocation localize(const Detection& d, const RgbdFrame& f, const LocalizationParams& p,
+                        const cv::Mat* map = nullptr);
+
+// Every detection of one frame, sharing one depth-to-colour map; fills each centroid_depth.
+// A detection without usable depth (kNoSolution) gets std::nullopt; malformed input throws.
+std::vector<std::optional<FlowerLocation>> localizeAll(std::vector<Detection>& detections,
+                                                       const RgbdFrame& f,
+                                                       const LocalizationParams& p);
+
+// Pre-approach pose (4.44-4.51). Spherical coordinates of the flower point P = (x, y, z):
+// r = |P|, polar theta = atan2(sqrt(x^2 + y^2), z) (from +z), azimuth phi = atan2(y, x) (the
+// printed 4.45/4.46 swap the two names). R = Rz(phi) Ry(theta) [Rz(psi)] maps z onto P / r.
+struct ApproachPose {
+  Pose X_Camera_PreApproach = Pose::Identity();  // frame for tool0: z axis points at the flower
+  Vec3 p_Camera_Flower = Vec3::Zero();
+  double phi = 0, theta = 0, psi = 0;  // ZYZ angles of the rotation (eq. 4.51 minimal form)
+};
+// Throws fiore::Error(kInvalidArgument) for a non-finite point, z <= 0 or eta < 0, and
+// kNoSolution when the flower is not farther than eta.
+ApproachPose preApproach(const Vec3& p_Camera_Flower, double eta, OffsetMode offset,
+                         ApproachRoll roll);
+
+struct MapApproach {
+  Pose X_Map_PreApproach = Pose::Identity();
+  Vec3 p_Map_Flower = Vec3::Zero();
+};
+// X_Map_Camera: pose of the colour optical frame in `map` at the frame's stamp.
+MapApproach toMap(const Pose& X_Map_Camera, const ApproachPose& a);
+
+}  // namespace fiore::perception
