@@ -3,6 +3,7 @@
 #include <cstdio>
 #include <exception>
 #include <string>
+#include <vector>
 
 #include "apps/exit_codes.hpp"
 #include "apps/kin_commands.hpp"
@@ -19,6 +20,15 @@ int exitCodeFor(fiore::ErrorCode code) {
     case ErrorCode::kInternal: return fiore::apps::kExitInternal;
     default: return fiore::apps::kExitBadInput;
   }
+}
+
+// Words no (sub)command consumed, innermost parsed subcommand first.
+std::vector<std::string> unparsedWords(const CLI::App& app) {
+  for (const CLI::App* sub : app.get_subcommands()) {
+    auto words = unparsedWords(*sub);
+    if (!words.empty()) return words;
+  }
+  return app.remaining();
 }
 
 }  // namespace
@@ -79,6 +89,13 @@ int main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
+    // CLI11 reports "a subcommand is required" for a misspelt command; name the word instead.
+    const auto unparsed = unparsedWords(app);
+    if (e.get_exit_code() != 0 && !unparsed.empty()) {
+      std::fprintf(stderr, "fiore: unknown command or argument '%s' (see fiore --help)\n",
+                   unparsed.front().c_str());
+      return kExitUsage;
+    }
     const int rc = app.exit(e);
     return rc == 0 ? kExitOk : kExitUsage;
   }

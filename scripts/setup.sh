@@ -13,6 +13,9 @@ PACKAGES=(
   nlohmann-json3-dev libspdlog-dev libcli11-dev
   libopencv-core-dev libopencv-imgproc-dev libopencv-imgcodecs-dev
   libgtest-dev libgmock-dev libbenchmark-dev
+  libbullet-dev libosmesa6-dev
+  libfcl-dev libccd-dev libompl-dev
+  libboost-serialization-dev libboost-filesystem-dev libboost-system-dev
 )
 
 missing=()
