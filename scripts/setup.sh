@@ -8,7 +8,7 @@ cd "$(dirname "$0")/.."
 
 # Exactly the Debian packages the project builds and tests with.
 PACKAGES=(
-  build-essential cmake pkg-config ccache clang-format
+  build-essential cmake pkg-config ccache clang-format python3
   libeigen3-dev liburdfdom-dev libtinyxml2-dev
   nlohmann-json3-dev libspdlog-dev libcli11-dev
   libopencv-core-dev libopencv-imgproc-dev libopencv-imgcodecs-dev

@@ -8,6 +8,7 @@ Edit the numbers here, re-run, and the tests in tests/robots check the result.
 """
 import math
 import os
+import sys
 
 PI = math.pi
 HALF_PI = PI / 2.0
@@ -281,7 +282,9 @@ for name, rgba in materials.items():
 out += [l.xml() for l in links]
 out += joints
 out.append('</robot>')
-path = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "fiore_mm.urdf")
+# Optional argument: where to write (the test writes elsewhere and compares with the file).
+default_path = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "fiore_mm.urdf")
+path = sys.argv[1] if len(sys.argv) > 1 else default_path
 with open(path, "w") as fh:
     fh.write("\n".join(out) + "\n")
 print("wrote", os.path.normpath(path))
