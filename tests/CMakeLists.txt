@@ -4,6 +4,7 @@ add_subdirectory(core)
 add_subdirectory(robots)
 add_subdirectory(worlds)
 add_subdirectory(perception)
+add_subdirectory(planner)
 
 # Repository hygiene: module dependency rules (docs/ARCHITECTURE.md) and formatting.
 add_test(NAME repo.dependency_rules COMMAND bash ${CMAKE_SOURCE_DIR}/scripts/check_dependencies.sh)

@@ -1,0 +1,3 @@
+# Benchmarks: executables that print their figures and ratios against peers measured in the
+# same run. `scripts/bench.sh` builds and runs them all.
+add_subdirectory(base)

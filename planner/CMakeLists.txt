@@ -1,0 +1,3 @@
+# planner: collision scene + backends, OMPL arm planner, Cartesian approach (collision/, arm/),
+# Voronoi-roadmap base planner, time laws and tracking (base/). Never includes twin/.
+add_subdirectory(base)

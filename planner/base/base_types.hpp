@@ -1,0 +1,31 @@
+#pragma once
+// Small vocabulary of the base planner: planar poses and the platform footprint.
+
+#include <cmath>
+#include <vector>
+
+#include "core/geometry.hpp"
+
+namespace fiore::planner {
+
+// Planar pose of base_link in map (x, y, heading theta about z).
+struct Pose2 {
+  double x = 0.0, y = 0.0, theta = 0.0;
+  Vec2 position() const { return Vec2(x, y); }
+};
+
+// The platform's rectangle in base_link, centred on the origin (DESIGN.md section 4:
+// 0.80 m x 0.56 m). robots/ has no footprint field yet, so the default lives here.
+struct PlatformFootprint {
+  double length = 0.80;  // along base_link x
+  double width = 0.56;   // along base_link y
+  double inscribedRadius() const { return 0.5 * std::min(length, width); }
+  double circumscribedRadius() const { return 0.5 * std::hypot(length, width); }
+  // Corners (CCW) in map for a base pose.
+  std::vector<Vec2> corners(const Pose2& X_MapBase) const;
+};
+
+// Wraps an angle to (-pi, pi].
+double wrapAngle(double a);
+
+}  // namespace fiore::planner
