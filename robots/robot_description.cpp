@@ -209,6 +209,30 @@ RobotDescription loadRobotDescription(const std::string& directory,
     }
   }
 
+  d.footprintLength = B["footprint_length"].positive(5.0);
+  d.footprintWidth = B["footprint_width"].positive(5.0);
+  {
+    // The footprint is the x/y extent of base_link's collision boxes (wheels sit inside it).
+    Eigen::Vector2d lo = Eigen::Vector2d::Constant(1e9), hi = Eigen::Vector2d::Constant(-1e9);
+    for (const Geometry& g : M.links[M.rootLink].collisions) {
+      if (g.shape.type != ShapeType::kBox) continue;
+      for (int c = 0; c < 8; ++c) {
+        const Vec3 corner(((c & 1) ? 0.5 : -0.5) * g.shape.size.x(),
+                          ((c & 2) ? 0.5 : -0.5) * g.shape.size.y(),
+                          ((c & 4) ? 0.5 : -0.5) * g.shape.size.z());
+        const Vec3 p = g.X_LinkGeom * corner;
+        lo = lo.cwiseMin(p.head<2>());
+        hi = hi.cwiseMax(p.head<2>());
+      }
+    }
+    const Eigen::Vector2d extent = hi - lo;
+    if (std::abs(extent.x() - d.footprintLength) > 1e-6 ||
+        std::abs(extent.y() - d.footprintWidth) > 1e-6 || lo.norm() > 1e8) {
+      modelError(limitsPath, "base.footprint_length/footprint_width",
+                 "must equal the x/y extent of base_link's collision boxes in " + urdfPath);
+    }
+  }
+
   // --- fixed transforms ----------------------------------------------------------------------
   const auto poses = linkPoses(M, Eigen::VectorXd::Zero(M.nq()));
   const auto pose = [&](const std::string& link) { return poses[M.linkIndex(link)]; };

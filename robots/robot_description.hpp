@@ -57,6 +57,9 @@ struct RobotDescription {
 
   MecanumParameters mecanum;
   BaseLimits base;
+  // Platform outline in base_link, centred: length along x, width along y (m). Equal to the
+  // x/y extent of base_link's collision boxes (checked), so planners inflate by the real body.
+  double footprintLength = 0.80, footprintWidth = 0.56;
   std::array<std::string, 4> wheelJointNames;  // FL, FR, RL, RR
 
   CameraParameters camera;

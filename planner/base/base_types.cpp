@@ -1,6 +1,12 @@
 #include "planner/base/base_types.hpp"
 
+#include "robots/robot_description.hpp"
+
 namespace fiore::planner {
+
+PlatformFootprint footprintOf(const robots::RobotDescription& robot) {
+  return PlatformFootprint{robot.footprintLength, robot.footprintWidth};
+}
 
 std::vector<Vec2> PlatformFootprint::corners(const Pose2& X_MapBase) const {
   const double c = std::cos(X_MapBase.theta), s = std::sin(X_MapBase.theta);

@@ -6,6 +6,10 @@
 
 #include "core/geometry.hpp"
 
+namespace fiore::robots {
+struct RobotDescription;
+}
+
 namespace fiore::planner {
 
 // Planar pose of base_link in map (x, y, heading theta about z).
@@ -14,8 +18,8 @@ struct Pose2 {
   Vec2 position() const { return Vec2(x, y); }
 };
 
-// The platform's rectangle in base_link, centred on the origin (DESIGN.md section 4:
-// 0.80 m x 0.56 m). robots/ has no footprint field yet, so the default lives here.
+// The platform's rectangle in base_link, centred on the origin. The defaults are fiore_mm's
+// (DESIGN.md section 4); footprintOf() reads them from a loaded robot description.
 struct PlatformFootprint {
   double length = 0.80;  // along base_link x
   double width = 0.56;   // along base_link y
@@ -24,6 +28,8 @@ struct PlatformFootprint {
   // Corners (CCW) in map for a base pose.
   std::vector<Vec2> corners(const Pose2& X_MapBase) const;
 };
+
+PlatformFootprint footprintOf(const robots::RobotDescription& robot);
 
 // Wraps an angle to (-pi, pi].
 double wrapAngle(double a);

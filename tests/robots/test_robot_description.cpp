@@ -40,6 +40,8 @@ TEST(RobotDescription, LoadsAndMatchesDesign) {
   EXPECT_DOUBLE_EQ(d.mecanum.wheelRadius, 0.10);
   EXPECT_DOUBLE_EQ(d.mecanum.halfWheelbase, 0.30);
   EXPECT_DOUBLE_EQ(d.mecanum.halfTrack, 0.24);
+  EXPECT_DOUBLE_EQ(d.footprintLength, 0.80);  // DESIGN.md section 4
+  EXPECT_DOUBLE_EQ(d.footprintWidth, 0.56);
   EXPECT_DOUBLE_EQ(d.base.cruiseSpeed, 0.5);
   EXPECT_DOUBLE_EQ(d.base.maxSpeed, 0.8);
   EXPECT_DOUBLE_EQ(d.base.maxYawRate, 1.0);

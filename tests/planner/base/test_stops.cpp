@@ -166,3 +166,11 @@ TEST(PlantStops, Picture) {
 
 }  // namespace
 }  // namespace fiore::planner
+
+TEST(PlatformFootprint, ComesFromTheRobotDescription) {
+  const auto robot = fiore::robots::loadRobotDescription();
+  const auto fp = fiore::planner::footprintOf(robot);
+  EXPECT_DOUBLE_EQ(fp.length, 0.80);
+  EXPECT_DOUBLE_EQ(fp.width, 0.56);
+  EXPECT_DOUBLE_EQ(fp.inscribedRadius(), 0.28);
+}
