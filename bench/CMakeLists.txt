@@ -1,3 +1,4 @@
 # Benchmarks: executables that print their figures and ratios against peers measured in the
 # same run. `scripts/bench.sh` builds and runs them all.
+add_subdirectory(planner)
 add_subdirectory(base)

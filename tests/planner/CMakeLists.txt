@@ -1,1 +1,3 @@
+add_subdirectory(collision)
+add_subdirectory(arm)
 add_subdirectory(base)

@@ -1,0 +1,107 @@
+// fiore_bench_collision: full-robot collision checks on the same 100,000 configurations of the
+// default greenhouse for FCL (MoveIt's FCL setup), Bullet and our conservative sphere checker.
+// Two sets: "planning" (500 base stops x 200 arm configurations: the arm planner's workload,
+// base fixed per request) and "random" (base pose, wheels and arm all random per state).
+// Prints checks/s, median / p95 us per check, the ratio ours / FCL, missed collisions (FCL is
+// the reference; must be 0) and the false-alarm rate (sphere "collision" where FCL says free).
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <random>
+#include <vector>
+
+#include "bench/planner/bench_states.hpp"
+#include "planner/collision/sphere_checker.hpp"
+
+using namespace fiore;
+using namespace fiore::planner;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+struct Run {
+  double perSecond = 0, medianUs = 0, p95Us = 0, meanUs = 0;
+  std::vector<std::uint8_t> hit;
+};
+
+// Each check timed on its own (steady_clock costs ~20 ns, negligible against FCL; for ours the
+// mean from one batch-timed pass is reported as well, where the clock overhead vanishes).
+Run measure(CollisionWorkspace& ws, const std::vector<RobotState>& states, const QueryOptions& o) {
+  Run r;
+  r.hit.resize(states.size());
+  std::vector<double> us(states.size());
+  for (std::size_t i = 0; i < states.size(); ++i) {
+    const auto t0 = Clock::now();
+    r.hit[i] = ws.inCollision(states[i], o);
+    us[i] = std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
+  }
+  const auto t0 = Clock::now();
+  std::size_t n = 0;
+  for (const auto& s : states)
+    n += ws.inCollision(s, o);
+  const double total = std::chrono::duration<double>(Clock::now() - t0).count();
+  (void)n;
+  r.perSecond = states.size() / total;
+  r.meanUs = 1e6 * total / states.size();
+  std::sort(us.begin(), us.end());
+  r.medianUs = us[us.size() / 2];
+  r.p95Us = us[static_cast<std::size_t>(0.95 * us.size())];
+  return r;
+}
+
+void report(const char* set, const std::vector<RobotState>& states, const QueryOptions& o,
+            CollisionWorkspace& fcl, CollisionWorkspace& bullet, CollisionWorkspace& ours) {
+  const Run f = measure(fcl, states, o);
+  const Run b = measure(bullet, states, o);
+  const Run s = measure(ours, states, o);
+  long colliding = 0, missed = 0, alarms = 0, bulletMissed = 0;
+  for (std::size_t i = 0; i < states.size(); ++i) {
+    colliding += f.hit[i];
+    missed += f.hit[i] && !s.hit[i];
+    alarms += s.hit[i] && !f.hit[i];
+    bulletMissed += f.hit[i] && !b.hit[i];
+  }
+  std::printf("[%s] %zu configurations, %ld colliding (FCL)\n", set, states.size(), colliding);
+  std::printf("  %-8s %12s %10s %10s %10s\n", "backend", "checks/s", "mean us", "median us",
+              "p95 us");
+  auto row = [](const char* n, const Run& r) {
+    std::printf("  %-8s %12.0f %10.3f %10.3f %10.3f\n", n, r.perSecond, r.meanUs, r.medianUs,
+                r.p95Us);
+  };
+  row("fcl", f);
+  row("bullet", b);
+  row("spheres", s);
+  std::printf("  ratio spheres/FCL (checks/s): %.1fx   spheres/Bullet: %.1fx\n",
+              s.perSecond / f.perSecond, s.perSecond / b.perSecond);
+  std::printf("  missed collisions (spheres vs FCL): %ld   false alarms: %ld = %.2f%% of free\n",
+              missed, alarms,
+              100.0 * alarms / std::max(1L, static_cast<long>(states.size()) - colliding));
+  std::printf("  (Bullet vs FCL: %ld FCL collisions Bullet does not report)\n", bulletMissed);
+}
+
+}  // namespace
+
+int main() {
+  const auto& w = testing::testWorld();
+  const auto t0 = Clock::now();
+  auto sphereChecker = makeSphereChecker(w.scene);
+  const double buildMs = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+  auto fcl = makeFclChecker(w.scene)->makeWorkspace();
+  auto bullet = makeBulletChecker(w.scene)->makeWorkspace();
+  auto ours = sphereChecker->makeWorkspace();
+  std::printf(
+      "fiore_bench_collision: default greenhouse, %zu objects; sphere checker built in "
+      "%.0f ms\n",
+      w.scene->objects().size(), buildMs);
+  QueryOptions o;
+  o.allowed = &w.ground;
+  std::mt19937_64 rng(4242);
+  const auto planning = testing::groupedStates(w, rng, 500, 200);
+  report("planning", planning, o, *fcl, *bullet, *ours);
+  std::vector<RobotState> random;
+  for (int i = 0; i < 100000; ++i)
+    random.push_back(testing::randomState(w, rng));
+  report("random", random, o, *fcl, *bullet, *ours);
+  return 0;
+}

@@ -1,0 +1,1536 @@
+#include "planner/collision/sphere_checker.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "core/error.hpp"
+
+namespace fiore::planner {
+
+namespace {
+
+// Added to every robot sphere: covers float rounding of map coordinates (~2e-6 m at 20 m) and
+// the narrow-phase tolerances of FCL/libccd, so "touching" in FCL is "touching" here too.
+constexpr double kSlack = 1e-4;
+
+// ----------------------------------------------------------------------- sphere covers
+
+double rectDiskMaxDistance(double x0, double x1, double y0, double y1, double rho, double cx,
+                           double cy, bool& intersects) {
+  // Closest point of the rectangle to the disk centre decides whether they meet at all.
+  const double qx = std::clamp(0.0, x0, x1), qy = std::clamp(0.0, y0, y1);
+  intersects = qx * qx + qy * qy <= rho * rho;
+  if (!intersects) return 0.0;
+  const double c = std::hypot(cx, cy);
+  double best = 0.0;
+  auto consider = [&](double px, double py) {
+    best = std::max(best, std::hypot(px - cx, py - cy));
+  };
+  const double xs[2] = {x0, x1}, ys[2] = {y0, y1};
+  for (double x : xs) {
+    for (double y : ys) {
+      if (x * x + y * y <= rho * rho) consider(x, y);
+    }
+  }
+  for (double x : xs) {  // vertical edges against the circle
+    if (std::abs(x) > rho) continue;
+    const double h = std::sqrt(rho * rho - x * x);
+    for (double y : {h, -h}) {
+      if (y >= y0 && y <= y1) consider(x, y);
+    }
+  }
+  for (double y : ys) {
+    if (std::abs(y) > rho) continue;
+    const double h = std::sqrt(rho * rho - y * y);
+    for (double x : {h, -h}) {
+      if (x >= x0 && x <= x1) consider(x, y);
+    }
+  }
+  if (c < 1e-12) {
+    // Every circle point is rho away: the region lies within the disk and within the rectangle.
+    double corner = 0.0;
+    for (double x : xs) {
+      for (double y : ys)
+        corner = std::max(corner, std::hypot(x - cx, y - cy));
+    }
+    return std::min(rho, corner);
+  }
+  const double fx = -rho * cx / c, fy = -rho * cy / c;  // farthest circle point from (cx, cy)
+  if (fx >= x0 && fx <= x1 && fy >= y0 && fy <= y1) consider(fx, fy);
+  return best;
+}
+
+std::vector<Sphere> coverOnce(const Shape& s, double cell) {
+  std::vector<Sphere> out;
+  Vec3 lo = Vec3::Zero(), hi = Vec3::Zero();
+  bool column = false;
+  switch (s.type) {
+    case ShapeType::kBox:
+      lo = -s.size / 2;
+      hi = s.size / 2;
+      break;
+    case ShapeType::kCylinder:
+      lo = Vec3(-s.radius, -s.radius, -s.length / 2);
+      hi = -lo;
+      column = 2 * s.radius <= 3 * cell;  // thin: one column of spheres beats a 2-D grid
+      break;
+    case ShapeType::kMesh:
+      lo = s.mesh->boundsMin();
+      hi = s.mesh->boundsMax();
+      break;
+    default: return out;
+  }
+  const Vec3 ext = hi - lo;
+  int n[3];
+  for (int i = 0; i < 3; ++i)
+    n[i] = std::max(1, static_cast<int>(std::ceil(ext[i] / cell - 1e-9)));
+  if (column) n[0] = n[1] = 1;
+  const Vec3 c(ext.x() / n[0], ext.y() / n[1], ext.z() / n[2]);
+  std::vector<std::pair<Vec3, Vec3>> triBoxes;
+  if (s.type == ShapeType::kMesh) {
+    for (const auto& t : s.mesh->triangles) {
+      const Vec3& a = s.mesh->vertices[t[0]];
+      const Vec3& b = s.mesh->vertices[t[1]];
+      const Vec3& d = s.mesh->vertices[t[2]];
+      triBoxes.emplace_back(a.cwiseMin(b).cwiseMin(d), a.cwiseMax(b).cwiseMax(d));
+    }
+  }
+  for (int ix = 0; ix < n[0]; ++ix) {
+    for (int iy = 0; iy < n[1]; ++iy) {
+      for (int iz = 0; iz < n[2]; ++iz) {
+        const Vec3 c0 = lo + Vec3(ix * c.x(), iy * c.y(), iz * c.z());
+        const Vec3 c1 = c0 + c;
+        const Vec3 mid = (c0 + c1) / 2;
+        double r = c.norm() / 2;
+        if (s.type == ShapeType::kCylinder) {
+          bool meets = false;
+          const double rxy = rectDiskMaxDistance(c0.x(), c1.x(), c0.y(), c1.y(), s.radius, mid.x(),
+                                                 mid.y(), meets);
+          if (!meets) continue;
+          r = std::hypot(rxy, c.z() / 2);
+        } else if (s.type == ShapeType::kMesh) {
+          bool meets = false;
+          for (const auto& [tlo, thi] : triBoxes) {
+            if ((tlo.array() <= c1.array() + 1e-12).all() &&
+                (thi.array() >= c0.array() - 1e-12).all()) {
+              meets = true;
+              break;
+            }
+          }
+          if (!meets) continue;
+        }
+        out.push_back({mid, r});
+      }
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+std::vector<Sphere> enclosingSpheres(const Geometry& g, const SphereCheckerOptions& options) {
+  const Shape& s = g.shape;
+  std::vector<Sphere> local;
+  if (s.type == ShapeType::kMesh && !s.mesh) {
+    throw Error(ErrorCode::kUnsupported, "sphere checker", "mesh '" + s.meshPath + "'",
+                "mesh not loaded (load models with loadMeshes = true)");
+  }
+  const int cap = std::max(1, options.maxSpheresPerGeometry);
+  if (s.type == ShapeType::kSphere) {
+    local.push_back({Vec3::Zero(), s.radius});
+  } else if (s.type == ShapeType::kCapsule) {
+    // Centres along the segment including both ends: a capsule point is within radius of its
+    // closest segment point p, and p is within h/2 (along the axis) of a centre.
+    int k = std::max(1, static_cast<int>(std::ceil(s.length / std::max(s.radius, 1e-6))));
+    k = std::min(k, cap - 1);
+    if (s.length <= 0) k = 0;
+    const double h = k > 0 ? s.length / k : 0.0;
+    const double r = std::hypot(s.radius, h / 2);
+    for (int i = 0; i <= k; ++i)
+      local.push_back({Vec3(0, 0, -s.length / 2 + i * h), r});
+  } else {
+    double cell = std::max(options.resolution, 1e-3);
+    for (int iter = 0; iter < 60; ++iter) {
+      local = coverOnce(s, cell);
+      if (static_cast<int>(local.size()) <= cap) break;
+      cell *= 1.2;
+    }
+  }
+  for (auto& sp : local)
+    sp.center = g.X_LinkGeom * sp.center;
+  return local;
+}
+
+// ----------------------------------------------------------------------- checker
+
+namespace {
+
+enum PrimType : int { kPBox, kPCylinder, kPSphere, kPCapsule, kPTriangle };
+
+// An environment primitive in map coordinates (float: the hot loops run in single precision).
+struct Prim {
+  int type = 0;
+  int object = 0;
+  float bc[3] = {0, 0, 0};  // bounding sphere
+  float br = 0;
+  float c[3] = {0, 0, 0};  // centre (box, cylinder, sphere, capsule) or triangle vertex a
+  float a[9] = {};         // box: rows of R_MapBox^T; cylinder/capsule: axis in a[0..2];
+                           // triangle: vertices b (a[0..2]) and c (a[3..5])
+  float h[3] = {0, 0, 0};  // box half extents; cylinder/capsule: radius h[0], half length h[1];
+                           // sphere: radius h[0]
+};
+
+struct Aabb {
+  Vec3 lo, hi;
+};
+
+Aabb primAabb(const Prim& p) {
+  Vec3 c(p.c[0], p.c[1], p.c[2]);
+  Vec3 e = Vec3::Zero();
+  switch (p.type) {
+    case kPBox:
+      for (int i = 0; i < 3; ++i) {
+        // Row k of a = box axis k in map; extent along map axis i = sum_k |axis_k[i]| h_k.
+        e[i] = std::abs(p.a[0 + i]) * p.h[0] + std::abs(p.a[3 + i]) * p.h[1] +
+               std::abs(p.a[6 + i]) * p.h[2];
+      }
+      break;
+    case kPCylinder:
+      for (int i = 0; i < 3; ++i) {
+        const double ai = p.a[i];
+        e[i] = std::abs(ai) * p.h[1] + p.h[0] * std::sqrt(std::max(0.0, 1 - ai * ai));
+      }
+      break;
+    case kPCapsule:
+      for (int i = 0; i < 3; ++i)
+        e[i] = std::abs(p.a[i]) * p.h[1] + p.h[0];
+      break;
+    case kPSphere: e.setConstant(p.h[0]); break;
+    case kPTriangle: {
+      const Vec3 b(p.a[0], p.a[1], p.a[2]), d(p.a[3], p.a[4], p.a[5]);
+      return {c.cwiseMin(b).cwiseMin(d), c.cwiseMax(b).cwiseMax(d)};
+    }
+  }
+  return {c - e, c + e};
+}
+
+// Closest point on triangle abc to p (Ericson, Real-Time Collision Detection, 5.1.5).
+inline void closestOnTriangle(const float* p, const float* a, const float* b, const float* c,
+                              float* out) {
+  float ab[3], ac[3], ap[3];
+  for (int i = 0; i < 3; ++i) {
+    ab[i] = b[i] - a[i];
+    ac[i] = c[i] - a[i];
+    ap[i] = p[i] - a[i];
+  }
+  auto dot = [](const float* u, const float* v) { return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]; };
+  const float d1 = dot(ab, ap), d2 = dot(ac, ap);
+  auto set = [&](float u, float v) {  // out = a + u ab + v ac
+    for (int i = 0; i < 3; ++i)
+      out[i] = a[i] + u * ab[i] + v * ac[i];
+  };
+  if (d1 <= 0 && d2 <= 0) return set(0, 0);
+  float bp[3];
+  for (int i = 0; i < 3; ++i)
+    bp[i] = p[i] - b[i];
+  const float d3 = dot(ab, bp), d4 = dot(ac, bp);
+  if (d3 >= 0 && d4 <= d3) return set(1, 0);
+  const float vc = d1 * d4 - d3 * d2;
+  if (vc <= 0 && d1 >= 0 && d3 <= 0) return set(d1 / (d1 - d3), 0);
+  float cp[3];
+  for (int i = 0; i < 3; ++i)
+    cp[i] = p[i] - c[i];
+  const float d5 = dot(ab, cp), d6 = dot(ac, cp);
+  if (d6 >= 0 && d5 <= d6) return set(0, 1);
+  const float vb = d5 * d2 - d1 * d6;
+  if (vb <= 0 && d2 >= 0 && d6 <= 0) return set(0, d2 / (d2 - d6));
+  const float va = d3 * d6 - d5 * d4;
+  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) {
+    const float w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+    for (int i = 0; i < 3; ++i)
+      out[i] = b[i] + w * (c[i] - b[i]);
+    return;
+  }
+  const float denom = 1.0f / (va + vb + vc);
+  if (!std::isfinite(denom)) return set(0, 0);  // degenerate triangle: its vertex a
+  set(vb * denom, vc * denom);
+}
+
+// Squared distance from a point to the primitive (0 inside a solid).
+inline float primDist2(const Prim& p, float x, float y, float z) {
+  const float dx = x - p.c[0], dy = y - p.c[1], dz = z - p.c[2];
+  switch (p.type) {
+    case kPBox: {
+      const float lx = std::abs(p.a[0] * dx + p.a[1] * dy + p.a[2] * dz) - p.h[0];
+      const float ly = std::abs(p.a[3] * dx + p.a[4] * dy + p.a[5] * dz) - p.h[1];
+      const float lz = std::abs(p.a[6] * dx + p.a[7] * dy + p.a[8] * dz) - p.h[2];
+      const float ex = std::max(lx, 0.0f), ey = std::max(ly, 0.0f), ez = std::max(lz, 0.0f);
+      return ex * ex + ey * ey + ez * ez;
+    }
+    case kPCylinder: {
+      const float t = p.a[0] * dx + p.a[1] * dy + p.a[2] * dz;
+      const float w2 = std::max(dx * dx + dy * dy + dz * dz - t * t, 0.0f);
+      const float er = std::max(std::sqrt(w2) - p.h[0], 0.0f);
+      const float ea = std::max(std::abs(t) - p.h[1], 0.0f);
+      return er * er + ea * ea;
+    }
+    case kPCapsule: {
+      const float t = std::clamp(p.a[0] * dx + p.a[1] * dy + p.a[2] * dz, -p.h[1], p.h[1]);
+      const float qx = dx - t * p.a[0], qy = dy - t * p.a[1], qz = dz - t * p.a[2];
+      const float e = std::max(std::sqrt(qx * qx + qy * qy + qz * qz) - p.h[0], 0.0f);
+      return e * e;
+    }
+    case kPSphere: {
+      const float e = std::max(std::sqrt(dx * dx + dy * dy + dz * dz) - p.h[0], 0.0f);
+      return e * e;
+    }
+    default: {
+      const float q[3] = {x, y, z};
+      float cl[3];
+      closestOnTriangle(q, p.c, p.a, p.a + 3, cl);
+      const float ex = x - cl[0], ey = y - cl[1], ez = z - cl[2];
+      return ex * ex + ey * ey + ez * ez;
+    }
+  }
+}
+
+// Any sphere i in [0, n) within its radius of the primitive. Branch-free loops per type so the
+// compiler vectorizes them over the SoA arrays.
+bool anyHit(const Prim& p, const float* __restrict x, const float* __restrict y,
+            const float* __restrict z, const float* __restrict r, int n) {
+  const float cx = p.c[0], cy = p.c[1], cz = p.c[2];
+  int hit = 0;
+  switch (p.type) {
+    case kPBox: {
+      const float a0 = p.a[0], a1 = p.a[1], a2 = p.a[2], a3 = p.a[3], a4 = p.a[4], a5 = p.a[5],
+                  a6 = p.a[6], a7 = p.a[7], a8 = p.a[8], hx = p.h[0], hy = p.h[1], hz = p.h[2];
+      for (int i = 0; i < n; ++i) {
+        const float dx = x[i] - cx, dy = y[i] - cy, dz = z[i] - cz;
+        const float ex = std::max(std::abs(a0 * dx + a1 * dy + a2 * dz) - hx, 0.0f);
+        const float ey = std::max(std::abs(a3 * dx + a4 * dy + a5 * dz) - hy, 0.0f);
+        const float ez = std::max(std::abs(a6 * dx + a7 * dy + a8 * dz) - hz, 0.0f);
+        hit |= (ex * ex + ey * ey + ez * ez <= r[i] * r[i]);
+      }
+      break;
+    }
+    case kPCylinder: {
+      const float ax = p.a[0], ay = p.a[1], az = p.a[2], rho = p.h[0], hl = p.h[1];
+      for (int i = 0; i < n; ++i) {
+        const float dx = x[i] - cx, dy = y[i] - cy, dz = z[i] - cz;
+        const float t = ax * dx + ay * dy + az * dz;
+        const float w2 = std::max(dx * dx + dy * dy + dz * dz - t * t, 0.0f);
+        const float er = std::max(std::sqrt(w2) - rho, 0.0f);
+        const float ea = std::max(std::abs(t) - hl, 0.0f);
+        hit |= (er * er + ea * ea <= r[i] * r[i]);
+      }
+      break;
+    }
+    case kPSphere: {
+      const float rho = p.h[0];
+      for (int i = 0; i < n; ++i) {
+        const float dx = x[i] - cx, dy = y[i] - cy, dz = z[i] - cz;
+        const float rr = r[i] + rho;
+        hit |= (dx * dx + dy * dy + dz * dz <= rr * rr);
+      }
+      break;
+    }
+    default:
+      for (int i = 0; i < n; ++i) {
+        // Cheap reject against the primitive's bounding sphere first (triangles are scalar).
+        const float dx = x[i] - p.bc[0], dy = y[i] - p.bc[1], dz = z[i] - p.bc[2];
+        const float rr = r[i] + p.br;
+        if (dx * dx + dy * dy + dz * dz > rr * rr) continue;
+        if (primDist2(p, x[i], y[i], z[i]) <= r[i] * r[i]) return true;
+      }
+      break;
+  }
+  return hit != 0;
+}
+
+// ----------------------------------------------------------------------- fast path helpers
+
+// Rigid transform in float: row-major rotation r and translation t (x' = r x + t).
+struct F34 {
+  float r[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+  float t[3] = {0, 0, 0};
+};
+
+F34 toF34(const Pose& X) {
+  F34 f;
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j)
+      f.r[3 * i + j] = static_cast<float>(X.linear()(i, j));
+    f.t[i] = static_cast<float>(X.translation()[i]);
+  }
+  return f;
+}
+
+inline void apply(const F34& X, const float* p, float* o) {
+  o[0] = X.r[0] * p[0] + X.r[1] * p[1] + X.r[2] * p[2] + X.t[0];
+  o[1] = X.r[3] * p[0] + X.r[4] * p[1] + X.r[5] * p[2] + X.t[1];
+  o[2] = X.r[6] * p[0] + X.r[7] * p[1] + X.r[8] * p[2] + X.t[2];
+}
+
+inline F34 mul(const F34& A, const F34& B) {
+  F34 C;
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j)
+      C.r[3 * i + j] =
+          A.r[3 * i] * B.r[j] + A.r[3 * i + 1] * B.r[3 + j] + A.r[3 * i + 2] * B.r[6 + j];
+    C.t[i] = A.r[3 * i] * B.t[0] + A.r[3 * i + 1] * B.t[1] + A.r[3 * i + 2] * B.t[2] + A.t[i];
+  }
+  return C;
+}
+
+// A primitive expressed in another frame: q = X * p (centre, axes; bounding sphere follows).
+inline void transformPrim(const F34& X, const Prim& p, Prim& q) {
+  apply(X, p.c, q.c);
+  if (p.type == kPBox) {
+    for (int k = 0; k < 3; ++k) {  // rows of a are the box axes
+      const float* ax = p.a + 3 * k;
+      for (int i = 0; i < 3; ++i)
+        q.a[3 * k + i] = X.r[3 * i] * ax[0] + X.r[3 * i + 1] * ax[1] + X.r[3 * i + 2] * ax[2];
+    }
+  } else if (p.type == kPCylinder || p.type == kPCapsule) {
+    for (int i = 0; i < 3; ++i)
+      q.a[i] = X.r[3 * i] * p.a[0] + X.r[3 * i + 1] * p.a[1] + X.r[3 * i + 2] * p.a[2];
+  } else if (p.type == kPTriangle) {
+    apply(X, p.a, q.a);
+    apply(X, p.a + 3, q.a + 3);
+  }
+  apply(X, p.bc, q.bc);
+}
+
+// A conservative distance field: for every point p of cell k, the distance from p to the
+// geometry it was built from is at least value[k] * unit. Outside the grid the distance to the
+// geometry's bounding box is the bound. One byte per cell keeps the world field cache-friendly.
+struct DistanceField {
+  float lo[3] = {0, 0, 0}, inv = 1, h = 1, unit = 1;
+  int dims[3] = {0, 0, 0};
+  float gLo[3] = {0, 0, 0}, gHi[3] = {0, 0, 0};  // bounding box of the geometry
+  std::vector<std::uint8_t> value;
+
+  bool empty() const { return value.empty(); }
+  float lowerBound(const float* p) const {
+    const float fx = (p[0] - lo[0]) * inv, fy = (p[1] - lo[1]) * inv, fz = (p[2] - lo[2]) * inv;
+    if (fx >= 0 && fy >= 0 && fz >= 0 && fx < dims[0] && fy < dims[1] && fz < dims[2]) {
+      const std::size_t k = (static_cast<std::size_t>(static_cast<int>(fx)) * dims[1] +
+                             static_cast<std::size_t>(fy)) *
+                                dims[2] +
+                            static_cast<std::size_t>(fz);
+      return value[k] * unit;
+    }
+    float d2 = 0;  // NaN ends up here and yields NaN: every "bound >= r" test then fails
+    for (int i = 0; i < 3; ++i) {
+      const float e = std::max({gLo[i] - p[i], p[i] - gHi[i], 0.0f});
+      d2 += e * e;
+    }
+    return std::sqrt(d2) * (1 - 1e-6f);
+  }
+  void setup(const Vec3& geomLo, const Vec3& geomHi, double cell, double margin) {
+    h = static_cast<float>(cell);
+    inv = static_cast<float>(1.0 / cell);
+    for (int i = 0; i < 3; ++i) {
+      gLo[i] = static_cast<float>(geomLo[i]);
+      gHi[i] = static_cast<float>(geomHi[i]);
+      lo[i] = static_cast<float>(geomLo[i] - margin);
+      dims[i] =
+          std::max(1, static_cast<int>(std::ceil((geomHi[i] - geomLo[i] + 2 * margin) / cell)));
+    }
+    value.assign(static_cast<std::size_t>(dims[0]) * dims[1] * dims[2], 0);
+  }
+  // The same bound on cells `factor` times larger (the minimum over the cells each covers):
+  // small enough to stay in cache for the per-link tests.
+  DistanceField coarsened(int factor) const {
+    DistanceField C;
+    C.unit = unit;
+    C.h = h * factor;
+    C.inv = 1.0f / C.h;
+    for (int i = 0; i < 3; ++i) {
+      C.lo[i] = lo[i];
+      C.gLo[i] = gLo[i];
+      C.gHi[i] = gHi[i];
+      C.dims[i] = (dims[i] + factor - 1) / factor;
+    }
+    C.value.assign(static_cast<std::size_t>(C.dims[0]) * C.dims[1] * C.dims[2], 255);
+    for (int ix = 0; ix < dims[0]; ++ix)
+      for (int iy = 0; iy < dims[1]; ++iy)
+        for (int iz = 0; iz < dims[2]; ++iz) {
+          std::uint8_t& c = C.value[C.index(ix / factor, iy / factor, iz / factor)];
+          c = std::min(c, value[index(ix, iy, iz)]);
+        }
+    // Coarse cells reaching past the fine grid also cover points outside it, where the bound
+    // is the distance to the geometry's box: that is at least the fine grid's margin h.
+    const std::uint8_t outside = static_cast<std::uint8_t>(std::min(255.0f, std::floor(h / unit)));
+    for (int ix = 0; ix < C.dims[0]; ++ix)
+      for (int iy = 0; iy < C.dims[1]; ++iy)
+        for (int iz = 0; iz < C.dims[2]; ++iz) {
+          if ((ix + 1) * factor > dims[0] || (iy + 1) * factor > dims[1] ||
+              (iz + 1) * factor > dims[2]) {
+            std::uint8_t& c = C.value[C.index(ix, iy, iz)];
+            c = std::min(c, outside);
+          }
+        }
+    return C;
+  }
+  std::size_t index(int ix, int iy, int iz) const {
+    return (static_cast<std::size_t>(ix) * dims[1] + iy) * dims[2] + iz;
+  }
+  Vec3 center(int ix, int iy, int iz) const {
+    return Vec3(lo[0] + (ix + 0.5) * h, lo[1] + (iy + 0.5) * h, lo[2] + (iz + 0.5) * h);
+  }
+  void store(std::size_t k, double bound) {
+    const double q = std::floor(std::max(0.0, bound) * (1 - 1e-6) / unit);
+    value[k] = static_cast<std::uint8_t>(std::min(255.0, q));
+  }
+};
+
+// 1-D squared Euclidean distance transform (Felzenszwalb & Huttenlocher's lower envelope of
+// parabolas) of f[0..n) with stride, in place; v, z, d are scratch of size n, n + 1, n.
+void edt1d(float* f, int n, std::size_t stride, std::vector<int>& v, std::vector<float>& z,
+           std::vector<float>& d) {
+  constexpr float kInf = std::numeric_limits<float>::infinity();
+  int k = 0;
+  v[0] = 0;
+  z[0] = -kInf;
+  z[1] = kInf;
+  for (int q = 1; q < n; ++q) {
+    const float fq = f[q * stride] + float(q) * q;
+    float s = 0;
+    for (;;) {  // z[0] = -inf ends the loop: every s is finite (f <= 1e20, not infinity)
+      const int p = v[k];
+      s = (fq - (f[p * stride] + float(p) * p)) / (2.0f * (q - p));
+      if (s > z[k]) break;
+      --k;
+    }
+    ++k;
+    v[k] = q;
+    z[k] = s;
+    z[k + 1] = kInf;
+  }
+  k = 0;
+  for (int q = 0; q < n; ++q) {
+    while (z[k + 1] < q)
+      ++k;
+    const float dq = float(q - v[k]);
+    d[q] = dq * dq + f[v[k] * stride];
+  }
+  for (int q = 0; q < n; ++q)
+    f[q * stride] = d[q];
+}
+
+// World field from primitives: mark every cell whose box may meet a primitive (its centre
+// within the half diagonal), dilate by one cell and take the Euclidean distance transform of
+// the centres. For cells A and B at integer offset D the distance between their boxes is
+// h |max(|D| - 1, 0)|, which equals the smallest centre distance from A to the 3x3x3
+// dilation of B: so the transform of the dilated marks bounds the distance from any point of
+// A to any geometry point (whose cell is marked) from below, with no half-diagonal loss on A.
+DistanceField buildWorldField(const std::vector<Prim>& prims, double cell) {
+  DistanceField F;
+  if (prims.empty()) return F;
+  Vec3 lo = Vec3::Constant(1e30), hi = Vec3::Constant(-1e30);
+  for (const Prim& p : prims) {
+    const Aabb b = primAabb(p);
+    lo = lo.cwiseMin(b.lo);
+    hi = hi.cwiseMax(b.hi);
+  }
+  F.unit = static_cast<float>(cell / 8);
+  F.setup(lo, hi, cell, cell);
+  const int nx = F.dims[0], ny = F.dims[1], nz = F.dims[2];
+  const std::size_t n = F.value.size();
+  std::vector<std::uint8_t> occ(n, 0);
+  const double hd = 0.5 * std::sqrt(3.0) * cell + 1e-4;
+  const float hd2 = static_cast<float>(hd * hd);
+  for (const Prim& p : prims) {
+    const Aabb b = primAabb(p);
+    int i0[3], i1[3];
+    for (int i = 0; i < 3; ++i) {
+      i0[i] = std::clamp(static_cast<int>(std::floor((b.lo[i] - hd - F.lo[i]) / cell)), 0,
+                         F.dims[i] - 1);
+      i1[i] = std::clamp(static_cast<int>(std::floor((b.hi[i] + hd - F.lo[i]) / cell)), 0,
+                         F.dims[i] - 1);
+    }
+    for (int ix = i0[0]; ix <= i1[0]; ++ix)
+      for (int iy = i0[1]; iy <= i1[1]; ++iy)
+        for (int iz = i0[2]; iz <= i1[2]; ++iz) {
+          const std::size_t k = F.index(ix, iy, iz);
+          if (occ[k]) continue;
+          const Vec3 c = F.center(ix, iy, iz);
+          if (primDist2(p, static_cast<float>(c.x()), static_cast<float>(c.y()),
+                        static_cast<float>(c.z())) <= hd2)
+            occ[k] = 1;
+        }
+  }
+  // Dilation by one cell, separably along z, y, x.
+  std::vector<std::uint8_t> tmp(n);
+  const std::size_t stride[3] = {static_cast<std::size_t>(ny) * nz, static_cast<std::size_t>(nz),
+                                 1};
+  for (int axis = 2; axis >= 0; --axis) {
+    const int len = F.dims[axis];
+    for (std::size_t k = 0; k < n; ++k) {
+      const int idx = static_cast<int>((k / stride[axis]) % len);
+      std::uint8_t m = occ[k];
+      if (idx > 0) m |= occ[k - stride[axis]];
+      if (idx + 1 < len) m |= occ[k + stride[axis]];
+      tmp[k] = m;
+    }
+    occ.swap(tmp);
+  }
+  std::vector<float> f(n);
+  for (std::size_t k = 0; k < n; ++k)
+    f[k] = occ[k] ? 0.0f : 1e20f;
+  const int maxDim = std::max({nx, ny, nz});
+  std::vector<int> v(maxDim);
+  std::vector<float> z(maxDim + 1), d(maxDim);
+  for (int ix = 0; ix < nx; ++ix)  // along z
+    for (int iy = 0; iy < ny; ++iy)
+      edt1d(f.data() + F.index(ix, iy, 0), nz, 1, v, z, d);
+  for (int ix = 0; ix < nx; ++ix)  // along y
+    for (int iz = 0; iz < nz; ++iz)
+      edt1d(f.data() + F.index(ix, 0, iz), ny, stride[1], v, z, d);
+  for (int iy = 0; iy < ny; ++iy)  // along x
+    for (int iz = 0; iz < nz; ++iz)
+      edt1d(f.data() + F.index(0, iy, iz), nx, stride[0], v, z, d);
+  for (std::size_t k = 0; k < n; ++k)
+    F.store(k, cell * std::sqrt(static_cast<double>(f[k])));
+  return F;
+}
+
+// Small field around a handful of primitives (robot links fixed on the base), exact per cell
+// centre minus the half diagonal; outside it the bounding-box distance applies.
+DistanceField buildLocalField(const std::vector<Prim>& prims, double cell, double margin) {
+  DistanceField F;
+  if (prims.empty()) return F;
+  Vec3 lo = Vec3::Constant(1e30), hi = Vec3::Constant(-1e30);
+  for (const Prim& p : prims) {
+    const Aabb b = primAabb(p);
+    lo = lo.cwiseMin(b.lo);
+    hi = hi.cwiseMax(b.hi);
+  }
+  F.unit = static_cast<float>(cell / 8);
+  F.setup(lo, hi, cell, margin);
+  const double hd = 0.5 * std::sqrt(3.0) * cell + 1e-5;
+  for (int ix = 0; ix < F.dims[0]; ++ix)
+    for (int iy = 0; iy < F.dims[1]; ++iy)
+      for (int iz = 0; iz < F.dims[2]; ++iz) {
+        const Vec3 c = F.center(ix, iy, iz);
+        float best = 1e30f;
+        for (const Prim& p : prims)
+          best = std::min(best, primDist2(p, static_cast<float>(c.x()), static_cast<float>(c.y()),
+                                          static_cast<float>(c.z())));
+        F.store(F.index(ix, iy, iz), std::sqrt(static_cast<double>(best)) - hd);
+      }
+  return F;
+}
+
+struct Sphere4 {
+  float c[3] = {0, 0, 0};
+  float r = 0;
+};
+
+// Forward kinematics of the links that move relative to the base, float, base frame.
+struct FkStep {
+  int parent = -1, child = -1;  // model links
+  int type = 0, qIndex = -1, mimicOf = -1;
+  float mimicMul = 1, mimicOff = 0;
+  F34 X_ParentJoint;
+  float axis[3] = {0, 0, 1};
+};
+
+class SphereChecker;
+
+class SphereWorkspace final : public CollisionWorkspace {
+ public:
+  explicit SphereWorkspace(std::shared_ptr<const SphereChecker> checker);
+  bool inCollision(const RobotState& state, const QueryOptions& options) override;
+  void collidingPairs(const RobotState& state, std::vector<CollisionPair>& out,
+                      const QueryOptions& options) override;
+  double minDistance(const RobotState& state, const QueryOptions& options,
+                     CollisionPair* closest) override;
+
+ private:
+  void update(const RobotState& state);
+  // Returns true on the first hit when out is null; else appends every pair.
+  bool envLink(int link, const QueryOptions& o, std::vector<CollisionPair>* out);
+  bool selfPair(int a, int b) const;
+  // Fast path (inCollision): per-base-pose cache of the fixed links, field lookups per link
+  // bounding sphere, then per sphere, exact primitive tests only where the fields are unsure.
+  void refreshBase(const RobotState& state, const QueryOptions& o);
+  bool sphereHitsEnv(const float* m, float r, int l, const QueryOptions& o);
+  void ensureSpheres(int l);
+  void ensurePrims(int l);
+  bool fastEnvLink(int l, const QueryOptions& o);
+  bool fastFixedSelf(int l, const QueryOptions& o);
+  bool fastMovingPair(int a, int b);
+
+  std::shared_ptr<const SphereChecker> keep_;
+  const SphereChecker& ck_;
+  std::vector<Pose> linkPoses_;
+  std::vector<float> x_, y_, z_, r_;
+  std::vector<float> bx_, by_, bz_;           // link bounding-sphere centres in map
+  std::vector<std::vector<Prim>> linkPrims_;  // robot link primitives in map (this query)
+  std::vector<std::uint32_t> stamp_;
+  std::uint32_t tick_ = 0;
+  // Fast path state. x_, y_, z_ hold base-frame sphere centres there (map in the slow path).
+  std::vector<F34> F_;                        // base-frame link poses
+  std::vector<Sphere4> bRoot_;                // link bounding-sphere centres, base frame
+  std::vector<std::vector<Prim>> rootPrims_;  // moving links' primitives, base frame
+  std::vector<std::uint32_t> sphereTick_, primTick_;
+  std::uint32_t queryTick_ = 0;
+  F34 X_MapBase_;
+  Eigen::Matrix4d baseKey_ = Eigen::Matrix4d::Zero();
+  std::uint64_t baseAllowedId_ = 0;
+  bool baseValid_ = false, baseEnvHit_ = false;
+};
+
+// Workspaces hold a shared_ptr to their checker, so they may outlive the caller's.
+class SphereChecker final : public CollisionChecker,
+                            public std::enable_shared_from_this<SphereChecker> {
+ public:
+  SphereChecker(ScenePtr scene, const SphereCheckerOptions& opt);
+  std::string_view backendName() const override { return "spheres"; }
+  const CollisionScene& scene() const override { return *scene_; }
+  std::unique_ptr<CollisionWorkspace> makeWorkspace() const override {
+    return std::make_unique<SphereWorkspace>(shared_from_this());
+  }
+
+  ScenePtr scene_;
+  SphereCheckerOptions opt_;
+  // Robot spheres, link frame, SoA; link l owns [begin_[l], begin_[l + 1]).
+  std::vector<float> lx_, ly_, lz_, lr_;
+  std::vector<int> begin_;
+  std::vector<Vec3> boundCenter_;  // link frame
+  std::vector<float> boundRadius_;
+  std::vector<int> modelLink_;
+  // Exact primitives of each robot link in its link frame (empty when a link has a mesh): self
+  // pairs test one link's spheres against the other's exact shapes, halving the padding.
+  std::vector<std::vector<Prim>> linkPrims_;
+  // Environment.
+  std::vector<Prim> prims_;
+  Vec3 gridLo_ = Vec3::Zero();
+  int dims_[3] = {0, 0, 0};
+  double cell_ = 0.1;
+  std::vector<std::uint32_t> cellStart_, cellItems_;
+
+  // Fast path (compileFast).
+  void compileFast();
+  void fkStep(const FkStep& s, const Eigen::VectorXd& q, F34* F) const;
+  // Lazy order of the fast path: after FK step k, test the moving links it places
+  // (linksAtStep_[k]) and, after link l, its pairs with links placed before (pairsAt_[l]); a
+  // collision found early skips the rest of the chain.
+  std::vector<std::vector<int>> linksAtStep_;
+  std::vector<std::vector<std::pair<int, int>>> pairsAt_;
+  std::vector<char> fixed_;               // per robot link: geometry constant in the base frame
+  std::vector<int> moving_, fixedLinks_;  // robot link indices
+  std::vector<FkStep> fk_;
+  std::vector<F34> constPose_;           // base-frame poses of frame-fixed links
+  std::vector<Sphere4> boundC_;          // link bounding spheres, link frame
+  std::vector<Sphere4> fixedRootBound_;  // fixed links' bounding spheres, base frame
+  std::vector<std::vector<Sphere4>> fixedRootSpheres_;
+  std::vector<std::vector<Prim>> fixedRootPrims_;  // exact shapes (or spheres), base frame
+  std::vector<std::vector<int>> partners_;         // moving link -> fixed links it may hit
+  std::vector<int> partnerField_;                  // moving link -> partnerFields_ index or -1
+  std::vector<DistanceField> partnerFields_;       // base frame
+  std::vector<std::pair<int, int>> fixedSelfHits_, movingPairs_;
+  DistanceField envField_;   // map frame
+  DistanceField envCoarse_;  // envField_ on 4x larger cells
+};
+
+SphereChecker::SphereChecker(ScenePtr scene, const SphereCheckerOptions& opt)
+    : scene_(std::move(scene)), opt_(opt) {
+  const auto& S = *scene_;
+  begin_.push_back(0);
+  for (const auto& link : S.robotLinks()) {
+    std::vector<Sphere> all;
+    for (const auto& g : link.geometries) {
+      auto s = enclosingSpheres(g, opt_);
+      all.insert(all.end(), s.begin(), s.end());
+    }
+    Vec3 lo = Vec3::Constant(1e30), hi = Vec3::Constant(-1e30);
+    for (const auto& s : all) {
+      lo = lo.cwiseMin(s.center);
+      hi = hi.cwiseMax(s.center);
+    }
+    const Vec3 mid = all.empty() ? Vec3::Zero() : Vec3((lo + hi) / 2);
+    double br = 0;
+    for (const auto& s : all) {
+      const double r = s.radius + opt_.padding + kSlack;
+      lx_.push_back(static_cast<float>(s.center.x()));
+      ly_.push_back(static_cast<float>(s.center.y()));
+      lz_.push_back(static_cast<float>(s.center.z()));
+      lr_.push_back(static_cast<float>(r));
+      br = std::max(br, (s.center - mid).norm() + r);
+    }
+    boundCenter_.push_back(mid);
+    boundRadius_.push_back(static_cast<float>(br + kSlack));
+    std::vector<Prim> lp;
+    bool exact = true;
+    for (const auto& g : link.geometries) {
+      Prim p;
+      const Mat3 R = g.X_LinkGeom.linear();
+      const Vec3 t = g.X_LinkGeom.translation();
+      for (int i = 0; i < 3; ++i)
+        p.c[i] = static_cast<float>(t[i]);
+      const Shape& sh = g.shape;
+      if (sh.type == ShapeType::kBox) {
+        p.type = kPBox;
+        for (int k = 0; k < 3; ++k) {
+          for (int i = 0; i < 3; ++i)
+            p.a[3 * k + i] = static_cast<float>(R(i, k));
+          p.h[k] = static_cast<float>(sh.size[k] / 2);
+        }
+      } else if (sh.type == ShapeType::kCylinder || sh.type == ShapeType::kCapsule) {
+        p.type = sh.type == ShapeType::kCylinder ? kPCylinder : kPCapsule;
+        for (int i = 0; i < 3; ++i)
+          p.a[i] = static_cast<float>(R(i, 2));
+        p.h[0] = static_cast<float>(sh.radius);
+        p.h[1] = static_cast<float>(sh.length / 2);
+      } else if (sh.type == ShapeType::kSphere) {
+        p.type = kPSphere;
+        p.h[0] = static_cast<float>(sh.radius);
+      } else {
+        exact = false;
+      }
+      lp.push_back(p);
+    }
+    linkPrims_.push_back(exact ? lp : std::vector<Prim>{});
+    begin_.push_back(static_cast<int>(lx_.size()));
+    modelLink_.push_back(link.link);
+  }
+
+  // Environment primitives in map coordinates.
+  for (int o = 0; o < static_cast<int>(S.objects().size()); ++o) {
+    const auto& obj = S.objects()[o];
+    for (const auto& g : obj.geometries) {
+      const Pose X = obj.X_MapObject * g.X_LinkGeom;
+      const Mat3 R = X.linear();
+      const Vec3 t = X.translation();
+      Prim p;
+      p.object = o;
+      for (int i = 0; i < 3; ++i)
+        p.c[i] = static_cast<float>(t[i]);
+      const Shape& s = g.shape;
+      switch (s.type) {
+        case ShapeType::kBox:
+          p.type = kPBox;
+          for (int k = 0; k < 3; ++k) {
+            for (int i = 0; i < 3; ++i)
+              p.a[3 * k + i] = static_cast<float>(R(i, k));
+            p.h[k] = static_cast<float>(s.size[k] / 2);
+          }
+          break;
+        case ShapeType::kCylinder:
+        case ShapeType::kCapsule:
+          p.type = s.type == ShapeType::kCylinder ? kPCylinder : kPCapsule;
+          for (int i = 0; i < 3; ++i)
+            p.a[i] = static_cast<float>(R(i, 2));
+          p.h[0] = static_cast<float>(s.radius);
+          p.h[1] = static_cast<float>(s.length / 2);
+          break;
+        case ShapeType::kSphere:
+          p.type = kPSphere;
+          p.h[0] = static_cast<float>(s.radius);
+          break;
+        case ShapeType::kMesh:
+          if (!s.mesh) {
+            throw Error(ErrorCode::kUnsupported, "sphere checker", "mesh '" + s.meshPath + "'",
+                        "mesh not loaded (load models with loadMeshes = true)");
+          }
+          for (const auto& tri : s.mesh->triangles) {
+            Prim q;
+            q.type = kPTriangle;
+            q.object = o;
+            const Vec3 va = X * s.mesh->vertices[tri[0]], vb = X * s.mesh->vertices[tri[1]],
+                       vc = X * s.mesh->vertices[tri[2]];
+            for (int i = 0; i < 3; ++i) {
+              q.c[i] = static_cast<float>(va[i]);
+              q.a[i] = static_cast<float>(vb[i]);
+              q.a[3 + i] = static_cast<float>(vc[i]);
+            }
+            prims_.push_back(q);
+          }
+          continue;
+      }
+      prims_.push_back(p);
+    }
+  }
+  // Bounding spheres from the AABBs; the grid spans their union.
+  Vec3 lo = Vec3::Constant(1e30), hi = Vec3::Constant(-1e30);
+  std::vector<Aabb> boxes;
+  for (auto& p : prims_) {
+    const Aabb b = primAabb(p);
+    boxes.push_back(b);
+    lo = lo.cwiseMin(b.lo);
+    hi = hi.cwiseMax(b.hi);
+    const Vec3 m = (b.lo + b.hi) / 2;
+    for (int i = 0; i < 3; ++i)
+      p.bc[i] = static_cast<float>(m[i]);
+    p.br = static_cast<float>((b.hi - b.lo).norm() / 2 + 1e-5);
+  }
+  if (prims_.empty()) {
+    compileFast();
+    return;
+  }
+  cell_ = std::max(opt_.gridCell, 1e-3);
+  for (;;) {
+    long total = 1;
+    for (int i = 0; i < 3; ++i) {
+      dims_[i] = std::max(1, static_cast<int>(std::ceil((hi[i] - lo[i]) / cell_)) + 1);
+      total *= dims_[i];
+    }
+    if (total <= (1 << 22)) break;  // 4M cells at most; coarsen very large worlds
+    cell_ *= 1.5;
+  }
+  gridLo_ = lo - Vec3::Constant(cell_ / 2);
+  const std::size_t nCells = static_cast<std::size_t>(dims_[0]) * dims_[1] * dims_[2];
+  std::vector<std::uint32_t> count(nCells + 1, 0);
+  auto forCells = [&](const Aabb& b, auto&& fn) {
+    int i0[3], i1[3];
+    for (int i = 0; i < 3; ++i) {
+      i0[i] =
+          std::clamp(static_cast<int>(std::floor((b.lo[i] - gridLo_[i]) / cell_)), 0, dims_[i] - 1);
+      i1[i] =
+          std::clamp(static_cast<int>(std::floor((b.hi[i] - gridLo_[i]) / cell_)), 0, dims_[i] - 1);
+    }
+    for (int ix = i0[0]; ix <= i1[0]; ++ix)
+      for (int iy = i0[1]; iy <= i1[1]; ++iy)
+        for (int iz = i0[2]; iz <= i1[2]; ++iz)
+          fn((static_cast<std::size_t>(ix) * dims_[1] + iy) * dims_[2] + iz);
+  };
+  for (const auto& b : boxes)
+    forCells(b, [&](std::size_t c) { ++count[c + 1]; });
+  for (std::size_t c = 0; c < nCells; ++c)
+    count[c + 1] += count[c];
+  cellStart_ = count;
+  cellItems_.resize(count[nCells]);
+  std::vector<std::uint32_t> fill(count.begin(), count.end() - 1);
+  for (std::uint32_t p = 0; p < boxes.size(); ++p) {
+    forCells(boxes[p], [&](std::size_t c) { cellItems_[fill[c]++] = p; });
+  }
+  compileFast();
+}
+
+// Links whose collision geometry is constant in the base frame ("fixed": the chassis, the box,
+// the pedestal, and wheels, whose cylinders are symmetric about their spin axes) are checked
+// against the world once per base pose; the rest move with q and get a float FK program.
+void SphereChecker::compileFast() {
+  const CollisionScene& S = *scene_;
+  const Model& M = S.robot();
+  const int nml = static_cast<int>(M.links.size());
+  const int nl = static_cast<int>(S.robotLinks().size());
+  // frameFixed: the link frame is constant in the base frame.
+  std::vector<char> frameFixed(nml, 0);
+  frameFixed[M.rootLink] = 1;
+  for (int j : M.topologicalJoints()) {
+    const Joint& jt = M.joints[j];
+    frameFixed[jt.childLink] = frameFixed[jt.parentLink] && jt.type == JointType::kFixed;
+  }
+  std::vector<Pose> X0(nml);  // base-frame link poses at q = 0
+  {
+    RobotState s = S.defaultState();
+    S.kinematics().linkPoses(s, X0.data());
+  }
+  boundC_.assign(nl, Sphere4{});
+  for (int l = 0; l < nl; ++l) {
+    for (int i = 0; i < 3; ++i)
+      boundC_[l].c[i] = static_cast<float>(boundCenter_[l][i]);
+    boundC_[l].r = boundRadius_[l];
+    for (Prim& p : linkPrims_[l]) {  // bounding spheres (anyHit's generic path, transforms)
+      std::copy(p.c, p.c + 3, p.bc);
+      const float h0 = p.h[0], h1 = p.h[1], h2 = p.h[2];
+      p.br = p.type == kPBox       ? std::sqrt(h0 * h0 + h1 * h1 + h2 * h2)
+             : p.type == kPSphere  ? h0
+             : p.type == kPCapsule ? h0 + h1
+                                   : std::sqrt(h0 * h0 + h1 * h1);
+    }
+  }
+  fixed_.assign(nl, 0);
+  std::vector<char> needFrame(nml, 0);
+  for (int l = 0; l < nl; ++l) {
+    const RobotCollisionLink& link = S.robotLinks()[l];
+    bool fixed = frameFixed[link.link] != 0;
+    const int pj = M.links[link.link].parentJoint;
+    if (!fixed && pj >= 0) {
+      const Joint& jt = M.joints[pj];
+      const bool spin = (jt.type == JointType::kRevolute || jt.type == JointType::kContinuous) &&
+                        frameFixed[jt.parentLink] && !jt.mimicJoint;
+      bool symmetric = spin && !link.geometries.empty();
+      const Vec3 a = jt.axis.normalized();
+      for (const auto& g : link.geometries) {
+        if (!symmetric) break;
+        const Vec3 t = g.X_LinkGeom.translation();
+        const bool onAxis = (t - t.dot(a) * a).norm() < 1e-9;
+        const ShapeType ty = g.shape.type;
+        if (ty == ShapeType::kSphere) {
+          symmetric = onAxis;
+        } else if (ty == ShapeType::kCylinder || ty == ShapeType::kCapsule) {
+          symmetric = onAxis && g.X_LinkGeom.linear().col(2).cross(a).norm() < 1e-9;
+        } else {
+          symmetric = false;
+        }
+      }
+      fixed = symmetric;
+    }
+    fixed_[l] = fixed;
+    if (!fixed) {
+      for (int k = link.link; k >= 0 && !frameFixed[k];) {
+        needFrame[k] = 1;
+        const int j = M.links[k].parentJoint;
+        k = j >= 0 ? M.joints[j].parentLink : -1;
+      }
+    }
+  }
+  constPose_.assign(nml, F34{});
+  for (int k = 0; k < nml; ++k) {
+    if (frameFixed[k]) constPose_[k] = toF34(X0[k]);
+  }
+  fk_.clear();
+  for (int j : M.topologicalJoints()) {
+    const Joint& jt = M.joints[j];
+    if (!needFrame[jt.childLink]) continue;
+    FkStep s;
+    s.parent = jt.parentLink;
+    s.child = jt.childLink;
+    s.type = static_cast<int>(jt.type);
+    s.qIndex = jt.qIndex;
+    s.mimicMul = static_cast<float>(jt.mimicMultiplier);
+    s.mimicOff = static_cast<float>(jt.mimicOffset);
+    if (jt.qIndex < 0 && jt.mimicJoint) {
+      if (auto leader = M.findJoint(*jt.mimicJoint)) s.mimicOf = M.joints[*leader].qIndex;
+    }
+    s.X_ParentJoint = toF34(jt.X_ParentJoint);
+    for (int i = 0; i < 3; ++i)
+      s.axis[i] = static_cast<float>(jt.axis[i]);
+    fk_.push_back(s);
+  }
+  moving_.clear();
+  fixedLinks_.clear();
+  for (int l = 0; l < nl; ++l)
+    (fixed_[l] ? fixedLinks_ : moving_).push_back(l);
+
+  // Base-frame representation of the fixed links: exact primitives, else their spheres.
+  fixedRootPrims_.assign(nl, {});
+  fixedRootSpheres_.assign(nl, {});
+  fixedRootBound_.assign(nl, Sphere4{});
+  for (int l : fixedLinks_) {
+    const F34 X = toF34(X0[S.robotLinks()[l].link]);
+    for (const Prim& p : linkPrims_[l]) {
+      Prim q = p;
+      transformPrim(X, p, q);
+      fixedRootPrims_[l].push_back(q);
+    }
+    if (linkPrims_[l].empty()) {
+      for (int i = begin_[l]; i < begin_[l + 1]; ++i) {
+        Prim q;
+        q.type = kPSphere;
+        const float c[3] = {lx_[i], ly_[i], lz_[i]};
+        apply(X, c, q.c);
+        q.h[0] = lr_[i];
+        for (int k = 0; k < 3; ++k)
+          q.bc[k] = q.c[k];
+        q.br = lr_[i];
+        fixedRootPrims_[l].push_back(q);
+      }
+    }
+    for (int i = begin_[l]; i < begin_[l + 1]; ++i) {
+      const float c[3] = {lx_[i], ly_[i], lz_[i]};
+      Sphere4 s;
+      apply(X, c, s.c);
+      s.r = lr_[i];
+      fixedRootSpheres_[l].push_back(s);
+    }
+    Sphere4 b;
+    const float bc[3] = {static_cast<float>(boundCenter_[l].x()),
+                         static_cast<float>(boundCenter_[l].y()),
+                         static_cast<float>(boundCenter_[l].z())};
+    apply(X, bc, b.c);
+    b.r = boundRadius_[l];
+    fixedRootBound_[l] = b;
+  }
+  // Self pairs: fixed-fixed (constant), moving-fixed (one field per distinct set of fixed
+  // partners), moving-moving (bounding spheres, then spheres against exact shapes).
+  partners_.assign(nl, {});
+  fixedSelfHits_.clear();
+  movingPairs_.clear();
+  for (auto [a, b] : S.selfPairs()) {
+    if (fixed_[a] && fixed_[b]) {
+      bool hit = false;
+      for (const Prim& p : fixedRootPrims_[a]) {
+        for (const Sphere4& s : fixedRootSpheres_[b])
+          hit |= primDist2(p, s.c[0], s.c[1], s.c[2]) <= s.r * s.r;
+      }
+      if (hit) fixedSelfHits_.emplace_back(a, b);
+    } else if (fixed_[a] != fixed_[b]) {
+      const int m = fixed_[a] ? b : a, f = fixed_[a] ? a : b;
+      partners_[m].push_back(f);
+    } else {
+      movingPairs_.emplace_back(a, b);
+    }
+  }
+  std::vector<int> stepOf(nl, -1);
+  linksAtStep_.assign(fk_.size(), {});
+  for (int l : moving_) {
+    for (std::size_t k = 0; k < fk_.size(); ++k) {
+      if (fk_[k].child == S.robotLinks()[l].link) stepOf[l] = static_cast<int>(k);
+    }
+    linksAtStep_[stepOf[l]].push_back(l);
+  }
+  pairsAt_.assign(nl, {});
+  for (auto [a, b] : movingPairs_)
+    pairsAt_[stepOf[a] > stepOf[b] ? a : b].emplace_back(a, b);
+  partnerField_.assign(nl, -1);
+  std::vector<std::vector<int>> sets;
+  for (int l : moving_) {
+    if (partners_[l].empty()) continue;
+    std::vector<int> set = partners_[l];
+    std::sort(set.begin(), set.end());
+    auto it = std::find(sets.begin(), sets.end(), set);
+    if (it == sets.end()) {
+      std::vector<Prim> prims;
+      for (int f : set)
+        prims.insert(prims.end(), fixedRootPrims_[f].begin(), fixedRootPrims_[f].end());
+      partnerFields_.push_back(buildLocalField(prims, opt_.selfFieldCell, 0.3));
+      sets.push_back(set);
+      it = sets.end() - 1;
+    }
+    partnerField_[l] = static_cast<int>(it - sets.begin());
+  }
+  if (!prims_.empty()) {
+    envField_ = buildWorldField(prims_, opt_.fieldCell);
+    envCoarse_ = envField_.coarsened(4);
+  }
+}
+
+SphereWorkspace::SphereWorkspace(std::shared_ptr<const SphereChecker> keep)
+    : keep_(std::move(keep)), ck_(*keep_) {
+  const SphereChecker& checker = *keep_;
+  linkPoses_.resize(checker.scene().kinematics().numLinks());
+  const std::size_t n = checker.lx_.size();
+  x_.resize(n);
+  y_.resize(n);
+  z_.resize(n);
+  r_ = checker.lr_;
+  const std::size_t nl = checker.boundRadius_.size();
+  bx_.resize(nl);
+  by_.resize(nl);
+  bz_.resize(nl);
+  stamp_.assign(checker.prims_.size(), 0);
+  linkPrims_ = checker.linkPrims_;
+  F_ = checker.constPose_;
+  bRoot_.resize(nl);
+  rootPrims_ = checker.linkPrims_;
+  sphereTick_.assign(nl, 0);
+  primTick_.assign(nl, 0);
+}
+
+void SphereWorkspace::update(const RobotState& state) {
+  ck_.scene().kinematics().linkPoses(state, linkPoses_.data());
+  const int nl = static_cast<int>(ck_.boundRadius_.size());
+  for (int l = 0; l < nl; ++l) {
+    const Pose& X = linkPoses_[ck_.modelLink_[l]];
+    const Eigen::Matrix3f R = X.linear().cast<float>();
+    const Eigen::Vector3f t = X.translation().cast<float>();
+    const float r00 = R(0, 0), r01 = R(0, 1), r02 = R(0, 2), r10 = R(1, 0), r11 = R(1, 1),
+                r12 = R(1, 2), r20 = R(2, 0), r21 = R(2, 1), r22 = R(2, 2);
+    const float tx = t.x(), ty = t.y(), tz = t.z();
+    const float* __restrict lx = ck_.lx_.data();
+    const float* __restrict ly = ck_.ly_.data();
+    const float* __restrict lz = ck_.lz_.data();
+    float* __restrict x = x_.data();
+    float* __restrict y = y_.data();
+    float* __restrict z = z_.data();
+    for (int i = ck_.begin_[l]; i < ck_.begin_[l + 1]; ++i) {
+      x[i] = r00 * lx[i] + r01 * ly[i] + r02 * lz[i] + tx;
+      y[i] = r10 * lx[i] + r11 * ly[i] + r12 * lz[i] + ty;
+      z[i] = r20 * lx[i] + r21 * ly[i] + r22 * lz[i] + tz;
+    }
+    const auto& src = ck_.linkPrims_[l];
+    for (std::size_t k = 0; k < src.size(); ++k) {
+      const Prim& p = src[k];
+      Prim& q = linkPrims_[l][k];
+      const Vec3 c = X * Vec3(p.c[0], p.c[1], p.c[2]);
+      for (int i = 0; i < 3; ++i)
+        q.c[i] = static_cast<float>(c[i]);
+      if (p.type == kPBox) {
+        for (int r = 0; r < 3; ++r) {
+          const Vec3 ax = X.linear() * Vec3(p.a[3 * r], p.a[3 * r + 1], p.a[3 * r + 2]);
+          for (int i = 0; i < 3; ++i)
+            q.a[3 * r + i] = static_cast<float>(ax[i]);
+        }
+      } else if (p.type == kPCylinder || p.type == kPCapsule) {
+        const Vec3 ax = X.linear() * Vec3(p.a[0], p.a[1], p.a[2]);
+        for (int i = 0; i < 3; ++i)
+          q.a[i] = static_cast<float>(ax[i]);
+      }
+      // The triangle path of anyHit rejects by bounding sphere: keep it valid for capsules.
+      const float br = p.type == kPCapsule ? p.h[0] + p.h[1] : 0.0f;
+      for (int i = 0; i < 3; ++i)
+        q.bc[i] = q.c[i];
+      q.br = br;
+    }
+    const Vec3 b = X * ck_.boundCenter_[l];
+    bx_[l] = static_cast<float>(b.x());
+    by_[l] = static_cast<float>(b.y());
+    bz_[l] = static_cast<float>(b.z());
+  }
+}
+
+bool SphereWorkspace::envLink(int l, const QueryOptions& o, std::vector<CollisionPair>* out) {
+  if (ck_.prims_.empty() || ck_.begin_[l] == ck_.begin_[l + 1]) return false;
+  const float br = ck_.boundRadius_[l];
+  const float bc[3] = {bx_[l], by_[l], bz_[l]};
+  int i0[3], i1[3];
+  for (int i = 0; i < 3; ++i) {
+    const double lo = (bc[i] - br - ck_.gridLo_[i]) / ck_.cell_;
+    const double hi = (bc[i] + br - ck_.gridLo_[i]) / ck_.cell_;
+    if (hi < 0 || lo >= ck_.dims_[i]) return false;  // entirely outside the environment
+    i0[i] = std::max(0, static_cast<int>(std::floor(lo)));
+    i1[i] = std::min(ck_.dims_[i] - 1, static_cast<int>(std::floor(hi)));
+  }
+  if (++tick_ == 0) {  // wrapped: reset stamps so no primitive looks visited
+    std::fill(stamp_.begin(), stamp_.end(), 0);
+    tick_ = 1;
+  }
+  const int b = ck_.begin_[l], n = ck_.begin_[l + 1] - b;
+  bool any = false;
+  for (int ix = i0[0]; ix <= i1[0]; ++ix) {
+    for (int iy = i0[1]; iy <= i1[1]; ++iy) {
+      const std::size_t row = (static_cast<std::size_t>(ix) * ck_.dims_[1] + iy) * ck_.dims_[2];
+      const std::uint32_t s0 = ck_.cellStart_[row + i0[2]], s1 = ck_.cellStart_[row + i1[2] + 1];
+      for (std::uint32_t k = s0; k < s1; ++k) {
+        const std::uint32_t pi = ck_.cellItems_[k];
+        if (stamp_[pi] == tick_) continue;
+        stamp_[pi] = tick_;
+        const Prim& p = ck_.prims_[pi];
+        const float dx = bc[0] - p.bc[0], dy = bc[1] - p.bc[1], dz = bc[2] - p.bc[2];
+        const float rr = br + p.br;
+        if (dx * dx + dy * dy + dz * dz > rr * rr) continue;
+        if (o.allowed && o.allowed->robotObject(l, p.object)) continue;
+        if (!anyHit(p, x_.data() + b, y_.data() + b, z_.data() + b, r_.data() + b, n)) continue;
+        if (!out) return true;
+        const CollisionPair cp{l, -1, p.object};
+        if (std::find(out->begin(), out->end(), cp) == out->end()) out->push_back(cp);
+        any = true;
+      }
+    }
+  }
+  return any;
+}
+
+bool SphereWorkspace::selfPair(int a, int b) const {
+  const float dx = bx_[a] - bx_[b], dy = by_[a] - by_[b], dz = bz_[a] - bz_[b];
+  const float rr = ck_.boundRadius_[a] + ck_.boundRadius_[b];
+  if (dx * dx + dy * dy + dz * dz > rr * rr) return false;
+  // Spheres of the link with the exact geometry of the other where available.
+  // A link fixed on the base keeps its exact shapes (as the fast path does).
+  int e = !linkPrims_[b].empty() ? b : (!linkPrims_[a].empty() ? a : -1);
+  if (ck_.fixed_[a] && !ck_.fixed_[b] && !linkPrims_[a].empty()) e = a;
+  if (e >= 0) {
+    const int s = e == b ? a : b;
+    const int n = ck_.begin_[s + 1] - ck_.begin_[s], o = ck_.begin_[s];
+    for (const Prim& p : linkPrims_[e]) {
+      if (anyHit(p, x_.data() + o, y_.data() + o, z_.data() + o, r_.data() + o, n)) return true;
+    }
+    return false;
+  }
+  const int b0 = ck_.begin_[b], b1 = ck_.begin_[b + 1];
+  for (int i = ck_.begin_[a]; i < ck_.begin_[a + 1]; ++i) {
+    const float xi = x_[i], yi = y_[i], zi = z_[i], ri = r_[i];
+    int hit = 0;
+    for (int j = b0; j < b1; ++j) {
+      const float ex = x_[j] - xi, ey = y_[j] - yi, ez = z_[j] - zi, rr2 = r_[j] + ri;
+      hit |= (ex * ex + ey * ey + ez * ez <= rr2 * rr2);
+    }
+    if (hit) return true;
+  }
+  return false;
+}
+
+// ----------------------------------------------------------------------- fast inCollision
+
+void SphereChecker::fkStep(const FkStep& s, const Eigen::VectorXd& q, F34* F) const {
+  {
+    float v = 0;
+    if (s.qIndex >= 0) {
+      v = static_cast<float>(q[s.qIndex]);
+    } else if (s.mimicOf >= 0) {
+      v = s.mimicMul * static_cast<float>(q[s.mimicOf]) + s.mimicOff;
+    }
+    F34 X = mul(F[s.parent], s.X_ParentJoint);
+    const JointType type = static_cast<JointType>(s.type);
+    if (type == JointType::kRevolute || type == JointType::kContinuous) {
+      const float c = std::cos(v), sn = std::sin(v), t = 1 - c;
+      const float x = s.axis[0], y = s.axis[1], z = s.axis[2];
+      const float R[9] = {t * x * x + c,      t * x * y - sn * z, t * x * z + sn * y,
+                          t * x * y + sn * z, t * y * y + c,      t * y * z - sn * x,
+                          t * x * z - sn * y, t * y * z + sn * x, t * z * z + c};
+      float out[9];
+      for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j)
+          out[3 * i + j] =
+              X.r[3 * i] * R[j] + X.r[3 * i + 1] * R[3 + j] + X.r[3 * i + 2] * R[6 + j];
+      std::copy(out, out + 9, X.r);
+    } else if (type == JointType::kPrismatic) {
+      for (int i = 0; i < 3; ++i)
+        X.t[i] +=
+            v * (X.r[3 * i] * s.axis[0] + X.r[3 * i + 1] * s.axis[1] + X.r[3 * i + 2] * s.axis[2]);
+    }
+    F[s.child] = X;
+  }
+}
+
+void SphereWorkspace::refreshBase(const RobotState& state, const QueryOptions& o) {
+  const std::uint64_t aid = o.allowed ? o.allowed->id() : 0;
+  if (baseValid_ && aid == baseAllowedId_ && state.X_MapBase.matrix() == baseKey_) return;
+  baseValid_ = true;
+  baseAllowedId_ = aid;
+  baseKey_ = state.X_MapBase.matrix();
+  X_MapBase_ = toF34(state.X_MapBase);
+  baseEnvHit_ = false;
+  for (int l : ck_.fixedLinks_) {
+    float m[3];
+    const Sphere4& b = ck_.fixedRootBound_[l];
+    apply(X_MapBase_, b.c, m);
+    if (ck_.envField_.empty() || ck_.envCoarse_.lowerBound(m) >= b.r) continue;
+    for (const Sphere4& s : ck_.fixedRootSpheres_[l]) {
+      apply(X_MapBase_, s.c, m);
+      if (ck_.envField_.lowerBound(m) >= s.r) continue;
+      if (sphereHitsEnv(m, s.r, l, o)) {
+        baseEnvHit_ = true;
+        return;
+      }
+    }
+  }
+}
+
+bool SphereWorkspace::sphereHitsEnv(const float* m, float r, int l, const QueryOptions& o) {
+  int i0[3], i1[3];
+  for (int i = 0; i < 3; ++i) {
+    const double lo = (m[i] - r - ck_.gridLo_[i]) / ck_.cell_;
+    const double hi = (m[i] + r - ck_.gridLo_[i]) / ck_.cell_;
+    if (!(hi >= 0) || !(lo < ck_.dims_[i])) return false;  // outside every primitive's box
+    i0[i] = std::max(0, static_cast<int>(std::floor(lo)));
+    i1[i] = std::min(ck_.dims_[i] - 1, static_cast<int>(std::floor(hi)));
+  }
+  if (++tick_ == 0) {
+    std::fill(stamp_.begin(), stamp_.end(), 0);
+    tick_ = 1;
+  }
+  const float r2 = r * r;
+  for (int ix = i0[0]; ix <= i1[0]; ++ix) {
+    for (int iy = i0[1]; iy <= i1[1]; ++iy) {
+      const std::size_t row = (static_cast<std::size_t>(ix) * ck_.dims_[1] + iy) * ck_.dims_[2];
+      const std::uint32_t s0 = ck_.cellStart_[row + i0[2]], s1 = ck_.cellStart_[row + i1[2] + 1];
+      for (std::uint32_t k = s0; k < s1; ++k) {
+        const std::uint32_t pi = ck_.cellItems_[k];
+        if (stamp_[pi] == tick_) continue;
+        stamp_[pi] = tick_;
+        const Prim& p = ck_.prims_[pi];
+        const float dx = m[0] - p.bc[0], dy = m[1] - p.bc[1], dz = m[2] - p.bc[2];
+        const float rr = r + p.br;
+        if (dx * dx + dy * dy + dz * dz > rr * rr) continue;
+        if (o.allowed && o.allowed->robotObject(l, p.object)) continue;
+        if (primDist2(p, m[0], m[1], m[2]) <= r2) return true;
+      }
+    }
+  }
+  return false;
+}
+
+void SphereWorkspace::ensureSpheres(int l) {
+  if (sphereTick_[l] == queryTick_) return;
+  sphereTick_[l] = queryTick_;
+  const F34& X = F_[ck_.modelLink_[l]];
+  const float* __restrict lx = ck_.lx_.data();
+  const float* __restrict ly = ck_.ly_.data();
+  const float* __restrict lz = ck_.lz_.data();
+  float* __restrict x = x_.data();
+  float* __restrict y = y_.data();
+  float* __restrict z = z_.data();
+  for (int i = ck_.begin_[l]; i < ck_.begin_[l + 1]; ++i) {
+    x[i] = X.r[0] * lx[i] + X.r[1] * ly[i] + X.r[2] * lz[i] + X.t[0];
+    y[i] = X.r[3] * lx[i] + X.r[4] * ly[i] + X.r[5] * lz[i] + X.t[1];
+    z[i] = X.r[6] * lx[i] + X.r[7] * ly[i] + X.r[8] * lz[i] + X.t[2];
+  }
+}
+
+void SphereWorkspace::ensurePrims(int l) {
+  if (primTick_[l] == queryTick_) return;
+  primTick_[l] = queryTick_;
+  const F34& X = F_[ck_.modelLink_[l]];
+  const auto& src = ck_.linkPrims_[l];
+  for (std::size_t k = 0; k < src.size(); ++k)
+    transformPrim(X, src[k], rootPrims_[l][k]);
+}
+
+bool SphereWorkspace::fastEnvLink(int l, const QueryOptions& o) {
+  float m[3];
+  apply(X_MapBase_, bRoot_[l].c, m);
+  if (ck_.envCoarse_.lowerBound(m) >= ck_.boundRadius_[l]) return false;
+  ensureSpheres(l);
+  for (int i = ck_.begin_[l]; i < ck_.begin_[l + 1]; ++i) {
+    const float p[3] = {x_[i], y_[i], z_[i]};
+    apply(X_MapBase_, p, m);
+    if (ck_.envField_.lowerBound(m) >= r_[i]) continue;
+    if (sphereHitsEnv(m, r_[i], l, o)) return true;
+  }
+  return false;
+}
+
+bool SphereWorkspace::fastFixedSelf(int l, const QueryOptions& o) {
+  const DistanceField& F = ck_.partnerFields_[ck_.partnerField_[l]];
+  if (F.lowerBound(bRoot_[l].c) >= ck_.boundRadius_[l]) return false;
+  ensureSpheres(l);
+  for (int i = ck_.begin_[l]; i < ck_.begin_[l + 1]; ++i) {
+    const float p[3] = {x_[i], y_[i], z_[i]};
+    if (F.lowerBound(p) >= r_[i]) continue;
+    const float r2 = r_[i] * r_[i];
+    for (int f : ck_.partners_[l]) {
+      if (o.allowed && o.allowed->robotRobot(l, f)) continue;
+      for (const Prim& q : ck_.fixedRootPrims_[f]) {
+        if (primDist2(q, p[0], p[1], p[2]) <= r2) return true;
+      }
+    }
+  }
+  return false;
+}
+
+bool SphereWorkspace::fastMovingPair(int a, int b) {
+  const float dx = bRoot_[a].c[0] - bRoot_[b].c[0], dy = bRoot_[a].c[1] - bRoot_[b].c[1],
+              dz = bRoot_[a].c[2] - bRoot_[b].c[2];
+  const float rr = ck_.boundRadius_[a] + ck_.boundRadius_[b];
+  if (dx * dx + dy * dy + dz * dz > rr * rr) return false;
+  const int e = !ck_.linkPrims_[b].empty() ? b : (!ck_.linkPrims_[a].empty() ? a : -1);
+  if (e >= 0) {
+    const int s = e == b ? a : b;
+    ensureSpheres(s);
+    ensurePrims(e);
+    const int n = ck_.begin_[s + 1] - ck_.begin_[s], o = ck_.begin_[s];
+    for (const Prim& p : rootPrims_[e]) {
+      if (anyHit(p, x_.data() + o, y_.data() + o, z_.data() + o, r_.data() + o, n)) return true;
+    }
+    return false;
+  }
+  ensureSpheres(a);
+  ensureSpheres(b);
+  for (int i = ck_.begin_[a]; i < ck_.begin_[a + 1]; ++i) {
+    int hit = 0;
+    for (int j = ck_.begin_[b]; j < ck_.begin_[b + 1]; ++j) {
+      const float ex = x_[j] - x_[i], ey = y_[j] - y_[i], ez = z_[j] - z_[i], r2 = r_[j] + r_[i];
+      hit |= (ex * ex + ey * ey + ez * ez <= r2 * r2);
+    }
+    if (hit) return true;
+  }
+  return false;
+}
+
+bool SphereWorkspace::inCollision(const RobotState& state, const QueryOptions& o) {
+  refreshBase(state, o);
+  if (o.checkEnvironment && baseEnvHit_) return true;
+  if (o.checkSelf) {
+    for (auto [a, b] : ck_.fixedSelfHits_) {
+      if (!(o.allowed && o.allowed->robotRobot(a, b))) return true;
+    }
+  }
+  if (++queryTick_ == 0) {
+    std::fill(sphereTick_.begin(), sphereTick_.end(), 0);
+    std::fill(primTick_.begin(), primTick_.end(), 0);
+    queryTick_ = 1;
+  }
+  const bool env = o.checkEnvironment && !ck_.envField_.empty();
+  for (std::size_t k = 0; k < ck_.fk_.size(); ++k) {
+    ck_.fkStep(ck_.fk_[k], state.q, F_.data());
+    for (int l : ck_.linksAtStep_[k]) {
+      apply(F_[ck_.modelLink_[l]], ck_.boundC_[l].c, bRoot_[l].c);
+      if (o.checkSelf && ck_.partnerField_[l] >= 0 && fastFixedSelf(l, o)) return true;
+      if (env && fastEnvLink(l, o)) return true;
+      if (!o.checkSelf) continue;
+      for (auto [a, b] : ck_.pairsAt_[l]) {
+        if (o.allowed && o.allowed->robotRobot(a, b)) continue;
+        if (fastMovingPair(a, b)) return true;
+      }
+    }
+  }
+  return false;
+}
+
+void SphereWorkspace::collidingPairs(const RobotState& state, std::vector<CollisionPair>& out,
+                                     const QueryOptions& o) {
+  out.clear();
+  update(state);
+  const int nl = static_cast<int>(ck_.boundRadius_.size());
+  if (o.checkEnvironment) {
+    for (int l = 0; l < nl; ++l)
+      envLink(l, o, &out);
+  }
+  if (o.checkSelf) {
+    for (auto [a, b] : ck_.scene().selfPairs()) {
+      if (o.allowed && o.allowed->robotRobot(a, b)) continue;
+      if (selfPair(a, b)) out.push_back({a, b, -1});
+    }
+  }
+}
+
+double SphereWorkspace::minDistance(const RobotState& state, const QueryOptions& o,
+                                    CollisionPair* closest) {
+  // Spheres enclose the links, so the distance between spheres and a primitive is a lower
+  // bound of the true distance. Brute force with bounding-sphere culling (not a hot path).
+  update(state);
+  double best = std::numeric_limits<double>::infinity();
+  CollisionPair bp;
+  const int nl = static_cast<int>(ck_.boundRadius_.size());
+  for (int l = 0; l < nl && o.checkEnvironment; ++l) {
+    for (const Prim& p : ck_.prims_) {
+      const float dx = bx_[l] - p.bc[0], dy = by_[l] - p.bc[1], dz = bz_[l] - p.bc[2];
+      const double lb = std::sqrt(dx * dx + dy * dy + dz * dz) - ck_.boundRadius_[l] - p.br;
+      if (lb >= best) continue;
+      if (o.allowed && o.allowed->robotObject(l, p.object)) continue;
+      for (int i = ck_.begin_[l]; i < ck_.begin_[l + 1]; ++i) {
+        const double d = std::sqrt(primDist2(p, x_[i], y_[i], z_[i])) - r_[i];
+        if (d < best) {
+          best = d;
+          bp = {l, -1, p.object};
+        }
+      }
+    }
+  }
+  if (o.checkSelf) {
+    for (auto [a, b] : ck_.scene().selfPairs()) {
+      if (o.allowed && o.allowed->robotRobot(a, b)) continue;
+      for (int i = ck_.begin_[a]; i < ck_.begin_[a + 1]; ++i) {
+        for (int j = ck_.begin_[b]; j < ck_.begin_[b + 1]; ++j) {
+          const double d = std::sqrt(double(x_[i] - x_[j]) * (x_[i] - x_[j]) +
+                                     double(y_[i] - y_[j]) * (y_[i] - y_[j]) +
+                                     double(z_[i] - z_[j]) * (z_[i] - z_[j])) -
+                           r_[i] - r_[j];
+          if (d < best) {
+            best = d;
+            bp = {a, b, -1};
+          }
+        }
+      }
+    }
+  }
+  if (closest) *closest = bp;
+  return best;
+}
+
+}  // namespace
+
+CheckerPtr makeSphereChecker(ScenePtr scene, const SphereCheckerOptions& options) {
+  if (!scene) throw Error(ErrorCode::kInvalidArgument, "sphere checker", "scene", "null");
+  return std::make_shared<SphereChecker>(std::move(scene), options);
+}
+
+std::vector<Sphere> robotLinkSpheres(const CollisionChecker& checker, int link) {
+  const auto* s = dynamic_cast<const SphereChecker*>(&checker);
+  if (!s) throw Error(ErrorCode::kInvalidArgument, "robotLinkSpheres", "checker", "not spheres");
+  std::vector<Sphere> out;
+  for (int i = s->begin_[link]; i < s->begin_[link + 1]; ++i) {
+    out.push_back({Vec3(s->lx_[i], s->ly_[i], s->lz_[i]), s->lr_[i]});
+  }
+  return out;
+}
+
+}  // namespace fiore::planner

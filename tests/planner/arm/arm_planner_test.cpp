@@ -1,0 +1,198 @@
+// Arm planner: error codes, dense FCL re-check of planned paths, joint / velocity /
+// acceleration limits along trajectories, time law properties, flower-approach problems.
+
+#include <gtest/gtest.h>
+
+#include <cstdio>
+
+#include "planner/arm/closed_form_ik.hpp"
+#include "planner/arm/time_law.hpp"
+#include "planner/collision/sphere_checker.hpp"
+#include "tests/planner/arm/approach_problems.hpp"
+
+namespace fiore::planner {
+namespace {
+
+using testing::testWorld;
+
+struct Fixture {
+  CheckerPtr spheres, fcl;
+  ArmPlanner planner;
+  std::vector<int> armQ;
+  AllowedMatrix ground;
+};
+
+const Fixture& fixture() {
+  static const Fixture f = [] {
+    const auto& w = testWorld();
+    auto sp = makeSphereChecker(w.scene);
+    Fixture x{sp,
+              makeFclChecker(w.scene),
+              ArmPlanner(sp, {}, closedFormIk(robots::ArmKinematics(w.robot.arm))),
+              {},
+              w.ground};
+    for (int j : groupJointIndices(w.scene->robot(), w.scene->srdf(), "arm"))
+      x.armQ.push_back(w.scene->robot().joints[j].qIndex);
+    return x;
+  }();
+  return f;
+}
+
+const std::vector<testing::ApproachProblem>& problems() {
+  static const std::vector<testing::ApproachProblem> p = [] {
+    const auto& w = testWorld();
+    auto ws = fixture().spheres->makeWorkspace();
+    auto set =
+        testing::approachProblemSet(w, closedFormIk(robots::ArmKinematics(w.robot.arm)), *ws);
+    std::printf("approach problems: %zu placed, %d (flower, eta) without a base placement\n",
+                set.problems.size(), set.unplaced);
+    return set.problems;
+  }();
+  return p;
+}
+
+void expectTrajectoryWithinLimits(const MotionPlanResponse& r, double sv, double sa) {
+  const auto& w = testWorld();
+  const Model& M = w.scene->robot();
+  ASSERT_FALSE(r.trajectory.points.empty());
+  for (std::size_t j = 0; j < r.trajectory.joint_names.size(); ++j) {
+    const Joint& jt = M.joints[M.jointIndex(r.trajectory.joint_names[j])];
+    for (std::size_t k = 0; k < r.trajectory.points.size(); ++k) {
+      const auto& p = r.trajectory.points[k];
+      EXPECT_GE(p.positions[j], jt.limits.lower - 1e-9);
+      EXPECT_LE(p.positions[j], jt.limits.upper + 1e-9);
+      EXPECT_LE(std::abs(p.velocities[j]), jt.limits.velocity * sv + 1e-9);
+      EXPECT_LE(std::abs(p.accelerations[j]), jt.limits.acceleration * sa + 1e-9);
+      if (k > 0) {
+        const auto& q = r.trajectory.points[k - 1];
+        const double dt = p.time_from_start - q.time_from_start;
+        ASSERT_GT(dt, 0.0);
+        // Finite differences agree with the stated velocity bound.
+        EXPECT_LE(std::abs(p.positions[j] - q.positions[j]) / dt, jt.limits.velocity * sv + 1e-6);
+      }
+    }
+  }
+}
+
+TEST(TimeLaw, TrapezoidAndTriangle) {
+  const auto law = TrapezoidLaw::fastest(1.0, 0.5, 1.0);
+  EXPECT_NEAR(law.duration(), (1.0 * 1.0 + 0.25) / (1.0 * 0.5), 1e-12);  // eq. 4.59
+  EXPECT_NEAR(law.s(law.duration()), 1.0, 1e-12);
+  EXPECT_NEAR(law.s(law.rampTime()), 0.5 * 1.0 * 0.25, 1e-12);
+  double prev = 0;
+  for (double t = 0; t <= law.duration(); t += 1e-3) {
+    EXPECT_LE(law.sd(t), 0.5 + 1e-12);
+    EXPECT_GE(law.s(t), prev - 1e-12);
+    prev = law.s(t);
+  }
+  const auto tri = TrapezoidLaw::fastest(0.1, 0.5, 1.0);  // 0.1 < V^2 / A = 0.25
+  EXPECT_NEAR(tri.peakVelocity(), std::sqrt(0.1), 1e-12);
+  EXPECT_NEAR(tri.duration(), 2 * std::sqrt(0.1), 1e-12);
+  EXPECT_NEAR(tri.s(tri.duration() / 2), 0.05, 1e-12);
+  const auto stretched = TrapezoidLaw::withDuration(0.3, 1.0, 2.0);
+  EXPECT_NEAR(stretched.s(2.0), 0.3, 1e-12);
+  EXPECT_NEAR(stretched.s(1.0), 0.15, 1e-9);
+}
+
+TEST(ArmPlanner, PlansHomeToStowCollisionFreeWithinLimits) {
+  const auto& f = fixture();
+  ASSERT_FALSE(problems().empty());
+  MotionPlanRequest req = problems().front().request;
+  req.goal = PlanGoal{};
+  req.goal.kind = PlanGoal::Kind::kNamedState;
+  req.goal.namedState = "stow";
+  req.max_velocity_scaling_factor = 0.5;
+  req.max_acceleration_scaling_factor = 0.3;
+  const auto r = f.planner.plan(req);
+  ASSERT_EQ(r.error_code, PlanErrorCode::kSuccess) << r.message;
+  ASSERT_GE(r.path.size(), 2u);
+  auto fclWs = f.fcl->makeWorkspace();
+  EXPECT_TRUE(testing::denselyFree(req, r, f.armQ, *fclWs, f.ground));
+  expectTrajectoryWithinLimits(r, 0.5, 0.3);
+  EXPECT_EQ(r.trajectory.joint_names.size(), 6u);
+  EXPECT_GT(r.trajectory.points.back().time_from_start, 0.0);
+  for (const char* id : {"RRT", "KPIECE1", "BiEST"}) {
+    req.planner_id = id;
+    EXPECT_EQ(f.planner.plan(req).error_code, PlanErrorCode::kSuccess) << id;
+  }
+}
+
+TEST(ArmPlanner, ErrorCodes) {
+  const auto& f = fixture();
+  const auto& w = testWorld();
+  const Model& M = w.scene->robot();
+  MotionPlanRequest base = problems().front().request;
+  auto code = [&](const MotionPlanRequest& r) { return f.planner.plan(r).error_code; };
+  MotionPlanRequest r = base;
+  r.group_name = "tentacle";
+  EXPECT_EQ(code(r), PlanErrorCode::kInvalidGroupName);
+  r = base;
+  r.start_state.X_MapBase.translation() =
+      Vec3(w.world.data.truth.plants[0].base.x(), w.world.data.truth.plants[0].base.y(), 0);
+  EXPECT_EQ(code(r), PlanErrorCode::kStartStateInCollision);
+  r = base;
+  r.goal.X_MapTip.translation() += Vec3(0, 0, 3.0);  // far above the reach
+  EXPECT_EQ(code(r), PlanErrorCode::kNoIkSolution);
+  r = base;
+  r.goal = PlanGoal{};
+  r.goal.kind = PlanGoal::Kind::kJoints;
+  // Elbow folded into the upper arm and the tool pointing into the deck.
+  const auto arm = groupJointIndices(M, w.scene->srdf(), "arm");
+  const double goalQ[6] = {0.0, -0.3, 0.0, 0.0, 0.0, 0.0};
+  for (int i = 0; i < 6; ++i)
+    r.goal.joints[M.joints[arm[i]].name] = goalQ[i];
+  const auto gc = f.planner.plan(r);
+  EXPECT_TRUE(gc.error_code == PlanErrorCode::kGoalInCollision ||
+              gc.error_code == PlanErrorCode::kInvalidGoalConstraints)
+      << toString(gc.error_code);
+  r.goal.joints.erase(r.goal.joints.begin());
+  EXPECT_EQ(code(r), PlanErrorCode::kInvalidGoalConstraints);
+  r = base;
+  r.max_velocity_scaling_factor = 0;
+  EXPECT_EQ(code(r), PlanErrorCode::kInvalidMotionPlan);
+  r = base;
+  r.goal = PlanGoal{};
+  r.goal.namedState = "stow";
+  r.planner_id = "NoSuchPlanner";
+  EXPECT_EQ(code(r), PlanErrorCode::kPlanningFailed);
+  r = base;
+  r.start_state.q.resize(2);
+  EXPECT_EQ(code(r), PlanErrorCode::kInvalidRobotState);
+  EXPECT_STREQ(toString(PlanErrorCode::kNoIkSolution), "NO_IK_SOLUTION");
+}
+
+TEST(ArmPlanner, FlowerApproachProblems) {
+  const auto& f = fixture();
+  const auto& all = problems();
+  ASSERT_GE(all.size(), 200u);
+  auto fclWs = f.fcl->makeWorkspace();
+  auto ws = f.spheres->makeWorkspace();
+  int ok = 0, tried = 0, dense = 0, badGoal = 0;
+  for (std::size_t i = 0; i < all.size(); i += 7) {
+    const auto& p = all[i];
+    const auto r = f.planner.plan(p.request, *ws);
+    ++tried;
+    if (r.error_code == PlanErrorCode::kNoIkSolution ||
+        r.error_code == PlanErrorCode::kGoalInCollision) {
+      ++badGoal;  // the generated pre-grasp itself is unreachable or blocked: not a planner miss
+      continue;
+    }
+    if (r.error_code != PlanErrorCode::kSuccess) {
+      std::printf("  %s eta %.2f: %s %s\n", p.flowerId.c_str(), p.eta, toString(r.error_code),
+                  r.message.c_str());
+      continue;
+    }
+    ++ok;
+    dense += testing::denselyFree(p.request, r, f.armQ, *fclWs, f.ground);
+    expectTrajectoryWithinLimits(r, 1.0, 1.0);
+  }
+  std::printf(
+      "flower approaches: %d problems, %d with no valid goal (IK / goal collision), %d / %d "
+      "others solved, %d densely FCL-free\n",
+      tried, badGoal, ok, tried - badGoal, dense);
+  EXPECT_EQ(dense, ok);
+  EXPECT_GE(ok, (tried - badGoal) * 95 / 100);
+}
+
+}  // namespace
+}  // namespace fiore::planner

@@ -1,0 +1,322 @@
+// Collision scene and backends: sphere covers enclose their geometry, backends agree, the
+// sphere checker is conservative against FCL, updates and allowed pairs behave.
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cstdio>
+#include <random>
+
+#include "bench/planner/bench_states.hpp"
+#include "core/error.hpp"
+#include "planner/collision/sphere_checker.hpp"
+#include "tests/planner/collision/test_world.hpp"
+
+namespace fiore::planner {
+namespace {
+
+using testing::testWorld;
+
+bool covered(const std::vector<Sphere>& spheres, const Vec3& p) {
+  for (const auto& s : spheres) {
+    if ((p - s.center).norm() <= s.radius + 1e-12) return true;
+  }
+  return false;
+}
+
+// Points on the surface (and inside, for solids) of a geometry, in its link frame.
+std::vector<Vec3> samplePoints(const Geometry& g, std::mt19937_64& rng, int n) {
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  std::vector<Vec3> out;
+  const Shape& s = g.shape;
+  for (int i = 0; i < n; ++i) {
+    Vec3 p = Vec3::Zero();
+    switch (s.type) {
+      case ShapeType::kBox: {
+        p = Vec3(u(rng), u(rng), u(rng));
+        if (i % 2 == 0) p[i % 3] = p[i % 3] < 0 ? -1 : 1;  // on a face
+        if (i % 7 == 0) p = Vec3(p.x() < 0 ? -1 : 1, p.y() < 0 ? -1 : 1, p.z() < 0 ? -1 : 1);
+        p = p.cwiseProduct(s.size / 2);
+        break;
+      }
+      case ShapeType::kCylinder: {
+        const double a = u(rng) * M_PI;
+        const double rr = (i % 2 == 0) ? s.radius : s.radius * std::sqrt(std::abs(u(rng)));
+        double z = u(rng) * s.length / 2;
+        if (i % 3 == 0) z = (z < 0 ? -1 : 1) * s.length / 2;
+        p = Vec3(rr * std::cos(a), rr * std::sin(a), z);
+        break;
+      }
+      case ShapeType::kSphere: p = Vec3(u(rng), u(rng), u(rng)).normalized() * s.radius; break;
+      case ShapeType::kCapsule: {
+        const Vec3 d = Vec3(u(rng), u(rng), u(rng)).normalized() * s.radius;
+        p = Vec3(0, 0, u(rng) * s.length / 2) + d;
+        if (i % 4 == 0) p = Vec3(0, 0, (d.z() < 0 ? -1 : 1) * s.length / 2) + d;
+        break;
+      }
+      case ShapeType::kMesh: {
+        const auto& t = s.mesh->triangles[static_cast<std::size_t>(i) % s.mesh->triangles.size()];
+        double a = 0.5 * (u(rng) + 1), b = 0.5 * (u(rng) + 1);
+        if (a + b > 1) {
+          a = 1 - a;
+          b = 1 - b;
+        }
+        p = s.mesh->vertices[t[0]] + a * (s.mesh->vertices[t[1]] - s.mesh->vertices[t[0]]) +
+            b * (s.mesh->vertices[t[2]] - s.mesh->vertices[t[0]]);
+        break;
+      }
+    }
+    out.push_back(g.X_LinkGeom * p);
+  }
+  return out;
+}
+
+TEST(SphereCover, EnclosesEveryRobotAndWorldGeometry) {
+  const auto& w = testWorld();
+  std::mt19937_64 rng(7);
+  std::vector<Geometry> geoms;
+  for (const auto& l : w.scene->robotLinks())
+    geoms.insert(geoms.end(), l.geometries.begin(), l.geometries.end());
+  // Synthetic shapes covering every type and aspect ratio, plus a leaf mesh from the world.
+  auto add = [&](ShapeType t, Vec3 size, double r, double len) {
+    Geometry g;
+    g.shape.type = t;
+    g.shape.size = size;
+    g.shape.radius = r;
+    g.shape.length = len;
+    g.X_LinkGeom = poseFromXyzRpy(Vec3(0.1, -0.2, 0.3), Vec3(0.3, -0.5, 1.1));
+    geoms.push_back(g);
+  };
+  add(ShapeType::kBox, Vec3(0.8, 0.56, 0.18), 0, 0);
+  add(ShapeType::kBox, Vec3(0.01, 0.4, 0.25), 0, 0);
+  add(ShapeType::kCylinder, Vec3::Zero(), 0.3, 0.02);
+  add(ShapeType::kCylinder, Vec3::Zero(), 0.004, 0.12);
+  add(ShapeType::kSphere, Vec3::Zero(), 0.05, 0);
+  add(ShapeType::kCapsule, Vec3::Zero(), 0.03, 0.2);
+  int meshes = 0;
+  for (const auto& o : w.scene->objects()) {
+    for (const auto& g : o.geometries) {
+      if (g.shape.type == ShapeType::kMesh && meshes < 3) {
+        geoms.push_back(g);
+        ++meshes;
+      }
+    }
+  }
+  ASSERT_GT(meshes, 0);
+  long points = 0;
+  for (const auto& g : geoms) {
+    const auto spheres = enclosingSpheres(g);
+    ASSERT_FALSE(spheres.empty());
+    EXPECT_LE(spheres.size(), 64u);
+    for (const Vec3& p : samplePoints(g, rng, 4000)) {
+      ASSERT_TRUE(covered(spheres, p))
+          << "shape type " << static_cast<int>(g.shape.type) << " point " << p.transpose();
+      ++points;
+    }
+  }
+  std::printf("sphere cover: %zu geometries, %ld sampled points, all enclosed\n", geoms.size(),
+              points);
+}
+
+TEST(CollisionScene, KnownFreeAndCollidingStates) {
+  const auto& w = testWorld();
+  auto fcl = makeFclChecker(w.scene)->makeWorkspace();
+  auto bullet = makeBulletChecker(w.scene)->makeWorkspace();
+  auto spheres = makeSphereChecker(w.scene)->makeWorkspace();
+  QueryOptions o;
+  o.allowed = &w.ground;
+  const Model& M = w.scene->robot();
+  // Stowed near the dock: free for the exact backends (the folded elbow brings the upper arm
+  // and forearm spheres close, so the conservative checker may raise an alarm here).
+  RobotState s = w.scene->defaultState();
+  const auto arm = groupJointIndices(M, w.scene->srdf(), "arm");
+  const Eigen::VectorXd stow = namedStatePositions(M, w.scene->srdf(), "stow", arm);
+  for (std::size_t i = 0; i < arm.size(); ++i)
+    s.q[M.joints[arm[i]].qIndex] = stow[i];
+  s.X_MapBase = w.world.data.floorMap.X_MapDock;
+  s.X_MapBase.translation().x() += 1.0;
+  EXPECT_FALSE(fcl->inCollision(s, o));
+  EXPECT_FALSE(bullet->inCollision(s, o));
+  {
+    QueryOptions env = o;
+    env.checkSelf = false;
+    EXPECT_FALSE(spheres->inCollision(s, env));
+  }
+  // Without the ground entries, wheels sunk 1 mm into the floor collide.
+  RobotState sunk = s;
+  sunk.X_MapBase.translation().z() -= 1e-3;
+  EXPECT_TRUE(fcl->inCollision(sunk));
+  EXPECT_FALSE(fcl->inCollision(sunk, o));
+  // The base driven into a tub.
+  RobotState t = s;
+  const auto& plant = w.world.data.truth.plants.front();
+  t.X_MapBase.translation() = Vec3(plant.base.x(), plant.base.y(), 0);
+  EXPECT_TRUE(fcl->inCollision(t, o));
+  EXPECT_TRUE(bullet->inCollision(t, o));
+  EXPECT_TRUE(spheres->inCollision(t, o));
+  std::vector<CollisionPair> pairs;
+  fcl->collidingPairs(t, pairs, o);
+  ASSERT_FALSE(pairs.empty());
+  bool tub = false;
+  for (const auto& p : pairs)
+    tub |= describe(*w.scene, p).find("tub") != std::string::npos ||
+           describe(*w.scene, p).find(plant.id) != std::string::npos;
+  EXPECT_TRUE(tub) << describe(*w.scene, pairs.front());
+  // Self collision: the elbow folded fully back drives the forearm into the upper arm / base.
+  RobotState f = s;
+  f.q[M.joints[arm[2]].qIndex] = M.joints[arm[2]].limits.lower;
+  f.q[M.joints[arm[1]].qIndex] = M.joints[arm[1]].limits.lower;
+  const bool fs = fcl->inCollision(f, o);
+  EXPECT_EQ(fs, bullet->inCollision(f, o));
+  if (fs) {
+    EXPECT_TRUE(spheres->inCollision(f, o));
+  }
+  // Distances: free state has positive FCL distance and the sphere bound does not exceed it.
+  const double df = fcl->minDistance(s, o);
+  const double ds = spheres->minDistance(s, o);
+  EXPECT_GT(df, 0.0);
+  EXPECT_LE(ds, df + 1e-6);
+  EXPECT_LE(fcl->minDistance(t, o), 0.0);
+  EXPECT_THROW(bullet->minDistance(s, o), Error);
+}
+
+TEST(CollisionScene, UpdatesAndAllowedPairs) {
+  const auto& w = testWorld();
+  const Model& M = w.scene->robot();
+  RobotState s = w.scene->defaultState();
+  s.X_MapBase.translation() = Vec3(1.0, 0.0, 0.0);
+  // Where is tool0? Put a box there.
+  std::vector<Pose> X(M.links.size());
+  w.scene->kinematics().linkPoses(s, X.data());
+  const Pose X_MapTool = X[M.linkIndex("tool0")];
+  SceneObject box;
+  box.name = "test/crate";
+  Geometry g;
+  g.shape.type = ShapeType::kBox;
+  g.shape.size = Vec3(0.1, 0.1, 0.1);
+  box.geometries.push_back(g);
+  box.X_MapObject = X_MapTool;
+  const auto s1 = w.scene->withObject(box);
+  EXPECT_NE(s1->version(), w.scene->version());
+  EXPECT_EQ(s1->objects().size(), w.scene->objects().size() + 1);
+  EXPECT_THROW(CollisionScene::create(w.scene->robotPtr(), w.scene->srdf(), {box, box}), Error);
+  const AllowedMatrix ground1(*s1, groundContacts(*s1));
+  QueryOptions o;
+  o.allowed = &ground1;
+  for (auto make : {&makeFclChecker, &makeBulletChecker}) {
+    auto ws0 = make(w.scene)->makeWorkspace();
+    auto ws = make(s1)->makeWorkspace();
+    const AllowedMatrix ground0(*w.scene, groundContacts(*w.scene));
+    QueryOptions o0;
+    o0.allowed = &ground0;
+    EXPECT_FALSE(ws0->inCollision(s, o0));
+    EXPECT_TRUE(ws->inCollision(s, o));
+    std::vector<CollisionPair> pairs;
+    ws->collidingPairs(s, pairs, o);
+    ASSERT_FALSE(pairs.empty());
+    for (const auto& p : pairs)
+      EXPECT_EQ(p.object, *s1->findObject("test/crate"));
+    // Allowing every link against the crate clears it.
+    AllowedCollisions allow = groundContacts(*s1);
+    allow.allow("*", "test/crate");
+    const AllowedMatrix am(*s1, allow);
+    QueryOptions oa;
+    oa.allowed = &am;
+    EXPECT_FALSE(ws->inCollision(s, oa));
+    // Moved away, then removed.
+    Pose away = X_MapTool;
+    away.translation().z() += 1.0;
+    EXPECT_FALSE(make(s1->withObjectPose("test/crate", away))->makeWorkspace()->inCollision(s, o));
+    const auto s3 = s1->withoutObject("test/crate");
+    const AllowedMatrix g3(*s3, groundContacts(*s3));
+    QueryOptions o3;
+    o3.allowed = &g3;
+    EXPECT_FALSE(make(s3)->makeWorkspace()->inCollision(s, o3));
+  }
+  auto sp = makeSphereChecker(s1)->makeWorkspace();
+  EXPECT_TRUE(sp->inCollision(s, o));
+  EXPECT_THROW(s1->withoutObject("nope"), Error);
+}
+
+// Agreement on random states: FCL and Bullet agree on environment contacts except within 2 mm
+// of contact (self-collision disagreements are counted and printed: Bullet's contactPairTest
+// misses some shallow arm-vs-arm penetrations FCL reports); the sphere checker never says free
+// where FCL says collision. Batch answers equal single answers.
+TEST(CollisionBackends, AgreeOnRandomStates) {
+  const auto& w = testWorld();
+  auto fcl = makeFclChecker(w.scene)->makeWorkspace();
+  auto bullet = makeBulletChecker(w.scene)->makeWorkspace();
+  auto spheres = makeSphereChecker(w.scene)->makeWorkspace();
+  QueryOptions o;
+  o.allowed = &w.ground;
+  std::mt19937_64 rng(11);
+  std::vector<RobotState> states;
+  for (int i = 0; i < 3000; ++i)
+    states.push_back(testing::randomState(w, rng));
+  std::vector<std::uint8_t> f(states.size()), b(states.size()), s(states.size());
+  std::vector<std::uint8_t> fe(states.size()), be(states.size());
+  QueryOptions env = o;
+  env.checkSelf = false;
+  fcl->inCollisionBatch(states, f, o);
+  bullet->inCollisionBatch(states, b, o);
+  fcl->inCollisionBatch(states, fe, env);
+  bullet->inCollisionBatch(states, be, env);
+  spheres->inCollisionBatch(states, s, o);
+  int collisions = 0, disagree = 0, selfDisagree = 0, alarms = 0;
+  for (std::size_t i = 0; i < states.size(); ++i) {
+    collisions += f[i];
+    EXPECT_EQ(f[i], fcl->inCollision(states[i], o) ? 1 : 0);
+    if (f[i]) {
+      EXPECT_TRUE(s[i]) << "sphere checker missed a collision at state " << i;
+    }
+    alarms += (s[i] && !f[i]);
+    selfDisagree += (f[i] != b[i]) && (fe[i] == be[i]);
+    if (fe[i] != be[i]) {
+      ++disagree;
+      // Only grazing contacts may differ (Bullet's 1 mm margins).
+      EXPECT_LT(std::abs(fcl->minDistance(states[i], env)), 2e-3) << "state " << i;
+    }
+  }
+  std::printf(
+      "3000 random states: %d colliding (FCL), FCL/Bullet disagree on %d (environment), "
+      "%d more (self); sphere false alarms %d (%.1f%% of free)\n",
+      collisions, disagree, selfDisagree, alarms, 100.0 * alarms / std::max(1, 3000 - collisions));
+  EXPECT_GT(collisions, 100);
+  EXPECT_LT(collisions, 2900);
+  EXPECT_LE(disagree, 30);
+  EXPECT_LE(selfDisagree, 150);
+}
+
+// The sphere checker's fast path (per-base-pose cache, distance fields, lazy FK) answers like
+// its general path (collidingPairs), under changing allowed matrices and query flags, and a
+// workspace reused across base stops answers like a fresh one.
+TEST(SphereChecker, FastPathMatchesGeneralPathAndCache) {
+  const auto& w = testWorld();
+  auto checker = makeSphereChecker(w.scene);
+  auto ws = checker->makeWorkspace();
+  std::mt19937_64 rng(99);
+  const auto states = testing::groupedStates(w, rng, 30, 50);
+  AllowedCollisions none;
+  AllowedCollisions all = groundContacts(*w.scene);
+  all.allow("*", "greenhouse/floor");
+  const AllowedMatrix noneM(*w.scene, none), allM(*w.scene, all);
+  std::vector<CollisionPair> pairs;
+  int hits = 0;
+  for (std::size_t i = 0; i < states.size(); ++i) {
+    QueryOptions o;
+    o.allowed = (i % 3 == 0) ? &w.ground : (i % 3 == 1 ? &noneM : &allM);
+    o.checkSelf = (i % 5) != 0;
+    o.checkEnvironment = (i % 7) != 0;
+    const bool fast = ws->inCollision(states[i], o);
+    ws->collidingPairs(states[i], pairs, o);
+    EXPECT_EQ(fast, !pairs.empty()) << "state " << i;
+    auto fresh = checker->makeWorkspace();
+    EXPECT_EQ(fast, fresh->inCollision(states[i], o)) << "state " << i;
+    hits += fast;
+  }
+  EXPECT_GT(hits, 100);
+  EXPECT_LT(hits, 1400);
+}
+
+}  // namespace
+}  // namespace fiore::planner
