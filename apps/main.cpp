@@ -7,6 +7,7 @@
 
 #include "apps/exit_codes.hpp"
 #include "apps/kin_commands.hpp"
+#include "apps/twin_commands.hpp"
 #include "apps/world_commands.hpp"
 #include "core/error.hpp"
 #include "core/log.hpp"
@@ -86,6 +87,41 @@ int main(int argc, char** argv) {
   ikCmd->add_option("--seed", ik.seed, "Sort solutions by distance to these 6 angles")->expected(6);
   ikCmd->add_flag("--ignore-limits", ik.ignoreLimits, "Keep solutions outside joint limits");
 
+  // fiore twin ...
+  auto* twinCmd = app.add_subcommand("twin", "Digital twin: render RGB-D views, scripted runs");
+  twinCmd->require_subcommand(1);
+  TwinRenderOptions tren;
+  auto* twinRenderCmd = twinCmd->add_subcommand(
+      "render", "Render colour, depth and instance images (PNG + raw float depth)");
+  auto* trWorld = twinRenderCmd->add_option("--world", tren.world.worldDir, "Generated world dir");
+  auto* trDefault =
+      twinRenderCmd->add_flag("--default", tren.world.useDefault, "Use the embedded default world");
+  trWorld->excludes(trDefault);
+  auto* trPose =
+      twinRenderCmd
+          ->add_option("--pose", tren.pose, "Camera optical frame in map: x y z qx qy qz qw")
+          ->expected(7);
+  auto* trBase =
+      twinRenderCmd->add_option("--base", tren.base, "Base pose in map: x y yaw")->expected(3);
+  trPose->excludes(trBase);
+  twinRenderCmd->add_option("--joints", tren.joints, "Six arm joint angles (rad)")->expected(6);
+  twinRenderCmd->add_option("--out", tren.outDir, "Output directory")->capture_default_str();
+  twinRenderCmd->add_option("--seed", tren.seed, "Noise seed")->capture_default_str();
+  bool trNoNoise = false;
+  twinRenderCmd->add_flag("--no-noise", trNoNoise, "Ideal depth (no noise, no dropouts)");
+  TwinStepOptions tstep;
+  auto* twinStepCmd =
+      twinCmd->add_subcommand("step", "Run a scripted simulation, write the trajectory");
+  auto* tsWorld = twinStepCmd->add_option("--world", tstep.world.worldDir, "Generated world dir");
+  auto* tsDefault =
+      twinStepCmd->add_flag("--default", tstep.world.useDefault, "Use the embedded default world");
+  tsWorld->excludes(tsDefault);
+  twinStepCmd->add_option("--script", tstep.scriptPath, "Command script (JSON)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  twinStepCmd->add_option("--out", tstep.outDir, "Output directory")->capture_default_str();
+  twinStepCmd->add_option("--seed", tstep.seed, "Noise seed")->capture_default_str();
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -102,6 +138,11 @@ int main(int argc, char** argv) {
   fiore::log::setLevel(verbose ? fiore::log::Level::kDebug : fiore::log::Level::kInfo);
 
   try {
+    if (*twinRenderCmd) {
+      tren.noise = !trNoNoise;
+      return twinRender(tren);
+    }
+    if (*twinStepCmd) return twinStep(tstep);
     if (*generate) return worldGenerate(gen);
     if (*describe) return worldDescribe(desc);
     if (*defaultSpec) return worldDefaultSpec();

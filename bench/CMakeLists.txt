@@ -2,3 +2,4 @@
 # same run. `scripts/bench.sh` builds and runs them all.
 add_subdirectory(planner)
 add_subdirectory(base)
+add_subdirectory(twin)

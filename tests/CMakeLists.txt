@@ -4,6 +4,7 @@ add_subdirectory(core)
 add_subdirectory(robots)
 add_subdirectory(worlds)
 add_subdirectory(perception)
+add_subdirectory(twin)
 add_subdirectory(planner)
 
 # Repository hygiene: module dependency rules (docs/ARCHITECTURE.md) and formatting.

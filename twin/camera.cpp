@@ -1,0 +1,224 @@
+// Scene upload, per-frame poses, lighting from the world spec, depth noise.
+#include "twin/camera.hpp"
+
+#include <cmath>
+#include <map>
+#include <tuple>
+
+#include "core/error.hpp"
+#include "twin/internal.hpp"
+
+namespace fiore::twin {
+
+struct TwinCamera::Impl {
+  Twin& twin;
+  std::unique_ptr<render::Renderer> r;
+  CameraOptions opt;
+  Noise noise;
+  std::vector<int> objectOfVisual;  // renderer object per twin visual item
+  std::vector<char> dynamic;        // pose changes with time
+  std::vector<std::string> names{""};
+  std::map<std::string, std::uint32_t> ids;
+  render::Frame colorFrame, depthFrame;
+  std::int64_t posedAt = -1;
+
+  Impl(Twin& t, std::unique_ptr<render::Renderer> rr, const CameraOptions& o)
+      : twin(t), r(std::move(rr)), opt(o), noise(o.seed) {}
+
+  void upload() {
+    std::map<const TriangleMesh*, int> meshCache;
+    std::map<std::tuple<int, double, double, double, double, double>, int> primCache;
+    const int staticAnchor = static_cast<int>(twin.robot().model.links.size());
+    for (const VisualItem& v : twin.visualItems()) {
+      const Shape& s = v.geometry->shape;
+      int mesh = -1;
+      if (s.type == ShapeType::kMesh) {
+        if (!s.mesh) {
+          objectOfVisual.push_back(-1);
+          dynamic.push_back(0);
+          continue;
+        }
+        auto it = meshCache.find(s.mesh.get());
+        if (it == meshCache.end()) {
+          render::MeshData md;
+          for (const auto& p : s.mesh->vertices)
+            for (int k = 0; k < 3; ++k)
+              md.positions.push_back(static_cast<float>(p[k]));
+          for (const auto& t : s.mesh->triangles)
+            md.indices.insert(md.indices.end(), t.begin(), t.end());
+          it = meshCache.emplace(s.mesh.get(), r->addMesh(md)).first;
+        }
+        mesh = it->second;
+      } else {
+        const auto key = std::make_tuple(static_cast<int>(s.type), s.size.x(), s.size.y(),
+                                         s.size.z(), s.radius, s.length);
+        auto it = primCache.find(key);
+        if (it == primCache.end()) {
+          render::MeshData md;
+          switch (s.type) {
+            case ShapeType::kBox: md = render::boxMesh(s.size); break;
+            case ShapeType::kCylinder: md = render::cylinderMesh(s.radius, s.length); break;
+            case ShapeType::kSphere: md = render::sphereMesh(s.radius); break;
+            case ShapeType::kCapsule: md = render::capsuleMesh(s.radius, s.length); break;
+            case ShapeType::kMesh: break;
+          }
+          it = primCache.emplace(key, r->addMesh(md)).first;
+        }
+        mesh = it->second;
+      }
+      auto id = ids.find(v.instance);
+      if (id == ids.end()) {
+        id = ids.emplace(v.instance, static_cast<std::uint32_t>(names.size())).first;
+        names.push_back(v.instance);
+      }
+      const int obj = r->addObject(mesh, v.rgba, id->second);
+      r->setPose(obj, twin.anchorPose(v.anchor) * v.X_Anchor_Geom);
+      objectOfVisual.push_back(obj);
+      dynamic.push_back(v.anchor != staticAnchor);
+    }
+  }
+
+  void updatePoses() {
+    if (posedAt == twin.stepCount()) return;
+    const auto& items = twin.visualItems();
+    for (std::size_t i = 0; i < items.size(); ++i)
+      if (dynamic[i] && objectOfVisual[i] >= 0)
+        r->setPose(objectOfVisual[i], twin.anchorPose(items[i].anchor) * items[i].X_Anchor_Geom);
+    posedAt = twin.stepCount();
+  }
+
+  void applyNoise(render::Frame& f) {
+    const auto& cam = twin.robot().camera;
+    const auto& N = cam.depthNoise;
+    for (float& z : f.depth) {
+      if (z <= 0) continue;
+      if (z < cam.depthMinRange || z > cam.depthMaxRange) {
+        z = 0;
+        continue;
+      }
+      if (!opt.depthNoise) continue;
+      if (N.dropout > 0 && noise.uniform01() < N.dropout) {
+        z = 0;
+        continue;
+      }
+      double v = z + N.sigmaAt(z) * noise.gaussian();
+      if (N.quantizationStep > 0) v = std::round(v / N.quantizationStep) * N.quantizationStep;
+      z = v > 0 ? static_cast<float>(v) : 0.0f;
+    }
+  }
+};
+
+namespace {
+CameraIntrinsics toIntrinsics(const robots::PinholeIntrinsics& p) {
+  CameraIntrinsics k;
+  k.width = p.width;
+  k.height = p.height;
+  k.fx = p.fx;
+  k.fy = p.fy;
+  k.cx = p.cx;
+  k.cy = p.cy;
+  return k;
+}
+}  // namespace
+
+TwinCamera::TwinCamera(Twin& twin, std::unique_ptr<render::Renderer> renderer,
+                       const CameraOptions& options)
+    : impl_(std::make_unique<Impl>(
+          twin, renderer ? std::move(renderer) : render::makeOsmesaRenderer(), options)) {
+  impl_->upload();
+}
+TwinCamera::~TwinCamera() = default;
+
+CameraIntrinsics TwinCamera::colorIntrinsics() const {
+  return toIntrinsics(impl_->twin.robot().camera.color);
+}
+CameraIntrinsics TwinCamera::depthIntrinsics() const {
+  return toIntrinsics(impl_->twin.robot().camera.depth);
+}
+
+render::Lighting TwinCamera::lighting(bool* flashUsed) const {
+  const auto& L = impl_->twin.lighting();
+  const auto& cam = impl_->twin.robot().camera;
+  render::Lighting l;
+  switch (L.mode) {
+    case worlds::LightingMode::kAmbient:  // daylight through the greenhouse film
+      l.ambient = std::max(L.ambient, 0.3);
+      l.sun = 0.6;
+      break;
+    case worlds::LightingMode::kFlash:  // overcast: weak daylight, the flash does the work
+      l.ambient = L.ambient;
+      l.sun = 0.25;
+      break;
+    case worlds::LightingMode::kDim:
+      l.ambient = L.ambient * 0.5;
+      l.sun = 0.05;
+      break;
+  }
+  // Scene illuminance, a rough map of the light levels to lux for the flash threshold.
+  const double lux = 1000.0 * (l.ambient + l.sun);
+  const bool flash = cam.flashIntensity > 0 &&
+                     (L.mode == worlds::LightingMode::kFlash || lux < cam.flashThresholdLux);
+  if (flash) {
+    l.flash = 0.7 * cam.flashIntensity * (L.mode == worlds::LightingMode::kFlash ? L.flash : 1.0);
+    l.flashRange = 0.6;
+  }
+  if (flashUsed) *flashUsed = flash;
+  return l;
+}
+
+void TwinCamera::renderView(const Pose& X_Map_Optical, const CameraIntrinsics& K, double nearClip,
+                            double farClip, render::Frame& frame, bool color, bool depth, bool ids,
+                            bool noisy) {
+  impl_->updatePoses();
+  render::View v;
+  v.X_Map_Optical = X_Map_Optical;
+  v.intrinsics = K;
+  v.nearClip = nearClip;
+  v.farClip = farClip;
+  v.lighting = lighting();
+  impl_->r->render(v, frame, color, depth, ids);
+  if (depth && noisy) impl_->applyNoise(frame);
+}
+
+RgbdImage TwinCamera::capture() {
+  RgbdImage img;
+  capture(img);
+  return img;
+}
+
+void TwinCamera::capture(RgbdImage& img) {
+  auto& I = *impl_;
+  const auto& cam = I.twin.robot().camera;
+  img.stamp = I.twin.time();
+  img.colorFrame = cam.color.frame;
+  img.depthFrame = cam.depth.frame;
+  img.colorIntrinsics = colorIntrinsics();
+  img.depthIntrinsics = depthIntrinsics();
+  img.X_Map_ColorOptical = I.twin.X_Map_ColorOptical();
+  img.X_Map_DepthOptical = I.twin.X_Map_DepthOptical();
+  lighting(&img.flashUsed);
+  renderView(img.X_Map_ColorOptical, img.colorIntrinsics, cam.colorNear, cam.colorFar, I.colorFrame,
+             true, false, I.opt.instanceIds, false);
+  if (!I.opt.instanceIds) I.colorFrame.ids.clear();
+  // Depth: clip a little beyond the valid range, then the range gate inside the noise model.
+  renderView(img.X_Map_DepthOptical, img.depthIntrinsics, 0.05, cam.depthMaxRange + 1.0,
+             I.depthFrame, false, true, false, true);
+  img.color.assign(I.colorFrame.rgb.begin(), I.colorFrame.rgb.end());
+  img.depth.assign(I.depthFrame.depth.begin(), I.depthFrame.depth.end());
+}
+
+const std::vector<std::uint32_t>& TwinCamera::lastInstanceIds() const {
+  return impl_->colorFrame.ids;
+}
+const std::vector<std::string>& TwinCamera::instanceNames() const {
+  return impl_->names;
+}
+std::uint32_t TwinCamera::instanceId(const std::string& name) const {
+  auto it = impl_->ids.find(name);
+  return it == impl_->ids.end() ? 0 : it->second;
+}
+const render::Renderer& TwinCamera::renderer() const {
+  return *impl_->r;
+}
+
+}  // namespace fiore::twin

@@ -1,0 +1,1464 @@
+// The Bullet twin: construction from core Models, the fixed step, actuators, flowers, contacts.
+#include "twin/twin.hpp"
+
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <map>
+#include <set>
+
+#include "core/error.hpp"
+#include "core/log.hpp"
+#include "twin/internal.hpp"
+
+namespace fiore::twin {
+
+const char* toString(FlowerStatus s) {
+  switch (s) {
+    case FlowerStatus::kAttached: return "attached";
+    case FlowerStatus::kFree: return "free";
+    case FlowerStatus::kHeld: return "held";
+    case FlowerStatus::kInBox: return "in_box";
+    case FlowerStatus::kTorn: return "torn";
+  }
+  return "attached";
+}
+
+namespace {
+
+constexpr double kBladeClosed = 0.95;      // rad, blade_joint upper limit in fiore_mm.urdf
+constexpr double kBladeEdgeLength = 0.08;  // m, along +z of blade_edge (URDF comment)
+constexpr double kGripFriction = 0.8;
+
+enum class ObjKind { kRobotLink, kStatic, kLeaf, kFlower };
+
+struct ObjInfo {
+  ObjKind kind = ObjKind::kStatic;
+  std::string name;
+  int robotLink = -1;  // URDF link index (robot)
+  int flower = -1;
+};
+
+// Rotation of a principal inertia frame with the moments; rejects non-physical inertia.
+struct MassProps {
+  double mass = 0;
+  Vec3 com = Vec3::Zero();
+  Mat3 inertia = Mat3::Zero();  // about com, in the reference frame
+};
+
+void addLinkMass(MassProps& acc, const Inertial& in, const Pose& X_Ref_Link) {
+  const Pose X = X_Ref_Link * in.X_LinkInertia;
+  const Mat3 R = X.linear();
+  const Mat3 I = R * in.principalMoments.asDiagonal() * R.transpose();
+  const Vec3 c = X.translation();
+  const double m0 = acc.mass, m1 = in.mass;
+  const Vec3 com = (m0 * acc.com + m1 * c) / (m0 + m1);
+  auto shift = [](double m, const Vec3& d) {
+    return Mat3(m * (d.squaredNorm() * Mat3::Identity() - d * d.transpose()));
+  };
+  acc.inertia = acc.inertia + shift(m0, acc.com - com) + I + shift(m1, c - com);
+  acc.com = com;
+  acc.mass = m0 + m1;
+}
+
+void clampNorm2(double& x, double& y, double limit) {
+  const double n = std::hypot(x, y);
+  if (n > limit && n > 0) {
+    x *= limit / n;
+    y *= limit / n;
+  }
+}
+
+double clampAbs(double v, double limit) {
+  return std::max(-limit, std::min(limit, v));
+}
+
+// Velocity towards a position target that can still brake within `acc` (no overshoot).
+double approachVelocity(double error, double gain, double vmax, double acc) {
+  const double brake = std::sqrt(2.0 * acc * std::abs(error));
+  const double v = std::min({vmax, gain * std::abs(error), brake});
+  return error >= 0 ? v : -v;
+}
+
+// Overlap filter: group/mask, then SRDF-disabled pairs of the robot's own links.
+struct FilterCallback : public btOverlapFilterCallback {
+  const btMultiBody* robot = nullptr;
+  std::vector<std::vector<char>> disabled;  // [bullet link + 1][bullet link + 1]
+
+  bool needBroadphaseCollision(btBroadphaseProxy* a, btBroadphaseProxy* b) const override {
+    if (!(a->m_collisionFilterGroup & b->m_collisionFilterMask) ||
+        !(b->m_collisionFilterGroup & a->m_collisionFilterMask))
+      return false;
+    const auto* oa = static_cast<const btCollisionObject*>(a->m_clientObject);
+    const auto* ob = static_cast<const btCollisionObject*>(b->m_clientObject);
+    const auto* la = btMultiBodyLinkCollider::upcast(oa);
+    const auto* lb = btMultiBodyLinkCollider::upcast(ob);
+    if (la && lb && la->m_multiBody == robot && lb->m_multiBody == robot)
+      return !disabled[la->m_link + 1][lb->m_link + 1];
+    return true;
+  }
+};
+
+struct JointCtl {
+  enum class Mode { kPosition, kVelocity, kTrajectory } mode = Mode::kPosition;
+  double target = 0;    // position target
+  double velocity = 0;  // velocity target (velocity mode)
+  double lastCmd = 0;   // last commanded velocity (acceleration limiting)
+  double vmax = 1, amax = 3, effort = 10;
+  int bt = -1;  // bullet link index
+  btMultiBodyJointMotor* motor = nullptr;
+};
+
+struct Flower {
+  const worlds::FlowerTruth* truth = nullptr;
+  btRigidBody* body = nullptr;
+  btGeneric6DofSpring2Constraint* hinge = nullptr;  // to the stem (created on wake)
+  bool dormant = true, wakeRequest = false;
+  double mass = 0;
+  Vec3 moments = Vec3::Zero();
+  btMultiBodyFixedConstraint* grasp = nullptr;
+  Pose X_Body_Ped = Pose::Identity();
+  Pose X_Ped_Flower = Pose::Identity();
+  Pose X_Base_Body = Pose::Identity();  // in the box: rides with the platform
+  double restTime = 0;
+  bool touchLeft = false, touchRight = false;
+  int obj = -1;
+};
+
+}  // namespace
+
+struct Twin::Impl {
+  TwinOptions opt;
+  const robots::RobotDescription& robot;
+  const worlds::LoadedWorld& world;
+  Noise noise;
+
+  // Bullet world (declaration order = construction order; destroyed in reverse).
+  std::unique_ptr<btDefaultCollisionConfiguration> config;
+  std::unique_ptr<btCollisionDispatcher> dispatcher;
+  std::unique_ptr<btDbvtBroadphase> broadphase;
+  std::unique_ptr<btMultiBodyConstraintSolver> solver;
+  std::unique_ptr<btMultiBodyDynamicsWorld> dw;
+  FilterCallback filter;
+  std::vector<std::unique_ptr<btCollisionShape>> shapes;
+  std::vector<std::unique_ptr<btTriangleMesh>> triMeshes;
+  std::vector<std::unique_ptr<btCollisionObject>> statics;
+  std::vector<std::unique_ptr<btMultiBodyLinkCollider>> colliders;
+  std::vector<std::unique_ptr<btMultiBodyConstraint>> mbConstraints;
+  std::vector<std::unique_ptr<btRigidBody>> bodies;
+  std::vector<std::unique_ptr<btTypedConstraint>> constraints;
+  std::unique_ptr<btMultiBody> mb;
+  btAlignedObjectArray<btQuaternion> scratchQ;
+  btAlignedObjectArray<btVector3> scratchV;
+
+  std::vector<ObjInfo> objects;
+  std::vector<btCollisionObject*> modelStatics;  // construction scratch: one plant's statics
+
+  // Robot mapping.
+  std::vector<int> btIndex;      // URDF link -> bullet link (-1 = base)
+  std::vector<Pose> X_Com_Link;  // URDF link in its Bullet link's centre-of-mass frame
+  Pose X_RootLink_BaseCom = Pose::Identity();
+  std::array<JointCtl, 6> arm;
+  JointCtl fingerL, fingerR, blade;
+  int linkTool0 = -1, linkFingerL = -1, linkFingerR = -1, linkBladeEdge = -1, linkColor = -1,
+      linkDepth = -1, linkArm6 = -1;
+  int objFingerL = -1, objFingerR = -1;
+
+  // Trajectory.
+  std::vector<int> trajJoints;                   // arm index per trajectory column
+  std::vector<JointTrajectoryPoint> trajPoints;  // with an implicit start point
+  std::vector<std::vector<double>> trajVel;      // velocities used for interpolation
+  double trajStart = 0;
+  bool trajActive = false;
+
+  // Gripper / cutter.
+  double gripTarget = 0.04, gripForce = 20.0;
+  double stallTime = 0, openingRate = 0;
+  bool holding = false;
+  int held = -1;
+  bool bladeCmdClosed = false;
+  bool cutAttempt = false;
+  CutEvent attempt;
+  std::vector<CutEvent> cuts;
+
+  // Base.
+  robots::WheelSpeeds wheelCmd{0, 0, 0, 0};
+  robots::BaseTwist twistRef, twistTrue;
+  Pose2D pose, odomPose;
+  Twist2D odomTwist;
+  std::array<double, 4> encPos{0, 0, 0, 0}, encVel{0, 0, 0, 0};
+  Pose X_Map_Base = Pose::Identity();
+
+  // Battery.
+  double soc = 1.0, powerW = 0.0;
+  bool charging = false;
+
+  // Flowers and contacts.
+  std::vector<Flower> flowers;
+  std::vector<FlowerState> flowerStates;
+  std::vector<ContactRecord> contacts;
+  std::vector<std::pair<int, int>> contactKeys;
+  int inBox = 0;
+
+  std::vector<VisualItem> visuals;
+  bool refreshed = false;
+  double t = 0;
+  std::int64_t steps = 0;
+
+  Impl(const robots::RobotDescription& r, const worlds::LoadedWorld& w, const TwinOptions& o)
+      : opt(o), robot(r), world(w), noise(o.seed) {}
+
+  ~Impl() {
+    if (!dw) return;
+    for (auto& c : constraints)
+      dw->removeConstraint(c.get());
+    for (auto& c : mbConstraints)
+      dw->removeMultiBodyConstraint(c.get());
+    for (auto& f : flowers)
+      if (f.grasp) dw->removeMultiBodyConstraint(f.grasp);
+    for (auto& b : bodies)
+      dw->removeRigidBody(b.get());
+    for (auto& s : statics)
+      dw->removeCollisionObject(s.get());
+    if (mb) dw->removeMultiBody(mb.get());
+    for (auto& c : colliders)
+      dw->removeCollisionObject(c.get());
+    for (auto& f : flowers)
+      delete f.grasp;
+  }
+
+  int addObj(ObjKind k, std::string name, int robotLink = -1, int flower = -1) {
+    objects.push_back({k, std::move(name), robotLink, flower});
+    return static_cast<int>(objects.size()) - 1;
+  }
+
+  // ------------------------------------------------------------ shapes
+  btCollisionShape* own(btCollisionShape* s) {
+    s->setMargin(btScalar(opt.collisionMargin));
+    shapes.emplace_back(s);
+    return s;
+  }
+
+  btCollisionShape* makeShape(const Shape& sh, bool moving, const std::string& where) {
+    switch (sh.type) {
+      case ShapeType::kBox: return own(new btBoxShape(toBt(Vec3(sh.size / 2))));
+      case ShapeType::kCylinder:
+        return own(new btCylinderShapeZ(
+            btVector3(btScalar(sh.radius), btScalar(sh.radius), btScalar(sh.length / 2))));
+      case ShapeType::kSphere: return own(new btSphereShape(btScalar(sh.radius)));
+      case ShapeType::kCapsule:
+        return own(new btCapsuleShapeZ(btScalar(sh.radius), btScalar(sh.length)));
+      case ShapeType::kMesh: {
+        if (!sh.mesh)
+          throw Error(ErrorCode::kInvalidModel, where, sh.meshPath,
+                      "mesh not loaded (load models with loadMeshes = true)");
+        if (moving) {
+          // Moving concave meshes are unsupported in Bullet: use the convex hull.
+          auto* hull = new btConvexHullShape();
+          for (const auto& v : sh.mesh->vertices)
+            hull->addPoint(toBt(Vec3(v)), false);
+          hull->recalcLocalAabb();
+          return own(hull);
+        }
+        auto tm = std::make_unique<btTriangleMesh>();
+        for (const auto& tri : sh.mesh->triangles)
+          tm->addTriangle(toBt(Vec3(sh.mesh->vertices[tri[0]])),
+                          toBt(Vec3(sh.mesh->vertices[tri[1]])),
+                          toBt(Vec3(sh.mesh->vertices[tri[2]])));
+        auto* bvh = new btBvhTriangleMeshShape(tm.get(), true);
+        triMeshes.push_back(std::move(tm));
+        return own(bvh);
+      }
+    }
+    throw Error(ErrorCode::kInternal, where, "shape", "unknown shape type");
+  }
+
+  // Compound of geometries, each placed at X_Frame_Geom.
+  btCompoundShape* compound(const std::vector<std::pair<const Geometry*, Pose>>& geoms, bool moving,
+                            const std::string& where) {
+    auto* c = new btCompoundShape(true, static_cast<int>(geoms.size()));
+    own(c);
+    for (const auto& [g, X] : geoms)
+      c->addChildShape(toBt(X), makeShape(g->shape, moving, where));
+    return c;
+  }
+
+  Vec4 colourOf(const Model& m, const Geometry& g) const {
+    if (g.rgba) return *g.rgba;
+    auto it = m.materials.find(g.materialName);
+    if (it != m.materials.end()) return it->second.rgba;
+    return Vec4(0.7, 0.7, 0.7, 1.0);
+  }
+
+  // ------------------------------------------------------------ construction
+  void build() {
+    if (!(opt.timeStep > 0 && opt.timeStep <= 0.02) || opt.solverIterations < 1 ||
+        !(opt.collisionMargin >= 0 && opt.collisionMargin < 0.05) ||
+        !(opt.base.wheelSlip >= 0 && opt.base.wheelSlip <= 0.5) || opt.base.wheelNoise < 0 ||
+        opt.base.encoderNoise < 0 || opt.laser.beams < 1 || opt.laser.beams > 10000 ||
+        !(opt.battery.capacityWh > 0))
+      throw Error(ErrorCode::kInvalidArgument, "twin options", "",
+                  "time step in (0, 0.02], >= 1 solver iteration, margin in [0, 0.05), slip in "
+                  "[0, 0.5], non-negative noise, 1-10000 laser beams, positive capacity");
+    soc = std::clamp(opt.battery.initialStateOfCharge, 0.0, 1.0);
+    config = std::make_unique<btDefaultCollisionConfiguration>();
+    dispatcher = std::make_unique<btCollisionDispatcher>(config.get());
+    broadphase = std::make_unique<btDbvtBroadphase>();
+    solver = std::make_unique<btMultiBodyConstraintSolver>();
+    dw = std::make_unique<btMultiBodyDynamicsWorld>(dispatcher.get(), broadphase.get(),
+                                                    solver.get(), config.get());
+    dw->setGravity(btVector3(0, 0, btScalar(-opt.gravity)));
+    dw->getSolverInfo().m_numIterations = opt.solverIterations;
+    // Stop iterating once converged (most steps): 50 is the budget, not the rule.
+    dw->getSolverInfo().m_leastSquaresResidualThreshold = 1e-7f;
+    // Sleeping and static objects keep their AABBs.
+    dw->setForceUpdateAllAabbs(false);
+    // One penetration-recovery scheme (Baumgarte) for rigid and multibody contacts alike.
+    dw->getSolverInfo().m_splitImpulse = false;
+    dw->getPairCache()->setOverlapFilterCallback(&filter);
+    buildRobot();
+    buildWorld();
+    placeBase();
+    refreshFlowerStates();
+  }
+
+  void buildRobot() {
+    const Model& M = robot.model;
+    const std::string src = M.sourcePath.empty() ? M.name : M.sourcePath;
+    for (std::size_t l = 0; l < M.links.size(); ++l) {
+      const auto& in = M.links[l].inertial;
+      if (!in) {
+        if (static_cast<int>(l) == M.rootLink) continue;
+        throw Error(ErrorCode::kMissingInertial, src, "link '" + M.links[l].name + "'",
+                    "the twin needs an inertial for every moving link");
+      }
+      if (!(in->mass > 0) || !(in->principalMoments.minCoeff() > 0))
+        throw Error(ErrorCode::kInvalidInertial, src, "link '" + M.links[l].name + "'",
+                    "mass and principal moments must be positive");
+    }
+    for (int j : M.topologicalJoints()) {
+      const Joint& J = M.joints[j];
+      if (J.mimicJoint)
+        throw Error(ErrorCode::kInvalidModel, src, "joint '" + J.name + "'",
+                    "mimic joints are not supported by the twin");
+      if (J.type == JointType::kFloating || J.type == JointType::kPlanar)
+        throw Error(ErrorCode::kInvalidModel, src, "joint '" + J.name + "'",
+                    "floating and planar joints are not supported by the twin");
+    }
+
+    // Links joined by fixed joints (and the kinematic wheels) merge into one Bullet link: the
+    // frames tool0, optical frames, blade_edge carry 1 g placeholders that would only stiffen
+    // the articulated-body solve, and every extra link costs per solver row.
+    auto isWheel = [&](const Joint& J) {
+      return std::find(robot.wheelJointNames.begin(), robot.wheelJointNames.end(), J.name) !=
+             robot.wheelJointNames.end();
+    };
+    auto movable = [&](const Joint& J) {
+      return !isWheel(J) && (J.type == JointType::kRevolute || J.type == JointType::kContinuous ||
+                             J.type == JointType::kPrismatic);
+    };
+    const std::size_t nl = M.links.size();
+    std::vector<int> groupRoot(nl, M.rootLink);
+    std::vector<Pose> X_Root_Link(nl, Pose::Identity());
+    std::vector<int> rootJoints;  // movable joints, topological order
+    for (int j : M.topologicalJoints()) {
+      const Joint& J = M.joints[j];
+      if (movable(J)) {
+        groupRoot[J.childLink] = J.childLink;
+        rootJoints.push_back(j);
+      } else {
+        groupRoot[J.childLink] = groupRoot[J.parentLink];
+        X_Root_Link[J.childLink] = X_Root_Link[J.parentLink] * J.X_ParentJoint;
+      }
+    }
+    // Mass properties per group, in the group root's frame, then its principal frame.
+    std::map<int, MassProps> props;
+    for (std::size_t l = 0; l < nl; ++l)
+      if (M.links[l].inertial)
+        addLinkMass(props[groupRoot[l]], *M.links[l].inertial, X_Root_Link[l]);
+    std::map<int, Pose> X_Root_Inertia;
+    std::map<int, Vec3> moments;
+    for (auto& [g, mp] : props) {
+      Eigen::SelfAdjointEigenSolver<Mat3> eig(mp.inertia);
+      Mat3 R = eig.eigenvectors();
+      if (R.determinant() < 0) R.col(2) = -R.col(2);
+      Pose X = Pose::Identity();
+      X.linear() = R;
+      X.translation() = mp.com;
+      X_Root_Inertia[g] = X;
+      moments[g] = eig.eigenvalues().cwiseMax(1e-9);
+    }
+    if (!props.count(M.rootLink)) {
+      props[M.rootLink].mass = 1.0;
+      X_Root_Inertia[M.rootLink] = Pose::Identity();
+      moments[M.rootLink] = Vec3::Constant(0.1);
+    }
+    std::map<int, int> btOfGroup{{M.rootLink, -1}};
+    int n = 0;
+    for (int j : rootJoints)
+      btOfGroup[M.joints[j].childLink] = n++;
+    btIndex.assign(nl, -2);
+    X_Com_Link.assign(nl, Pose::Identity());
+    for (std::size_t l = 0; l < nl; ++l) {
+      btIndex[l] = btOfGroup[groupRoot[l]];
+      X_Com_Link[l] = X_Root_Inertia[groupRoot[l]].inverse() * X_Root_Link[l];
+    }
+    X_RootLink_BaseCom = X_Root_Inertia[M.rootLink];
+
+    // Links downstream of arm_joint_1 move with the arm; the rest is the platform.
+    const int armRootJoint = robot.armJointIndices[0];
+    std::vector<char> onArm(nl, 0);
+    for (int j : M.topologicalJoints()) {
+      const Joint& J = M.joints[j];
+      onArm[J.childLink] = (j == armRootJoint) || onArm[J.parentLink];
+    }
+
+    mb = std::make_unique<btMultiBody>(n, btScalar(props[M.rootLink].mass),
+                                       toBt(moments[M.rootLink]), true, false);
+    for (int j : rootJoints) {
+      const Joint& J = M.joints[j];
+      const int c = J.childLink, gp = groupRoot[J.parentLink];
+      const int i = btOfGroup[c], parent = btOfGroup[gp];
+      const Pose X_Ip_J =
+          X_Root_Inertia[gp].inverse() * X_Root_Link[J.parentLink] * J.X_ParentJoint;
+      const Pose X_Ic_C = X_Root_Inertia[c].inverse();
+      const Quat rot(X_Ic_C.linear() * X_Ip_J.linear().transpose());
+      const btVector3 toPivot = toBt(Vec3(X_Ip_J.translation()));
+      const btVector3 toCom = toBt(Vec3(-X_Ic_C.translation()));
+      const btVector3 axis = toBt(Vec3(X_Ic_C.linear() * J.axis));
+      const btScalar mass = btScalar(props[c].mass);
+      const btVector3 mom = toBt(moments[c]);
+      if (J.type == JointType::kPrismatic)
+        mb->setupPrismatic(i, mass, mom, parent, toBt(rot), axis, toPivot, toCom, true);
+      else
+        mb->setupRevolute(i, mass, mom, parent, toBt(rot), axis, toPivot, toCom, true);
+    }
+    mb->setHasSelfCollision(true);
+    mb->setCanSleep(false);
+    mb->finalizeMultiDof();
+    dw->addMultiBody(mb.get());
+
+    // SRDF collision filter, in place before any collider enters the broadphase.
+    filter.robot = mb.get();
+    // Two merged groups skip each other only if the SRDF disables every pair of their links
+    // that carry collision geometry.
+    filter.disabled.assign(n + 1, std::vector<char>(n + 1, 0));
+    {
+      std::set<std::pair<int, int>> off;
+      for (const auto& d : robot.srdf.disabledCollisions) {
+        const auto a = M.findLink(d.link1), b = M.findLink(d.link2);
+        if (!a || !b) continue;  // the SRDF loader has validated names already
+        off.insert({*a, *b});
+        off.insert({*b, *a});
+      }
+      std::vector<std::vector<int>> members(n + 1);
+      for (std::size_t l = 0; l < nl; ++l)
+        if (!M.links[l].collisions.empty()) members[btIndex[l] + 1].push_back(static_cast<int>(l));
+      for (int ga = 0; ga <= n; ++ga)
+        for (int gb = 0; gb <= n; ++gb) {
+          if (ga == gb || members[ga].empty() || members[gb].empty()) continue;
+          bool all = true;
+          for (int la : members[ga])
+            for (int lb : members[gb])
+              all = all && off.count({la, lb});
+          filter.disabled[ga][gb] = all;
+        }
+    }
+
+    // Colliders: one compound per Bullet link, children in its centre-of-mass frame, named
+    // after the group's root link (e.g. camera contacts report arm_link_6).
+    std::map<int, std::vector<std::pair<const Geometry*, Pose>>> geoms;
+    for (std::size_t l = 0; l < nl; ++l)
+      for (const auto& c : M.links[l].collisions)
+        geoms[groupRoot[l]].emplace_back(&c, X_Com_Link[l] * c.X_LinkGeom);
+    for (auto& [g, list] : geoms) {
+      const Link& L = M.links[g];
+      auto* shape = compound(list, true, src);
+      auto col = std::make_unique<btMultiBodyLinkCollider>(mb.get(), btOfGroup[g]);
+      col->setCollisionShape(shape);
+      col->setFriction(0.8);
+      const int obj = addObj(ObjKind::kRobotLink, L.name, g);
+      col->setUserIndex(obj);
+      int group = onArm[g] ? kGroupArm : kGroupBase;
+      int mask = 0;
+      if (L.name == "blade") group = kGroupBlade;
+      if (group == kGroupArm)
+        mask = kGroupStatic | kGroupLeaf | kGroupArm | kGroupBase | kGroupFlowerAttached |
+               kGroupFlowerFree;
+      else if (group == kGroupBase)
+        mask = kGroupArm | kGroupFlowerFree;  // kinematic: no contacts with static structure
+      else
+        mask = kGroupStatic | kGroupLeaf | kGroupBase;
+      dw->addCollisionObject(col.get(), group, mask);
+      if (btOfGroup[g] < 0)
+        mb->setBaseCollider(col.get());
+      else
+        mb->getLink(btOfGroup[g]).m_collider = col.get();
+      if (L.name == "finger_left") objFingerL = obj;
+      if (L.name == "finger_right") objFingerR = obj;
+      colliders.push_back(std::move(col));
+    }
+
+    // Joint limits and motors.
+    auto setupCtl = [&](JointCtl& c, const std::string& name) {
+      const int j = M.jointIndex(name);
+      const Joint& J = M.joints[j];
+      c.bt = btIndex[J.childLink];
+      c.vmax = J.limits.velocity > 0 ? J.limits.velocity : 1.0;
+      c.amax = J.limits.acceleration > 0 ? J.limits.acceleration : 4.0 * c.vmax;
+      c.effort = J.limits.effort > 0 ? J.limits.effort : 10.0;
+      if (J.limits.hasPosition) {
+        auto lim = std::make_unique<btMultiBodyJointLimitConstraint>(
+            mb.get(), c.bt, btScalar(J.limits.lower), btScalar(J.limits.upper));
+        dw->addMultiBodyConstraint(lim.get());
+        mbConstraints.push_back(std::move(lim));
+      }
+      auto motor = std::make_unique<btMultiBodyJointMotor>(mb.get(), c.bt, btScalar(0),
+                                                           btScalar(c.effort * opt.timeStep));
+      c.motor = motor.get();
+      dw->addMultiBodyConstraint(motor.get());
+      mbConstraints.push_back(std::move(motor));
+    };
+    for (int k = 0; k < 6; ++k)
+      setupCtl(arm[k], robot.armJointNames[k]);
+    setupCtl(fingerL, "finger_left_joint");
+    setupCtl(fingerR, "finger_right_joint");
+    setupCtl(blade, "blade_joint");
+    linkTool0 = M.linkIndex("tool0");
+    linkFingerL = M.linkIndex("finger_left");
+    linkFingerR = M.linkIndex("finger_right");
+    linkBladeEdge = M.linkIndex("blade_edge");
+    linkColor = M.linkIndex(robot.camera.color.frame);
+    linkDepth = M.linkIndex(robot.camera.depth.frame);
+    linkArm6 = M.linkIndex("arm_link_6");
+
+    // Start: home pose if the SRDF has it, jaws open, blade open.
+    robots::Joints6 q0 = robots::Joints6::Zero();
+    if (const NamedState* s = robot.srdf.findState("home", "arm"))
+      for (int k = 0; k < 6; ++k) {
+        auto it = s->jointValues.find(robot.armJointNames[k]);
+        if (it != s->jointValues.end()) q0[k] = it->second;
+      }
+    setArm(q0);
+    setJoint(fingerL, 0.02);
+    setJoint(fingerR, 0.02);
+    setJoint(blade, 0.0);
+
+    for (std::size_t l = 0; l < M.links.size(); ++l)
+      for (const auto& v : M.links[l].visuals)
+        visuals.push_back(
+            {&v, colourOf(M, v), "fiore_mm/" + M.links[l].name, static_cast<int>(l), v.X_LinkGeom});
+  }
+
+  // Motor effort of the last step (0 before the first: Bullet sizes its arrays on first use).
+  double effort(const JointCtl& c) const {
+    return steps > 0 ? c.motor->getAppliedImpulse(0) / opt.timeStep : 0.0;
+  }
+
+  void setJoint(JointCtl& c, double q) {
+    mb->setJointPos(c.bt, btScalar(q));
+    mb->setJointVel(c.bt, 0);
+    c.target = q;
+    c.lastCmd = 0;
+    c.mode = JointCtl::Mode::kPosition;
+  }
+
+  void setArm(const robots::Joints6& q) {
+    for (int k = 0; k < 6; ++k)
+      setJoint(arm[k], q[k]);
+    trajActive = false;
+  }
+
+  void buildWorld() {
+    const int robotLinks = static_cast<int>(robot.model.links.size());
+    const int staticAnchor = robotLinks;
+    // Flower and peduncle links are handled as bodies; index them first.
+    std::map<std::string, const worlds::FlowerTruth*> flowerLink, pedLink;
+    if (opt.loadFlowers)
+      for (const auto& f : world.data.truth.flowers) {
+        flowerLink[f.model + "/" + f.link] = &f;
+        pedLink[f.model + "/" + f.peduncleLink] = &f;
+      }
+    std::map<const worlds::FlowerTruth*, int> flowerOf;
+    for (std::size_t mi = 0; mi < world.models.size(); ++mi) {
+      const Model& M = world.models[mi];
+      const worlds::ModelEntry& E = world.data.models[mi];
+      const std::string src = world.directory + "/" + E.urdf;
+      const bool isGreenhouse = E.name == "greenhouse";
+      const std::vector<Pose> X = linkPoses(M, Eigen::VectorXd::Zero(M.nq()), E.X_MapModel);
+      modelStatics.clear();
+      for (std::size_t l = 0; l < M.links.size(); ++l) {
+        const Link& L = M.links[l];
+        const std::string key = E.name + "/" + L.name;
+        if (flowerLink.count(key) || pedLink.count(key)) continue;
+        const std::string inst = isGreenhouse ? "greenhouse/" + L.name : L.name;
+        for (const auto& v : L.visuals)
+          visuals.push_back({&v, colourOf(M, v), inst, staticAnchor, X[l] * v.X_LinkGeom});
+        if (L.collisions.empty()) continue;
+        std::vector<std::pair<const Geometry*, Pose>> g;
+        for (const auto& c : L.collisions)
+          g.emplace_back(&c, c.X_LinkGeom);
+        auto* shape = compound(g, false, src);
+        auto obj = std::make_unique<btCollisionObject>();
+        obj->setCollisionShape(shape);
+        obj->setWorldTransform(toBt(X[l]));
+        obj->setFriction(0.8);
+        const bool leaf = L.name.size() > 7 && L.name.compare(L.name.size() - 7, 7, "_leaves") == 0;
+        obj->setUserIndex(addObj(leaf ? ObjKind::kLeaf : ObjKind::kStatic, inst));
+        if (leaf)
+          obj->setCollisionFlags(obj->getCollisionFlags() |
+                                 btCollisionObject::CF_NO_CONTACT_RESPONSE);
+        obj->setCollisionFlags(obj->getCollisionFlags() | btCollisionObject::CF_STATIC_OBJECT);
+        dw->addCollisionObject(
+            obj.get(), leaf ? kGroupLeaf : kGroupStatic,
+            leaf ? kGroupArm | kGroupBlade : kGroupArm | kGroupBlade | kGroupFlowerFree);
+        modelStatics.push_back(obj.get());
+        statics.push_back(std::move(obj));
+      }
+      if (!opt.loadFlowers) continue;
+      for (const auto& ft : world.data.truth.flowers) {
+        if (ft.model != E.name) continue;
+        const auto fl = M.findLink(ft.link), pl = M.findLink(ft.peduncleLink);
+        if (!fl || !pl)
+          throw Error(ErrorCode::kUnknownLink, src, "flower '" + ft.id + "'",
+                      "ground truth names links the plant model does not have");
+        buildFlower(M, ft, X[*pl], X[*fl], src);
+      }
+    }
+  }
+
+  void buildFlower(const Model& M, const worlds::FlowerTruth& ft, const Pose& X_Map_Ped,
+                   const Pose& X_Map_Fl, const std::string& src) {
+    const Link& P = M.links[M.linkIndex(ft.peduncleLink)];
+    const Link& F = M.links[M.linkIndex(ft.link)];
+    if (!P.inertial || !F.inertial)
+      throw Error(ErrorCode::kMissingInertial, src, "flower '" + ft.id + "'",
+                  "peduncle and flower links need inertials to fall");
+    const Pose X_Ped_Fl = X_Map_Ped.inverse() * X_Map_Fl;
+    MassProps mp;
+    addLinkMass(mp, *P.inertial, Pose::Identity());
+    addLinkMass(mp, *F.inertial, X_Ped_Fl);
+    Eigen::SelfAdjointEigenSolver<Mat3> eig(mp.inertia);
+    Mat3 R = eig.eigenvectors();
+    if (R.determinant() < 0) R.col(2) = -R.col(2);
+    Pose X_Ped_Body = Pose::Identity();
+    X_Ped_Body.linear() = R;
+    X_Ped_Body.translation() = mp.com;
+    const Pose X_Body_Ped = X_Ped_Body.inverse();
+    std::vector<std::pair<const Geometry*, Pose>> g;
+    for (const auto& c : P.collisions)
+      g.emplace_back(&c, X_Body_Ped * c.X_LinkGeom);
+    for (const auto& c : F.collisions)
+      g.emplace_back(&c, X_Body_Ped * X_Ped_Fl * c.X_LinkGeom);
+    auto* shape = compound(g, true, src);
+    Vec3 moments = eig.eigenvalues().cwiseMax(1e-9);
+    // Dormant until touched or cut: a static body (mass 0) costs nothing per step; wake()
+    // gives it its mass and hangs it on its stem.
+    btRigidBody::btRigidBodyConstructionInfo ci(0, nullptr, shape, btVector3(0, 0, 0));
+    ci.m_startWorldTransform = toBt(X_Map_Ped * X_Ped_Body);
+    ci.m_friction = 0.9;
+    ci.m_linearDamping = 0.0;   // free fall stays ballistic (drop test)
+    ci.m_angularDamping = 0.3;  // air drag on petals
+    auto body = std::make_unique<btRigidBody>(ci);
+    const int fi = static_cast<int>(flowers.size());
+    Flower f;
+    f.truth = &ft;
+    f.body = body.get();
+    f.X_Body_Ped = X_Body_Ped;
+    f.X_Ped_Flower = X_Ped_Fl;
+    f.mass = mp.mass;
+    f.moments = moments;
+    f.obj = addObj(ObjKind::kFlower, ft.id, -1, fi);
+    body->setUserIndex(f.obj);
+    // A freed flower slides off its own stem without a start-up kick from the stem it grew on.
+    for (btCollisionObject* o : modelStatics)
+      body->setIgnoreCollisionCheck(o, true);
+    dw->addRigidBody(body.get(), kGroupFlowerAttached, kGroupArm);
+    const int anchor = static_cast<int>(robot.model.links.size()) + 1 + fi;
+    for (const auto& v : P.visuals)
+      visuals.push_back({&v, colourOf(M, v), ft.peduncleLink, anchor, v.X_LinkGeom});
+    for (const auto& v : F.visuals)
+      visuals.push_back({&v, colourOf(M, v), ft.id, anchor, X_Ped_Fl * v.X_LinkGeom});
+    FlowerState st;
+    st.id = ft.id;
+    st.peduncleLength = ft.peduncleLength;
+    st.peduncleRadius = ft.peduncleRadius;
+    flowerStates.push_back(st);
+    flowers.push_back(f);
+    bodies.push_back(std::move(body));
+  }
+
+  // A dormant flower becomes dynamic, hanging from the stem at the peduncle origin: locked
+  // translation, springy bending (gravity off: the stiff peduncle carries the bloom).
+  void wake(int i) {
+    Flower& f = flowers[i];
+    if (!f.dormant) return;
+    f.dormant = false;
+    dw->removeRigidBody(f.body);
+    f.body->setCollisionFlags(f.body->getCollisionFlags() & ~btCollisionObject::CF_STATIC_OBJECT);
+    f.body->setMassProps(btScalar(f.mass), toBt(f.moments));
+    f.body->updateInertiaTensor();
+    f.body->setFlags(f.body->getFlags() | BT_DISABLE_WORLD_GRAVITY);
+    dw->addRigidBody(f.body, kGroupFlowerAttached, kGroupArm);
+    f.body->setGravity(btVector3(0, 0, 0));
+    auto hinge = std::make_unique<btGeneric6DofSpring2Constraint>(*f.body, toBt(f.X_Body_Ped));
+    hinge->setLinearLowerLimit(btVector3(0, 0, 0));
+    hinge->setLinearUpperLimit(btVector3(0, 0, 0));
+    hinge->setAngularLowerLimit(btVector3(-0.35f, -0.35f, -0.35f));
+    hinge->setAngularUpperLimit(btVector3(0.35f, 0.35f, 0.35f));
+    for (int k = 3; k < 6; ++k) {
+      hinge->enableSpring(k, true);
+      hinge->setStiffness(k, 0.05f);
+      hinge->setDamping(k, 0.002f);
+    }
+    hinge->setEquilibriumPoint();
+    hinge->setBreakingImpulseThreshold(btScalar(opt.flowerBreakImpulse));
+    dw->addConstraint(hinge.get(), true);
+    f.hinge = hinge.get();
+    constraints.push_back(std::move(hinge));
+    f.body->activate(true);
+  }
+
+  // ------------------------------------------------------------ poses
+  void placeBase() {
+    X_Map_Base = Pose::Identity();
+    X_Map_Base.translation() = Vec3(pose.x, pose.y, 0.0);
+    X_Map_Base.linear() = Eigen::AngleAxisd(pose.yaw, Vec3::UnitZ()).toRotationMatrix();
+    mb->setBaseWorldTransform(toBt(X_Map_Base * X_RootLink_BaseCom));
+    mb->forwardKinematics(scratchQ, scratchV);
+    mb->updateCollisionObjectWorldTransforms(scratchQ, scratchV);
+  }
+
+  Pose linkPose(int l) const {
+    const int i = btIndex[l];
+    const btTransform T =
+        i < 0 ? mb->getBaseWorldTransform() : mb->getLink(i).m_cachedWorldTransform;
+    return fromBt(T) * X_Com_Link[l];
+  }
+
+  Pose flowerBodyPose(const Flower& f) const {
+    if (flowerStates[&f - flowers.data()].status == FlowerStatus::kInBox)
+      return X_Map_Base * f.X_Base_Body;
+    return fromBt(f.body->getWorldTransform());
+  }
+
+  void refreshFlowerStates() {
+    for (std::size_t i = 0; i < flowers.size(); ++i) {
+      if (flowers[i].dormant && refreshed) continue;  // static until woken
+      const Pose X_Map_Ped = flowerBodyPose(flowers[i]) * flowers[i].X_Body_Ped;
+      flowerStates[i].X_Map_Peduncle = X_Map_Ped;
+      flowerStates[i].X_Map_Flower = X_Map_Ped * flowers[i].X_Ped_Flower;
+    }
+    refreshed = true;
+  }
+
+  // ------------------------------------------------------------ the step
+  void stepBase() {
+    const double dt = opt.timeStep;
+    const auto& lim = robot.base;
+    const auto& mp = robot.mecanum;
+    robots::BaseTwist cmd = robots::mecanumForward(mp, wheelCmd);
+    clampNorm2(cmd.vx, cmd.vy, lim.maxSpeed);
+    cmd.wz = clampAbs(cmd.wz, lim.maxYawRate);
+    double dvx = cmd.vx - twistRef.vx, dvy = cmd.vy - twistRef.vy;
+    clampNorm2(dvx, dvy, lim.maxAcceleration * dt);
+    twistRef.vx += dvx;
+    twistRef.vy += dvy;
+    twistRef.wz += clampAbs(cmd.wz - twistRef.wz, lim.maxYawAcceleration * dt);
+    const robots::WheelSpeeds w = robots::mecanumInverse(mp, twistRef);
+    robots::WheelSpeeds ground{}, measured{};
+    for (int k = 0; k < 4; ++k) {
+      ground[k] = w[k] * (1.0 - opt.base.wheelSlip);
+      if (opt.base.wheelNoise > 0) ground[k] += opt.base.wheelNoise * noise.gaussian();
+      measured[k] = w[k];
+      if (opt.base.encoderNoise > 0) measured[k] += opt.base.encoderNoise * noise.gaussian();
+      encVel[k] = measured[k];
+      encPos[k] += measured[k] * dt;
+    }
+    twistTrue = robots::mecanumForward(mp, ground);
+    const robots::BaseTwist odo = robots::mecanumForward(mp, measured);
+    odomTwist = {odo.vx, odo.vy, odo.wz};
+    integrate(pose, twistTrue, dt);
+    integrate(odomPose, odo, dt);
+    placeBaseFast();
+  }
+
+  // Exact SE(2) motion under a constant body twist for dt.
+  static void integrate(Pose2D& p, const robots::BaseTwist& tw, double dt) {
+    const double th = tw.wz * dt;
+    double ax, ay;  // body-frame displacement
+    if (std::abs(th) < 1e-9) {
+      ax = tw.vx * dt;
+      ay = tw.vy * dt;
+    } else {
+      const double s = std::sin(th) / tw.wz, c = (1.0 - std::cos(th)) / tw.wz;
+      ax = s * tw.vx - c * tw.vy;
+      ay = c * tw.vx + s * tw.vy;
+    }
+    const double cy = std::cos(p.yaw), sy = std::sin(p.yaw);
+    p.x += cy * ax - sy * ay;
+    p.y += sy * ax + cy * ay;
+    p.yaw = std::remainder(p.yaw + th, 2.0 * M_PI);
+  }
+
+  void placeBaseFast() {
+    X_Map_Base.translation() = Vec3(pose.x, pose.y, 0.0);
+    X_Map_Base.linear() = Eigen::AngleAxisd(pose.yaw, Vec3::UnitZ()).toRotationMatrix();
+    mb->setBaseWorldTransform(toBt(X_Map_Base * X_RootLink_BaseCom));
+  }
+
+  void drive(JointCtl& c, double vcmd, double maxForce) {
+    const double dt = opt.timeStep;
+    vcmd = clampAbs(vcmd, c.vmax);
+    vcmd = c.lastCmd + clampAbs(vcmd - c.lastCmd, c.amax * dt);
+    c.lastCmd = vcmd;
+    c.motor->setVelocityTarget(btScalar(vcmd), 1.0f);
+    c.motor->setMaxAppliedImpulse(btScalar(maxForce * dt));
+  }
+
+  void sampleTrajectory(double tt, int col, double& q, double& v) const {
+    const auto& P = trajPoints;
+    if (tt <= P.front().timeFromStart) {
+      q = P.front().positions[col];
+      v = 0;
+      return;
+    }
+    if (tt >= P.back().timeFromStart) {
+      q = P.back().positions[col];
+      v = 0;
+      return;
+    }
+    std::size_t k = 0;
+    while (k + 2 < P.size() && P[k + 1].timeFromStart <= tt)
+      ++k;
+    const double t0 = P[k].timeFromStart, t1 = P[k + 1].timeFromStart, h = t1 - t0;
+    const double s = (tt - t0) / h;
+    const double p0 = P[k].positions[col], p1 = P[k + 1].positions[col];
+    const double m0 = trajVel[k][col] * h, m1 = trajVel[k + 1][col] * h;
+    // Cubic Hermite.
+    const double s2 = s * s, s3 = s2 * s;
+    q = (2 * s3 - 3 * s2 + 1) * p0 + (s3 - 2 * s2 + s) * m0 + (-2 * s3 + 3 * s2) * p1 +
+        (s3 - s2) * m1;
+    v = ((6 * s2 - 6 * s) * p0 + (3 * s2 - 4 * s + 1) * m0 + (-6 * s2 + 6 * s) * p1 +
+         (3 * s2 - 2 * s) * m1) /
+        h;
+  }
+
+  void stepArm() {
+    const double K = opt.armPositionGain;
+    if (trajActive && t - trajStart > trajPoints.back().timeFromStart) {
+      trajActive = false;
+      for (std::size_t c = 0; c < trajJoints.size(); ++c) {
+        JointCtl& j = arm[trajJoints[c]];
+        j.mode = JointCtl::Mode::kPosition;
+        j.target = trajPoints.back().positions[c];
+      }
+    }
+    if (trajActive)
+      for (std::size_t c = 0; c < trajJoints.size(); ++c) {
+        double qd, vd;
+        sampleTrajectory(t - trajStart, static_cast<int>(c), qd, vd);
+        JointCtl& j = arm[trajJoints[c]];
+        const double q = mb->getJointPos(j.bt);
+        j.target = qd;
+        // Feed-forward plus a position loop; limits at 110 % leave room to catch up.
+        const double v = clampAbs(vd + K * (qd - q), 1.1 * j.vmax);
+        const double save = j.vmax, savea = j.amax;
+        j.vmax *= 1.1;
+        j.amax *= 1.5;
+        drive(j, v, j.effort);
+        j.vmax = save;
+        j.amax = savea;
+      }
+    for (auto& j : arm) {
+      if (j.mode == JointCtl::Mode::kTrajectory) continue;
+      const double q = mb->getJointPos(j.bt);
+      const double v = j.mode == JointCtl::Mode::kVelocity
+                           ? j.velocity
+                           : approachVelocity(j.target - q, K, j.vmax, j.amax);
+      drive(j, v, j.effort);
+    }
+    // Fingers: a parallel gripper's jaws are linked (one drive, symmetric stroke): a common
+    // closing speed from the opening error plus a stiff centring term; force limited.
+    const double qT = std::clamp(gripTarget / 2.0, 0.0, 0.02);
+    const double fmax = std::min(gripForce, fingerL.effort);
+    const double qL = mb->getJointPos(fingerL.bt), qR = mb->getJointPos(fingerR.bt);
+    const double vClose = approachVelocity(qT - 0.5 * (qL + qR), 20.0, fingerL.vmax, fingerL.amax);
+    const double centre = 40.0 * 0.5 * (qR - qL);
+    drive(fingerL, vClose + centre, fmax);
+    drive(fingerR, vClose - centre, fmax);
+    const double bq = mb->getJointPos(blade.bt);
+    drive(
+        blade,
+        approachVelocity((bladeCmdClosed ? kBladeClosed : 0.0) - bq, 30.0, blade.vmax, blade.amax),
+        blade.effort);
+  }
+
+  void stepGripperLogic() {
+    const double dt = opt.timeStep;
+    const double qL = mb->getJointPos(fingerL.bt), qR = mb->getJointPos(fingerR.bt);
+    const double vL = mb->getJointVel(fingerL.bt), vR = mb->getJointVel(fingerR.bt);
+    const double opening = qL + qR;
+    const bool closing = gripTarget < opening - 0.001;
+    // The opening's speed, low-passed over ~50 ms: contacts on a springy peduncle jitter.
+    openingRate += (vL + vR - openingRate) * std::min(1.0, dt / 0.05);
+    const bool stalled = std::abs(openingRate) < 0.01 && opening > 0.001;
+    stallTime = closing && stalled ? stallTime + dt : 0.0;
+    holding = stallTime > 0.05;
+    if (held < 0 && holding) {
+      for (std::size_t i = 0; i < flowers.size(); ++i) {
+        Flower& f = flowers[i];
+        const auto st = flowerStates[i].status;
+        if (!(f.touchLeft && f.touchRight)) continue;
+        if (st != FlowerStatus::kAttached && st != FlowerStatus::kFree) continue;
+        grasp(static_cast<int>(i));
+        break;
+      }
+    }
+    if (held >= 0 && !closing && gripTarget > opening + 0.001) release();
+    if (held >= 0 && flowers[held].grasp)
+      flowers[held].grasp->setMaxAppliedImpulse(
+          btScalar(2.0 * kGripFriction * std::min(gripForce, fingerL.effort) * dt));
+  }
+
+  void grasp(int i) {
+    wake(i);
+    Flower& f = flowers[i];
+    const int l6 = btIndex[linkArm6];
+    const btTransform A = mb->getLink(l6).m_cachedWorldTransform;
+    const btTransform B = f.body->getWorldTransform();
+    const btTransform AB = A.inverse() * B;
+    f.grasp =
+        new btMultiBodyFixedConstraint(mb.get(), l6, f.body, AB.getOrigin(), btVector3(0, 0, 0),
+                                       AB.getBasis(), btMatrix3x3::getIdentity());
+    dw->addMultiBodyConstraint(f.grasp);
+    f.body->activate(true);
+    held = i;
+    if (flowerStates[i].status == FlowerStatus::kFree) flowerStates[i].status = FlowerStatus::kHeld;
+  }
+
+  void release() {
+    Flower& f = flowers[held];
+    if (f.grasp) {
+      dw->removeMultiBodyConstraint(f.grasp);
+      delete f.grasp;
+      f.grasp = nullptr;
+    }
+    if (flowerStates[held].status == FlowerStatus::kHeld)
+      flowerStates[held].status = FlowerStatus::kFree;
+    f.body->activate(true);
+    held = -1;
+  }
+
+  void freeFlower(int i, FlowerStatus status) {
+    wake(i);
+    Flower& f = flowers[i];
+    if (f.hinge && f.hinge->isEnabled()) f.hinge->setEnabled(false);
+    dw->removeRigidBody(f.body);
+    f.body->setFlags(f.body->getFlags() & ~BT_DISABLE_WORLD_GRAVITY);
+    dw->addRigidBody(f.body, kGroupFlowerFree,
+                     kGroupStatic | kGroupArm | kGroupBase | kGroupFlowerFree);
+    f.body->setGravity(dw->getGravity());
+    f.body->activate(true);
+    flowerStates[i].status = held == i ? FlowerStatus::kHeld : status;
+  }
+
+  void stepCutter() {
+    const double bq = mb->getJointPos(blade.bt), bv = mb->getJointVel(blade.bt);
+    if (bladeCmdClosed && !cutAttempt && bq < kBladeClosed - 0.05) {
+      cutAttempt = true;
+      attempt = CutEvent{};
+      attempt.time = t;
+      attempt.clearance = 1e9;
+    }
+    if (!cutAttempt) return;
+    if (bv > 0.05) {
+      const Pose E = linkPose(linkBladeEdge);
+      const Vec3 e0 = E.translation(), e1 = e0 + kBladeEdgeLength * E.linear().col(2);
+      const Vec3 tool = linkPose(linkTool0).translation();
+      for (std::size_t i = 0; i < flowers.size(); ++i) {
+        if (flowerStates[i].status != FlowerStatus::kAttached) continue;
+        const Pose& Pd = flowerStates[i].X_Map_Peduncle;
+        const Vec3 p0 = Pd.translation();
+        if ((p0 - tool).squaredNorm() > 0.35 * 0.35) continue;
+        const Vec3 p1 = p0 + flowerStates[i].peduncleLength * Pd.linear().col(2);
+        double s = 0;
+        const double d =
+            segmentSegmentDistance(e0, e1, p0, p1, &s) - flowerStates[i].peduncleRadius;
+        attempt.clearance = std::min(attempt.clearance, std::max(d, 0.0));
+        // The edge sweeps at most ~2 mm per step (6 rad/s x 0.086 m / 240), less than the
+        // peduncle diameter, so a crossing cannot be stepped over.
+        if (d <= 0.0) {
+          flowerStates[i].cut = true;
+          freeFlower(static_cast<int>(i), FlowerStatus::kFree);
+          if (!attempt.success) {
+            attempt.success = true;
+            attempt.flowerId = flowerStates[i].id;
+            attempt.point = e0 + s * (e1 - e0);
+          }
+        }
+      }
+    }
+    if (bq >= kBladeClosed - 0.02 || !bladeCmdClosed) {
+      cutAttempt = false;
+      if (attempt.clearance > 1e8) attempt.clearance = std::numeric_limits<double>::infinity();
+      cuts.push_back(attempt);
+      if (attempt.success) log::debug("twin: cut " + attempt.flowerId);
+    }
+  }
+
+  void stepFlowers() {
+    const double dt = opt.timeStep;
+    const Pose X_Base_Map = X_Map_Base.inverse();
+    const Vec3 bmin = robot.collectionBoxInsideMin, bmax = robot.collectionBoxInsideMax;
+    for (std::size_t i = 0; i < flowers.size(); ++i) {
+      Flower& f = flowers[i];
+      FlowerStatus& st = flowerStates[i].status;
+      if (st == FlowerStatus::kAttached && f.hinge && !f.hinge->isEnabled()) {
+        freeFlower(static_cast<int>(i), FlowerStatus::kTorn);
+        log::debug("twin: flower torn off " + flowerStates[i].id);
+      }
+      if (st != FlowerStatus::kFree && st != FlowerStatus::kTorn) continue;
+      const Vec3 c = X_Base_Map * fromBt(f.body->getCenterOfMassPosition());
+      const bool inside = (c.array() >= bmin.array()).all() && (c.array() <= bmax.array()).all();
+      const bool slow = f.body->getLinearVelocity().length() < 0.05;
+      f.restTime = inside && slow ? f.restTime + dt : 0.0;
+      if (f.restTime > 0.25) {
+        // Settled in the box: it rides with the platform from now on (kinematic base).
+        f.X_Base_Body = X_Base_Map * fromBt(f.body->getWorldTransform());
+        dw->removeRigidBody(f.body);
+        st = FlowerStatus::kInBox;
+        ++inBox;
+      }
+    }
+  }
+
+  void recordContacts() {
+    const double dt = opt.timeStep;
+    for (auto& f : flowers)
+      f.touchLeft = f.touchRight = false;
+    const int nm = dispatcher->getNumManifolds();
+    for (int m = 0; m < nm; ++m) {
+      btPersistentManifold* pm = dispatcher->getManifoldByIndexInternal(m);
+      const int nc = pm->getNumContacts();
+      if (nc == 0) continue;
+      int a = pm->getBody0()->getUserIndex(), b = pm->getBody1()->getUserIndex();
+      if (a < 0 || b < 0) continue;
+      if (objects[a].kind != ObjKind::kRobotLink) std::swap(a, b);
+      if (objects[a].kind != ObjKind::kRobotLink) continue;
+      double impulse = 0, depth = 0;
+      for (int k = 0; k < nc; ++k) {
+        const btManifoldPoint& p = pm->getContactPoint(k);
+        if (p.getDistance() > 0.0005) continue;
+        impulse += p.getAppliedImpulse();
+        depth = std::max(depth, double(-p.getDistance()));
+      }
+      const ObjInfo& other = objects[b];
+      if (other.kind == ObjKind::kFlower) {
+        // Woken after the loop: waking re-adds the body, which would release manifolds here.
+        flowers[other.flower].wakeRequest = true;
+        if (a == objFingerL) flowers[other.flower].touchLeft = true;
+        if (a == objFingerR) flowers[other.flower].touchRight = true;
+      }
+      const double force = other.kind == ObjKind::kLeaf ? opt.leafStiffness * depth : impulse / dt;
+      if (other.kind == ObjKind::kLeaf && depth <= 0) continue;
+      std::size_t r = 0;
+      while (r < contactKeys.size() && contactKeys[r] != std::make_pair(a, b))
+        ++r;
+      if (r == contactKeys.size()) {
+        contactKeys.emplace_back(a, b);
+        const bool self = other.kind == ObjKind::kRobotLink;
+        contacts.push_back(
+            {objects[a].name, self ? "fiore_mm/" + other.name : other.name, t, t, 0.0, 0.0, 0});
+      }
+      ContactRecord& rec = contacts[r];
+      rec.lastTime = t;
+      rec.maxForce = std::max(rec.maxForce, force);
+      rec.maxPenetration = std::max(rec.maxPenetration, depth);
+      ++rec.steps;
+    }
+  }
+
+  void wakeTouched() {
+    for (std::size_t i = 0; i < flowers.size(); ++i)
+      if (flowers[i].wakeRequest) {
+        flowers[i].wakeRequest = false;
+        wake(static_cast<int>(i));
+      }
+  }
+
+  void stepBattery() {
+    const double dt = opt.timeStep;
+    const auto& B = opt.battery;
+    const double v = std::hypot(twistRef.vx, twistRef.vy);
+    double armW = 0;
+    for (const auto& j : arm)
+      armW += std::abs(effort(j) * mb->getJointVel(j.bt));
+    powerW = B.idlePowerW +
+             B.basePowerW * 0.5 *
+                 (v / robot.base.maxSpeed + std::abs(twistRef.wz) / robot.base.maxYawRate) +
+             B.armPowerPerWatt * armW;
+    const Vec3 dock = world.data.floorMap.X_MapDock.translation();
+    charging = std::hypot(pose.x - dock.x(), pose.y - dock.y()) < B.dockRadius && v < 0.01;
+    const double net = (charging ? B.chargePowerW : 0.0) - powerW;
+    soc = std::clamp(soc + net * dt / (B.capacityWh * 3600.0), 0.0, 1.0);
+  }
+
+  void step() {
+    stepBase();
+    stepArm();
+    dw->stepSimulation(btScalar(opt.timeStep), 0);
+    t += opt.timeStep;
+    ++steps;
+    refreshFlowerStates();
+    recordContacts();
+    wakeTouched();
+    stepGripperLogic();
+    stepCutter();
+    stepFlowers();
+    stepBattery();
+  }
+};
+
+// ---------------------------------------------------------------------- Twin
+
+Twin::Twin(const robots::RobotDescription& robot, const worlds::LoadedWorld& world,
+           const TwinOptions& options)
+    : impl_(std::make_unique<Impl>(robot, world, options)) {
+  impl_->build();
+}
+Twin::~Twin() = default;
+
+const TwinOptions& Twin::options() const {
+  return impl_->opt;
+}
+const robots::RobotDescription& Twin::robot() const {
+  return impl_->robot;
+}
+const worlds::LoadedWorld& Twin::world() const {
+  return impl_->world;
+}
+
+void Twin::step() {
+  impl_->step();
+}
+void Twin::advance(double seconds) {
+  const auto n = static_cast<std::int64_t>(std::llround(seconds / impl_->opt.timeStep));
+  for (std::int64_t i = 0; i < n; ++i)
+    impl_->step();
+}
+double Twin::time() const {
+  return impl_->t;
+}
+std::int64_t Twin::stepCount() const {
+  return impl_->steps;
+}
+
+void Twin::setBasePose(const Pose2D& p) {
+  impl_->pose = p;
+  impl_->odomPose = p;
+  impl_->twistRef = {};
+  impl_->twistTrue = {};
+  impl_->placeBase();
+  // Flowers already in the box ride along.
+  impl_->refreshFlowerStates();
+}
+void Twin::commandWheelSpeeds(const robots::WheelSpeeds& s) {
+  for (double v : s)
+    if (!std::isfinite(v))
+      throw Error(ErrorCode::kInvalidArgument, "twin", "wheel speeds", "must be finite");
+  impl_->wheelCmd = s;
+}
+void Twin::commandTwist(const robots::BaseTwist& tw) {
+  commandWheelSpeeds(robots::mecanumInverse(impl_->robot.mecanum, tw));
+}
+Pose2D Twin::basePose() const {
+  return impl_->pose;
+}
+robots::BaseTwist Twin::baseTwist() const {
+  return impl_->twistTrue;
+}
+Odometry Twin::odometry() const {
+  Odometry o;
+  o.stamp = impl_->t;
+  o.pose = impl_->odomPose;
+  o.twist = impl_->odomTwist;
+  return o;
+}
+WheelEncoders Twin::encoders() const {
+  WheelEncoders e;
+  e.stamp = impl_->t;
+  e.names.assign(impl_->robot.wheelJointNames.begin(), impl_->robot.wheelJointNames.end());
+  e.positions.assign(impl_->encPos.begin(), impl_->encPos.end());
+  e.velocities.assign(impl_->encVel.begin(), impl_->encVel.end());
+  return e;
+}
+
+const std::array<std::string, 6>& Twin::armJointNames() const {
+  return impl_->robot.armJointNames;
+}
+void Twin::setArmPositions(const robots::Joints6& q) {
+  if (!q.allFinite())
+    throw Error(ErrorCode::kInvalidArgument, "twin", "arm positions", "must be finite");
+  impl_->setArm(q);
+  impl_->mb->forwardKinematics(impl_->scratchQ, impl_->scratchV);
+  impl_->mb->updateCollisionObjectWorldTransforms(impl_->scratchQ, impl_->scratchV);
+}
+void Twin::commandArmPositions(const robots::Joints6& q) {
+  if (!q.allFinite())
+    throw Error(ErrorCode::kInvalidArgument, "twin", "arm position targets", "must be finite");
+  impl_->trajActive = false;
+  for (int k = 0; k < 6; ++k) {
+    impl_->arm[k].mode = JointCtl::Mode::kPosition;
+    impl_->arm[k].target = q[k];
+  }
+}
+void Twin::commandArmVelocities(const robots::Joints6& qd) {
+  if (!qd.allFinite())
+    throw Error(ErrorCode::kInvalidArgument, "twin", "arm velocity targets", "must be finite");
+  impl_->trajActive = false;
+  for (int k = 0; k < 6; ++k) {
+    impl_->arm[k].mode = JointCtl::Mode::kVelocity;
+    impl_->arm[k].velocity = qd[k];
+  }
+}
+void Twin::executeTrajectory(const JointTrajectory& tr) {
+  auto& I = *impl_;
+  const std::string src = "joint trajectory";
+  if (tr.points.empty() || tr.jointNames.empty())
+    throw Error(ErrorCode::kInvalidArgument, src, "points", "needs joint names and points");
+  std::vector<int> cols;
+  for (const auto& n : tr.jointNames) {
+    const auto it = std::find(I.robot.armJointNames.begin(), I.robot.armJointNames.end(), n);
+    if (it == I.robot.armJointNames.end())
+      throw Error(ErrorCode::kUnknownJoint, src, "joint '" + n + "'", "not an arm joint");
+    const int k = static_cast<int>(it - I.robot.armJointNames.begin());
+    if (std::find(cols.begin(), cols.end(), k) != cols.end())
+      throw Error(ErrorCode::kDuplicateName, src, "joint '" + n + "'", "listed twice");
+    cols.push_back(k);
+  }
+  const std::size_t nj = cols.size();
+  double prev = -1e-12;
+  for (std::size_t p = 0; p < tr.points.size(); ++p) {
+    const auto& pt = tr.points[p];
+    const std::string el = "points[" + std::to_string(p) + "]";
+    if (pt.positions.size() != nj || (!pt.velocities.empty() && pt.velocities.size() != nj))
+      throw Error(ErrorCode::kInvalidArgument, src, el, "positions/velocities size mismatch");
+    if (!(pt.timeFromStart > prev) || !std::isfinite(pt.timeFromStart))
+      throw Error(ErrorCode::kInvalidArgument, src, el + ".time_from_start",
+                  "must increase strictly from >= 0");
+    for (double v : pt.positions)
+      if (!std::isfinite(v)) throw Error(ErrorCode::kInvalidArgument, src, el, "non-finite");
+    prev = pt.timeFromStart;
+  }
+  I.trajJoints = cols;
+  I.trajPoints.clear();
+  if (tr.points.front().timeFromStart > 0) {
+    JointTrajectoryPoint start;
+    for (int k : cols)
+      start.positions.push_back(I.mb->getJointPos(I.arm[k].bt));
+    start.velocities.assign(nj, 0.0);
+    start.timeFromStart = 0;
+    I.trajPoints.push_back(start);
+  }
+  for (const auto& p : tr.points)
+    I.trajPoints.push_back(p);
+  // Velocities for the Hermite segments: given, else the mean of neighbouring slopes (0 ends).
+  const auto& P = I.trajPoints;
+  I.trajVel.assign(P.size(), std::vector<double>(nj, 0.0));
+  for (std::size_t p = 0; p < P.size(); ++p)
+    for (std::size_t c = 0; c < nj; ++c) {
+      if (!P[p].velocities.empty()) {
+        I.trajVel[p][c] = P[p].velocities[c];
+      } else if (p > 0 && p + 1 < P.size()) {
+        const double s0 = (P[p].positions[c] - P[p - 1].positions[c]) /
+                          (P[p].timeFromStart - P[p - 1].timeFromStart);
+        const double s1 = (P[p + 1].positions[c] - P[p].positions[c]) /
+                          (P[p + 1].timeFromStart - P[p].timeFromStart);
+        I.trajVel[p][c] = s0 * s1 > 0 ? 0.5 * (s0 + s1) : 0.0;
+      }
+    }
+  for (int k : cols)
+    I.arm[k].mode = JointCtl::Mode::kTrajectory;
+  I.trajStart = I.t;
+  I.trajActive = true;
+}
+bool Twin::trajectoryActive() const {
+  return impl_->trajActive;
+}
+void Twin::stopArm() {
+  impl_->trajActive = false;
+  for (auto& j : impl_->arm) {
+    j.mode = JointCtl::Mode::kVelocity;
+    j.velocity = 0;
+  }
+}
+robots::Joints6 Twin::armPositions() const {
+  robots::Joints6 q;
+  for (int k = 0; k < 6; ++k)
+    q[k] = impl_->mb->getJointPos(impl_->arm[k].bt);
+  return q;
+}
+robots::Joints6 Twin::armVelocities() const {
+  robots::Joints6 q;
+  for (int k = 0; k < 6; ++k)
+    q[k] = impl_->mb->getJointVel(impl_->arm[k].bt);
+  return q;
+}
+robots::Joints6 Twin::armEfforts() const {
+  robots::Joints6 e;
+  for (int k = 0; k < 6; ++k)
+    e[k] = impl_->effort(impl_->arm[k]);
+  return e;
+}
+JointState Twin::jointState() const {
+  const auto& I = *impl_;
+  JointState js;
+  js.stamp = I.t;
+  auto add = [&](const std::string& name, const JointCtl& c) {
+    js.names.push_back(name);
+    js.positions.push_back(I.mb->getJointPos(c.bt));
+    js.velocities.push_back(I.mb->getJointVel(c.bt));
+    js.efforts.push_back(I.effort(c));
+  };
+  for (int k = 0; k < 6; ++k)
+    add(I.robot.armJointNames[k], I.arm[k]);
+  add("finger_left_joint", I.fingerL);
+  add("finger_right_joint", I.fingerR);
+  add("blade_joint", I.blade);
+  return js;
+}
+
+void Twin::commandGripper(double opening, double maxForce) {
+  if (!std::isfinite(opening) || !std::isfinite(maxForce) || maxForce <= 0)
+    throw Error(ErrorCode::kInvalidArgument, "twin", "gripper command",
+                "opening must be finite and the force positive");
+  impl_->gripTarget = std::clamp(opening, 0.0, 0.04);
+  impl_->gripForce = maxForce;
+}
+double Twin::gripperOpening() const {
+  return impl_->mb->getJointPos(impl_->fingerL.bt) + impl_->mb->getJointPos(impl_->fingerR.bt);
+}
+bool Twin::gripperHolding() const {
+  return impl_->holding;
+}
+std::string Twin::heldFlower() const {
+  return impl_->held < 0 ? std::string() : impl_->flowerStates[impl_->held].id;
+}
+void Twin::commandCutter(bool close) {
+  impl_->bladeCmdClosed = close;
+}
+double Twin::bladeAngle() const {
+  return impl_->mb->getJointPos(impl_->blade.bt);
+}
+bool Twin::bladeClosed() const {
+  return bladeAngle() >= kBladeClosed - 0.02;
+}
+const std::vector<CutEvent>& Twin::cutEvents() const {
+  return impl_->cuts;
+}
+
+const std::vector<FlowerState>& Twin::flowers() const {
+  return impl_->flowerStates;
+}
+int Twin::flowerIndex(const std::string& id) const {
+  for (std::size_t i = 0; i < impl_->flowerStates.size(); ++i)
+    if (impl_->flowerStates[i].id == id) return static_cast<int>(i);
+  return -1;
+}
+void Twin::releaseFlower(const std::string& id) {
+  const int i = flowerIndex(id);
+  if (i < 0) throw Error(ErrorCode::kInvalidArgument, "twin", "flower '" + id + "'", "unknown");
+  if (impl_->flowerStates[i].status == FlowerStatus::kAttached) {
+    impl_->flowerStates[i].cut = true;
+    impl_->freeFlower(i, FlowerStatus::kFree);
+  }
+}
+int Twin::flowersInBox() const {
+  return impl_->inBox;
+}
+const std::vector<ContactRecord>& Twin::contacts() const {
+  return impl_->contacts;
+}
+
+Pose Twin::robotLinkPose(const std::string& link) const {
+  return impl_->linkPose(impl_->robot.model.linkIndex(link));
+}
+Pose Twin::X_Map_ColorOptical() const {
+  return impl_->linkPose(impl_->linkColor);
+}
+Pose Twin::X_Map_DepthOptical() const {
+  return impl_->linkPose(impl_->linkDepth);
+}
+
+BatteryState Twin::battery() const {
+  BatteryState b;
+  b.stamp = impl_->t;
+  b.stateOfCharge = impl_->soc;
+  // Simple lithium curve: 22 V empty, 25.2 V full.
+  b.voltage = 22.0 + 3.2 * impl_->soc;
+  b.current = (impl_->charging ? impl_->opt.battery.chargePowerW : 0.0) / b.voltage -
+              impl_->powerW / b.voltage;
+  b.charging = impl_->charging;
+  return b;
+}
+
+LaserScan Twin::laserScan() {
+  auto& I = *impl_;
+  const LaserOptions& L = I.opt.laser;
+  LaserScan s;
+  s.stamp = I.t;
+  s.angleMin = L.angleMin;
+  s.angleMax = L.angleMax;
+  s.angleIncrement = L.beams > 1 ? (L.angleMax - L.angleMin) / (L.beams - 1) : 0.0;
+  s.rangeMin = L.rangeMin;
+  s.rangeMax = L.rangeMax;
+  s.ranges.resize(static_cast<std::size_t>(L.beams));
+  const Pose X = I.X_Map_Base * L.X_Base_Laser;
+  const btVector3 from = toBt(Vec3(X.translation()));
+  struct Cb : btCollisionWorld::ClosestRayResultCallback {
+    Cb(const btVector3& a, const btVector3& b) : ClosestRayResultCallback(a, b) {}
+    bool needsCollision(btBroadphaseProxy* p) const override {
+      // The world (static, leaves, flowers), never the robot itself.
+      return (p->m_collisionFilterGroup &
+              (kGroupStatic | kGroupLeaf | kGroupFlowerAttached | kGroupFlowerFree)) != 0;
+    }
+  };
+  for (int k = 0; k < L.beams; ++k) {
+    const double a = L.angleMin + k * s.angleIncrement;
+    const Vec3 d = X.linear() * Vec3(std::cos(a), std::sin(a), 0.0);
+    const btVector3 to = toBt(Vec3(X.translation() + L.rangeMax * d));
+    Cb cb(from, to);
+    I.dw->rayTest(from, to, cb);
+    float r = std::numeric_limits<float>::infinity();
+    if (cb.hasHit()) {
+      double range = cb.m_closestHitFraction * L.rangeMax;
+      if (L.rangeNoise > 0) range += L.rangeNoise * I.noise.gaussian();
+      if (range >= L.rangeMin && range <= L.rangeMax) r = static_cast<float>(range);
+    }
+    s.ranges[static_cast<std::size_t>(k)] = r;
+  }
+  return s;
+}
+
+const std::vector<VisualItem>& Twin::visualItems() const {
+  return impl_->visuals;
+}
+Pose Twin::anchorPose(int anchor) const {
+  const int nr = static_cast<int>(impl_->robot.model.links.size());
+  if (anchor < nr) return impl_->linkPose(anchor);
+  if (anchor == nr) return Pose::Identity();
+  return impl_->flowerStates[static_cast<std::size_t>(anchor - nr - 1)].X_Map_Peduncle;
+}
+const worlds::GreenhouseSpec::Lighting& Twin::lighting() const {
+  return impl_->world.data.spec.lighting;
+}
+double Twin::gaussian() {
+  return impl_->noise.gaussian();
+}
+double Twin::uniform01() {
+  return impl_->noise.uniform01();
+}
+
+}  // namespace fiore::twin

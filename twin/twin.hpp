@@ -1,0 +1,200 @@
+#pragma once
+// The digital twin: fiore_mm in a generated greenhouse, simulated with Bullet at a fixed step.
+//
+// - The robot is one btMultiBody built from the core Model (links at their centre-of-mass
+//   frames, joint limits as constraints, SRDF-disabled pairs filtered in the broadphase). Its
+//   base is kinematic: a twist from the wheel speeds through Mecanum forward kinematics, with
+//   slip and noise, moves the (fixed-base) multibody every step. Wheels are rigid in Bullet;
+//   their angles are integrated for the encoders.
+// - The arm, fingers and blade are driven by btMultiBodyJointMotor (max impulse = force x dt).
+// - The greenhouse and the plants' stems are static; leaves detect contacts without pushing back
+//   (they are flexible); every flower (peduncle + bloom) is a rigid body hanging from its stem by
+//   a stiff spring constraint until the blade cuts its peduncle.
+// Bullet stays behind the pimpl: this header includes no Bullet.
+
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "core/geometry.hpp"
+#include "core/robot_interface.hpp"
+#include "robots/robot_description.hpp"
+#include "worlds/world.hpp"
+
+namespace fiore::twin {
+
+struct BaseOptions {
+  double wheelSlip = 0.0;     // fraction of the wheel surface speed lost on the ground, [0, 0.5]
+  double wheelNoise = 0.0;    // rad/s, sigma of white noise on each wheel's ground speed
+  double encoderNoise = 0.0;  // rad/s, sigma of white noise on each encoder's speed reading
+};
+
+struct LaserOptions {
+  Pose X_Base_Laser = Pose(Eigen::Translation3d(0.42, 0.0, 0.30));  // front bumper, 0.30 m up
+  double angleMin = -2.35619449, angleMax = 2.35619449;             // 270 degrees
+  int beams = 541;
+  double rangeMin = 0.05, rangeMax = 10.0;
+  double rangeNoise = 0.01;  // m, sigma
+};
+
+struct BatteryOptions {
+  double capacityWh = 480.0;  // 24 V x 20 Ah
+  double nominalVoltage = 24.0;
+  double idlePowerW = 40.0;      // computer, sensors
+  double basePowerW = 120.0;     // at maximum speed (scales with |v|/vmax + |w|/wmax)
+  double armPowerPerWatt = 1.6;  // electrical watts per mechanical watt of the arm joints
+  double chargePowerW = 300.0;
+  double dockRadius = 0.15;  // m: charging when base_link is this close to the dock
+  double initialStateOfCharge = 1.0;
+};
+
+struct TwinOptions {
+  double timeStep = 1.0 / 240.0;  // fixed, one substep (TOOLCHAIN: Bullet facts)
+  int solverIterations = 50;
+  double collisionMargin = 0.001;  // m
+  double gravity = 9.81;
+  std::uint64_t seed = 1;
+  BaseOptions base;
+  LaserOptions laser;
+  BatteryOptions battery;
+  double armPositionGain = 12.0;    // 1/s, position loop around the joint velocity motors
+  double leafStiffness = 200.0;     // N/m: leaves do not push back; the force is estimated
+  double flowerBreakImpulse = 0.5;  // N s: a flower pulled harder tears off (counted damage)
+  bool loadFlowers = true;
+};
+
+enum class FlowerStatus { kAttached, kFree, kHeld, kInBox, kTorn };
+const char* toString(FlowerStatus s);
+
+struct FlowerState {
+  std::string id;
+  FlowerStatus status = FlowerStatus::kAttached;
+  bool cut = false;
+  Pose X_Map_Peduncle = Pose::Identity();  // peduncle frame: origin at the stem, z to the bloom
+  Pose X_Map_Flower = Pose::Identity();    // flower link frame (ground truth centre = origin)
+  double peduncleLength = 0, peduncleRadius = 0;
+};
+
+// One cut attempt: the blade closed; success iff its edge crossed a peduncle.
+struct CutEvent {
+  double time = 0;
+  bool success = false;
+  std::string flowerId;  // the flower freed ("" when none)
+  double clearance = 0;  // m, closest blade edge to any peduncle surface (inf: none within 0.35 m)
+  Vec3 point = Vec3::Zero();  // map, where the blade crossed
+};
+
+// Contact of a robot link with a plant part (or the greenhouse), merged over time per pair.
+struct ContactRecord {
+  std::string robotLink;
+  // e.g. "b0_p03_leaves", "b0_p03_stem", "b0_p03_f1", "greenhouse/tub_b0", and for
+  // self-collisions (pairs the SRDF does not disable) "fiore_mm/<link>".
+  std::string object;
+  double firstTime = 0, lastTime = 0;
+  double maxForce = 0;        // N (leaves: stiffness x penetration)
+  double maxPenetration = 0;  // m
+  int steps = 0;
+};
+
+// What the renderer needs to draw one visual: geometry + colour + instance, anchored to a
+// body whose pose the twin reports each frame.
+struct VisualItem {
+  const Geometry* geometry = nullptr;  // owned by the twin's models
+  Vec4 rgba = Vec4(0.7, 0.7, 0.7, 1.0);
+  std::string instance;  // e.g. "fiore_mm/arm_link_2", "b0_p03_f1"
+  int anchor = 0;        // for anchorPose()
+  Pose X_Anchor_Geom = Pose::Identity();
+};
+
+class Twin {
+ public:
+  // Throws fiore::Error: kInvalidModel (a model Bullet cannot represent: a moving concave mesh,
+  // a planar/floating joint), kMissingInertial / kInvalidInertial (moving links), kUnknownLink
+  // (a ground-truth flower without its links), kInvalidArgument (bad options).
+  Twin(const robots::RobotDescription& robot, const worlds::LoadedWorld& world,
+       const TwinOptions& options = {});
+  ~Twin();
+  Twin(const Twin&) = delete;
+  Twin& operator=(const Twin&) = delete;
+
+  const TwinOptions& options() const;
+  const robots::RobotDescription& robot() const;
+  const worlds::LoadedWorld& world() const;
+
+  // ----------------------------------------------------------------- time
+  void step();                   // one fixed step
+  void advance(double seconds);  // whole steps, rounded to the nearest
+  double time() const;
+  std::int64_t stepCount() const;
+
+  // ----------------------------------------------------------------- base (kinematic)
+  void setBasePose(const Pose2D& X_Map_Base);  // teleport (resets odometry to it as well)
+  void commandWheelSpeeds(const robots::WheelSpeeds& speeds);
+  void commandTwist(const robots::BaseTwist& twist);  // through Mecanum inverse kinematics
+  Pose2D basePose() const;                            // ground truth, map
+  robots::BaseTwist baseTwist() const;                // ground truth, base_link
+  Odometry odometry() const;                          // from the encoders: drifts
+  WheelEncoders encoders() const;
+
+  // ----------------------------------------------------------------- arm
+  const std::array<std::string, 6>& armJointNames() const;
+  void setArmPositions(const robots::Joints6& q);  // teleport, holds there
+  void commandArmPositions(const robots::Joints6& q);
+  void commandArmVelocities(const robots::Joints6& qd);
+  // Throws kInvalidArgument: unknown joint names, sizes, times not increasing from >= 0.
+  void executeTrajectory(const JointTrajectory& trajectory);
+  bool trajectoryActive() const;
+  void stopArm();
+  robots::Joints6 armPositions() const;
+  robots::Joints6 armVelocities() const;
+  robots::Joints6 armEfforts() const;  // N m, from the motor impulses
+  JointState jointState() const;       // arm + fingers + blade
+
+  // ----------------------------------------------------------------- end effector
+  void commandGripper(double opening, double maxForce);  // m between jaw faces, N
+  double gripperOpening() const;
+  bool gripperHolding() const;     // jaws stalled on an object
+  std::string heldFlower() const;  // "" when none
+  void commandCutter(bool close);
+  double bladeAngle() const;  // rad, 0 = open
+  bool bladeClosed() const;
+  const std::vector<CutEvent>& cutEvents() const;
+
+  // ----------------------------------------------------------------- plants
+  const std::vector<FlowerState>& flowers() const;  // updated every step
+  int flowerIndex(const std::string& id) const;     // -1 when unknown
+  // Detaches a hanging flower as if its peduncle had been cut (scripted scenarios, tests).
+  // Throws kInvalidArgument for an unknown id.
+  void releaseFlower(const std::string& id);
+  int flowersInBox() const;
+  const std::vector<ContactRecord>& contacts() const;
+
+  // ----------------------------------------------------------------- poses
+  Pose robotLinkPose(const std::string& link) const;  // map; throws kUnknownLink
+  Pose X_Map_ColorOptical() const;
+  Pose X_Map_DepthOptical() const;
+
+  // ----------------------------------------------------------------- sensors
+  // Ray-cast 2-D scan (robot bodies excluded) with seeded range noise.
+  LaserScan laserScan();
+  BatteryState battery() const;
+
+  // ----------------------------------------------------------------- rendering support
+  const std::vector<VisualItem>& visualItems() const;
+  Pose anchorPose(int anchor) const;
+  // Rendering lighting level from the world spec: ambient, flash, dim.
+  const worlds::GreenhouseSpec::Lighting& lighting() const;
+
+  // Random numbers of the twin's noise models (seeded by options.seed).
+  double gaussian();
+  double uniform01();
+
+  struct Impl;
+
+ private:
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace fiore::twin
