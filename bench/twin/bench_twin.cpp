@@ -2,6 +2,7 @@
 // moving; without rendering and with one RGB-D pair every 0.2 s of simulated time), the cost
 // per physics step, and the renderer's frame rates at the colour and depth resolutions.
 // Goals (issue): physics >= 100x real time; with the camera at 5 Hz >= 10x.
+#include <unistd.h>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -60,8 +61,9 @@ Run simulate(fiore::twin::Twin& twin, fiore::twin::TwinCamera* cam, double simSe
 int main() {
   using namespace fiore;
   const auto robot = robots::loadRobotDescription();
-  const std::string dir =
-      (std::filesystem::temp_directory_path() / "fiore_bench_twin_world").string();
+  const std::string dir = (std::filesystem::temp_directory_path() /
+                           ("fiore_bench_twin_world_" + std::to_string(::getpid())))
+                              .string();
   auto t0 = Clock::now();
   worlds::writeWorld(worlds::generateWorld(worlds::defaultSpec()), dir);
   const worlds::LoadedWorld world = worlds::loadWorld(dir);
@@ -90,7 +92,8 @@ int main() {
               cam.renderer().objectCount(), cam.renderer().description().c_str());
   {
     RgbdImage warmup;  // llvmpipe compiles its shader variants on first use
-    for (int i = 0; i < 3; ++i) cam.capture(warmup);
+    for (int i = 0; i < 3; ++i)
+      cam.capture(warmup);
   }
   const Run withCam = simulate(twin, &cam, 10.0);
   std::printf("  physics + RGB-D at 5 Hz     %8.1f x real time  (%d frame pairs)\n",

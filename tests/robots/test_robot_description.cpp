@@ -1,5 +1,6 @@
 // fiore_mm's URDF / SRDF / limits / camera files: load, validate, and agree with the DH model.
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <filesystem>
@@ -235,7 +236,8 @@ TEST(RobotDescription, BladeSweepsAcrossTheJawGap) {
 
 TEST(RobotDescription, ValidationErrorsAreSpecific) {
   namespace fs = std::filesystem;
-  const fs::path tmp = fs::temp_directory_path() / "fiore_robots_test_desc";
+  const fs::path tmp =
+      fs::temp_directory_path() / ("fiore_robots_test_desc_" + std::to_string(::getpid()));
   fs::remove_all(tmp);
   fs::create_directories(tmp);
   for (const char* f :

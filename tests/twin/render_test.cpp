@@ -1,5 +1,6 @@
 // OSMesa renderer: analytic depth, projection vs instance masks, depth noise, PNG output.
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <filesystem>
@@ -147,7 +148,8 @@ TEST(TwinCamera, CaptureGivesBothStreamsAtTheirResolutions) {
   EXPECT_EQ(img.colorFrame, "camera_color_optical_frame");
   EXPECT_TRUE(img.flashUsed);  // the default world's lighting mode is flash
   // Write the pair for a look (not checked here).
-  const auto dir = std::filesystem::temp_directory_path() / "fiore_twin_render_test";
+  const auto dir = std::filesystem::temp_directory_path() /
+                   ("fiore_twin_render_test_" + std::to_string(::getpid()));
   std::filesystem::create_directories(dir);
   cv::Mat rgb(img.colorIntrinsics.height, img.colorIntrinsics.width, CV_8UC3,
               const_cast<std::uint8_t*>(img.color.data()));

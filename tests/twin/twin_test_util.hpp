@@ -1,5 +1,6 @@
 #pragma once
 // Shared fixtures of the twin tests: the robot description and generated worlds, loaded once.
+#include <unistd.h>
 #include <filesystem>
 #include <string>
 
@@ -15,8 +16,9 @@ inline const robots::RobotDescription& robotDescription() {
 }
 
 inline worlds::LoadedWorld makeWorld(const worlds::GreenhouseSpec& spec, const std::string& tag) {
-  const std::string dir =
-      (std::filesystem::temp_directory_path() / ("fiore_twin_test_" + tag)).string();
+  const std::string dir = (std::filesystem::temp_directory_path() /
+                           ("fiore_twin_test_" + tag + "_" + std::to_string(::getpid())))
+                              .string();
   worlds::writeWorld(worlds::generateWorld(spec), dir);
   return worlds::loadWorld(dir);
 }
