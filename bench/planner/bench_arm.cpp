@@ -9,9 +9,11 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <ctime>
 #include <filesystem>
 #include <fstream>
+#include <string>
 #include <vector>
 
 #include "planner/arm/closed_form_ik.hpp"
@@ -83,7 +85,11 @@ void writeLog(const std::string& path, const std::vector<Result>& results, doubl
 
 }  // namespace
 
-int main() {
+// Arguments (for profiling): --ours-only [repeat] skips the FCL baseline and the dense
+// re-check and plans every problem `repeat` times.
+int main(int argc, char** argv) {
+  const bool oursOnly = argc > 1 && std::string(argv[1]) == "--ours-only";
+  const int repeat = oursOnly && argc > 2 ? std::max(1, std::atoi(argv[2])) : 1;
   const auto& w = testing::testWorld();
   const IkFunction ik = closedFormIk(robots::ArmKinematics(w.robot.arm));
   const CheckerPtr spheres = makeSphereChecker(w.scene);
@@ -95,15 +101,28 @@ int main() {
       "placement), RRTConnect, 1 s each\n",
       set.problems.size(), set.unplaced);
   ArmPlannerOptions opt;  // same range (OMPL default) and edge resolution for both
+  if (std::getenv("FIORE_NO_CLEARANCE")) opt.clearance_steps = false;
   const ArmPlanner ours(spheres, opt, ik), baseline(fcl, opt, ik);
   std::vector<Result> results{{"geometric_RRTConnect_spheres", {}},
                               {"geometric_RRTConnect_fcl_moveit", {}}};
   const auto t0 = std::chrono::steady_clock::now();
   auto oursWs = spheres->makeWorkspace();
   auto fclWs = fcl->makeWorkspace();
+  for (int rep = 1; rep < repeat; ++rep) {  // profiling: planning dominates the setup
+    for (const auto& p : set.problems)
+      (void)ours.plan(p.request, *oursWs);
+  }
   for (const auto& p : set.problems) {
     results[0].runs.push_back(ours.plan(p.request, *oursWs));
-    results[1].runs.push_back(baseline.plan(p.request, *fclWs));
+    if (!oursOnly) results[1].runs.push_back(baseline.plan(p.request, *fclWs));
+  }
+  if (oursOnly) {
+    std::vector<double> t;
+    for (const auto& x : results[0].runs)
+      t.push_back(1e3 * x.planning_time);
+    std::printf("  ours only: median %.3f ms  p95 %.3f ms\n", percentile(t, 0.5),
+                percentile(t, 0.95));
+    return 0;
   }
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -2,11 +2,14 @@
 
 #include <chrono>
 #include <cmath>
+#include <memory>
 #include <random>
 
 #include "core/error.hpp"
-#include "planner/arm/time_law.hpp"
+#include "planner/collision/sphere_checker.hpp"
+#include "planner/common/trapezoid.hpp"
 
+#include <ompl/base/MotionValidator.h>
 #include <ompl/base/ProblemDefinition.h>
 #include <ompl/base/SpaceInformation.h>
 #include <ompl/base/goals/GoalState.h>
@@ -58,28 +61,196 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-// Validity of a group configuration: the rest of the robot stays as in the start state.
+// Validity of a group configuration: the rest of the robot stays as in the start state. The
+// request's workspace, start state and allowed matrix are re-bound per request (reset()), so
+// one instance serves every request of a cached OMPL context.
 class GroupValidity final : public ob::StateValidityChecker {
  public:
-  GroupValidity(const ob::SpaceInformationPtr& si, CollisionWorkspace& ws, RobotState base,
-                std::vector<int> qIndex, QueryOptions options)
-      : ob::StateValidityChecker(si),
-        ws_(ws),
-        scratch_(std::move(base)),
-        qIndex_(std::move(qIndex)),
-        options_(options) {}
+  GroupValidity(const ob::SpaceInformationPtr& si, std::vector<int> qIndex)
+      : ob::StateValidityChecker(si), qIndex_(std::move(qIndex)) {}
+  void reset(CollisionWorkspace& ws, const RobotState& base, const QueryOptions& options) {
+    ws_ = &ws;
+    scratch_.X_MapBase = base.X_MapBase;
+    scratch_.q = base.q;  // same size every request: no allocation after the first
+    options_ = options;
+  }
   bool isValid(const ob::State* s) const override {
     const double* v = s->as<ob::RealVectorStateSpace::StateType>()->values;
     for (std::size_t i = 0; i < qIndex_.size(); ++i)
       scratch_.q[qIndex_[i]] = v[i];
-    return !ws_.inCollision(scratch_, options_);
+    return !ws_->inCollision(scratch_, options_);
   }
 
  private:
-  CollisionWorkspace& ws_;
+  CollisionWorkspace* ws_ = nullptr;
   mutable RobotState scratch_;
   std::vector<int> qIndex_;
   QueryOptions options_;
+};
+
+// Lipschitz bounds of the group's motion: rate(l, j) bounds how far any point of robot link l
+// (its checker spheres) moves per unit of joint j (rad or m), in every configuration: the
+// distance from joint j's origin to the point is at most the joint offsets down the chain
+// (plus the full stroke of prismatic joints on the way) plus the link's bounding sphere.
+// Empty when a joint of the chain mimics another (its motion would be missed).
+std::vector<std::vector<double>> motionRates(const CollisionChecker& checker,
+                                             const std::vector<int>& groupJoints) {
+  const CollisionScene& S = checker.scene();
+  const Model& M = S.robot();
+  const auto& links = S.robotLinks();
+  std::vector<std::vector<double>> rate(links.size(), std::vector<double>(groupJoints.size(), 0));
+  for (std::size_t l = 0; l < links.size(); ++l) {
+    double bound = 0;
+    for (const Sphere& sp : robotLinkSpheres(checker, static_cast<int>(l)))
+      bound = std::max(bound, sp.center.norm() + sp.radius);
+    // Walk up from the link: reach = distance bound from the current joint's origin.
+    double reach = bound;
+    for (int j = M.links[links[l].link].parentJoint; j >= 0;
+         j = M.links[M.joints[j].parentLink].parentJoint) {
+      const Joint& J = M.joints[j];
+      for (std::size_t g = 0; g < groupJoints.size(); ++g) {
+        if (groupJoints[g] != j) continue;
+        rate[l][g] = J.type == JointType::kPrismatic ? 1.0 : reach;
+      }
+      if (J.mimicJoint) return {};
+      reach += J.X_ParentJoint.translation().norm();
+      if (J.type == JointType::kPrismatic)
+        reach += std::max(std::abs(J.limits.lower), std::abs(J.limits.upper));
+    }
+  }
+  return rate;
+}
+
+// Conservative advancement along a straight joint-space edge: at each checked state the sphere
+// checker certifies per-link clearances, and the next state is as far as the Lipschitz bounds
+// allow (never closer than edge_resolution, never farther than the end). Every state it skips
+// is certified collision-free for the checker's spheres, so the edge is at least as densely
+// checked as OMPL's DiscreteMotionValidator at edge_resolution.
+class ClearanceMotionValidator final : public ob::MotionValidator {
+ public:
+  ClearanceMotionValidator(const ob::SpaceInformationPtr& si, std::vector<std::vector<double>> rate,
+                           std::vector<std::pair<int, int>> pairs, std::vector<int> qIndex,
+                           double resolution)
+      : ob::MotionValidator(si),
+        rate_(std::move(rate)),
+        pairs_(std::move(pairs)),
+        qIndex_(std::move(qIndex)),
+        resolution_(resolution),
+        clearance_(rate_.size()),
+        linkRate_(rate_.size()),
+        pairClearance_(pairs_.size()),
+        pairRate_(pairs_.size()) {}
+  void reset(CollisionWorkspace& ws, const RobotState& base, const QueryOptions& options) {
+    ws_ = &ws;
+    scratch_.X_MapBase = base.X_MapBase;
+    scratch_.q = base.q;
+    options_ = options;
+  }
+  // Bisection order (as OMPL's discrete validator: a colliding edge is found early): check the
+  // middle of an uncertified interval, certify its clearance radius around it, recurse on what
+  // is left while longer than edge_resolution.
+  bool checkMotion(const ob::State* s1, const ob::State* s2) const override {
+    const double* a = s1->as<ob::RealVectorStateSpace::StateType>()->values;
+    const double* b = s2->as<ob::RealVectorStateSpace::StateType>()->values;
+    const double minStep = prepare(a, b);
+    double r = 0;
+    if (!check(a, b, 1.0, r)) return false;  // s2 first, as OMPL does
+    queue_.clear();
+    if (1.0 - r > minStep) queue_.emplace_back(0.0, 1.0 - r);
+    for (std::size_t k = 0; k < queue_.size(); ++k) {
+      const auto [lo, hi] = queue_[k];
+      const double mid = 0.5 * (lo + hi);
+      if (!check(a, b, mid, r)) return false;
+      if (mid - r - lo > minStep) queue_.emplace_back(lo, mid - r);
+      if (hi - (mid + r) > minStep) queue_.emplace_back(mid + r, hi);
+    }
+    ++valid_;
+    return true;
+  }
+  bool checkMotion(const ob::State* s1, const ob::State* s2,
+                   std::pair<ob::State*, double>& lastValid) const override {
+    double t = 0;
+    const bool ok = walk(s1, s2, t);
+    if (!ok) {
+      if (lastValid.first) si_->getStateSpace()->interpolate(s1, s2, t, lastValid.first);
+      lastValid.second = t;
+    }
+    return ok;
+  }
+
+ private:
+  // Per-link rates along a -> b; returns the parameter step of edge_resolution.
+  double prepare(const double* a, const double* b) const {
+    const std::size_t n = qIndex_.size();
+    double len2 = 0;
+    for (std::size_t i = 0; i < n; ++i)
+      len2 += (b[i] - a[i]) * (b[i] - a[i]);
+    for (std::size_t l = 0; l < rate_.size(); ++l) {
+      double r = 0;
+      for (std::size_t i = 0; i < n; ++i)
+        r += rate_[l][i] * std::abs(b[i] - a[i]);
+      linkRate_[l] = r;
+    }
+    // A pair moves relative to itself only through joints that are not ancestors of both.
+    for (std::size_t k = 0; k < pairs_.size(); ++k) {
+      const auto [pa, pb] = pairs_[k];
+      double r = 0;
+      for (std::size_t i = 0; i < n; ++i) {
+        const double ra = rate_[pa][i], rb = rate_[pb][i];
+        if (ra > 0 && rb > 0) continue;
+        r += (ra + rb) * std::abs(b[i] - a[i]);
+      }
+      pairRate_[k] = r;
+    }
+    const double len = std::sqrt(len2);
+    return len > 0 ? std::min(1.0, resolution_ / len) : 1.0;
+  }
+  // Is the state at parameter u free; radius: the parameter distance certified around it.
+  bool check(const double* a, const double* b, double u, double& radius) const {
+    for (std::size_t i = 0; i < qIndex_.size(); ++i)
+      scratch_.q[qIndex_[i]] = a[i] + u * (b[i] - a[i]);
+    if (ws_->inCollisionWithClearance(scratch_, clearance_, pairClearance_, options_)) {
+      ++invalid_;
+      return false;
+    }
+    radius = std::numeric_limits<double>::infinity();
+    for (std::size_t l = 0; l < rate_.size(); ++l) {
+      if (linkRate_[l] > 0) radius = std::min(radius, clearance_[l] / linkRate_[l]);
+    }
+    for (std::size_t k = 0; k < pairs_.size(); ++k) {
+      if (pairRate_[k] > 0) radius = std::min(radius, pairClearance_[k] / pairRate_[k]);
+    }
+    return true;
+  }
+  // Linear walk; on failure `t` is the last parameter known valid (the prefix is free).
+  bool walk(const ob::State* s1, const ob::State* s2, double& t) const {
+    const double* a = s1->as<ob::RealVectorStateSpace::StateType>()->values;
+    const double* b = s2->as<ob::RealVectorStateSpace::StateType>()->values;
+    const double minStep = prepare(a, b);
+    double u = 0, r = 0;
+    t = 0;
+    while (true) {
+      if (!check(a, b, u, r)) return false;
+      t = u;
+      if (u >= 1.0) break;
+      u = std::min(1.0, u + std::max(minStep, r));
+    }
+    ++valid_;
+    return true;
+  }
+
+  std::vector<std::vector<double>> rate_;
+  std::vector<std::pair<int, int>> pairs_;  // scene().selfPairs()
+  std::vector<int> qIndex_;
+  double resolution_;
+  CollisionWorkspace* ws_ = nullptr;
+  mutable RobotState scratch_;
+  QueryOptions options_;
+  mutable std::vector<float> clearance_;
+  mutable std::vector<double> linkRate_;
+  mutable std::vector<float> pairClearance_;
+  mutable std::vector<double> pairRate_;
+  mutable std::vector<std::pair<double, double>> queue_;  // reused: no allocation per edge
 };
 
 ob::PlannerPtr makePlanner(const std::string& id, const ob::SpaceInformationPtr& si, double range) {
@@ -121,6 +292,24 @@ ob::PlannerPtr makePlanner(const std::string& id, const ob::SpaceInformationPtr&
   }
   return p;
 }
+
+// OMPL objects built once per (checker, scene version, group, planner, options) and reused by
+// later requests on the same thread (planner->clear() between): building the state space,
+// SpaceInformation (default projections, RNG seeding) and planner per request was measurable.
+// thread_local keeps plan() thread-safe without locks.
+struct OmplContext {
+  std::weak_ptr<const CollisionChecker> checker;
+  std::uint64_t sceneVersion = 0;
+  std::string group, plannerId;
+  double range = 0, edgeResolution = 0;
+  bool clearanceSteps = false;
+  std::shared_ptr<ob::RealVectorStateSpace> space;
+  ob::SpaceInformationPtr si;
+  std::shared_ptr<GroupValidity> validity;
+  std::shared_ptr<ClearanceMotionValidator> motion;  // sphere checker only
+  ob::PlannerPtr planner;
+  std::unique_ptr<og::PathSimplifier> simplifier;
+};
 
 struct GroupInfo {
   std::vector<int> joints;  // model joint indices
@@ -328,21 +517,66 @@ MotionPlanResponse ArmPlanner::plan(const MotionPlanRequest& req, CollisionWorks
   }
 
   // --- OMPL --------------------------------------------------------------------------------
-  auto space = std::make_shared<ob::RealVectorStateSpace>(n);
-  ob::RealVectorBounds bounds(n);
-  for (int i = 0; i < n; ++i) {
-    bounds.setLow(i, g.lower[i]);
-    bounds.setHigh(i, g.upper[i]);
+  thread_local std::vector<OmplContext> contexts;
+  OmplContext* ctx = nullptr;
+  for (auto& c : contexts) {
+    const auto live = c.checker.lock();
+    if (live.get() == checker_.get() && c.sceneVersion == S.version() &&
+        c.group == req.group_name && c.plannerId == req.planner_id && c.range == options_.range &&
+        c.edgeResolution == options_.edge_resolution &&
+        c.clearanceSteps == options_.clearance_steps) {
+      ctx = &c;
+      break;
+    }
   }
-  space->setBounds(bounds);
-  auto si = std::make_shared<ob::SpaceInformation>(space);
-  si->setStateValidityChecker(
-      std::make_shared<GroupValidity>(si, ws, req.start_state, g.qIndex, qo));
-  // Edge states every edge_resolution (L2, rad): OMPL counts segments as a fraction of the
-  // space's largest extent.
-  si->setStateValidityCheckingResolution(
-      std::min(1.0, options_.edge_resolution / space->getMaximumExtent()));
-  si->setup();
+  if (!ctx) {
+    // Drop contexts whose checker is gone, keep a handful per thread.
+    std::erase_if(contexts, [](const OmplContext& c) { return c.checker.expired(); });
+    if (contexts.size() >= 8) contexts.erase(contexts.begin());
+    OmplContext c;
+    c.checker = checker_;
+    c.sceneVersion = S.version();
+    c.group = req.group_name;
+    c.plannerId = req.planner_id;
+    c.range = options_.range;
+    c.edgeResolution = options_.edge_resolution;
+    c.clearanceSteps = options_.clearance_steps;
+    c.space = std::make_shared<ob::RealVectorStateSpace>(n);
+    ob::RealVectorBounds bounds(n);
+    for (int i = 0; i < n; ++i) {
+      bounds.setLow(i, g.lower[i]);
+      bounds.setHigh(i, g.upper[i]);
+    }
+    c.space->setBounds(bounds);
+    c.si = std::make_shared<ob::SpaceInformation>(c.space);
+    c.validity = std::make_shared<GroupValidity>(c.si, g.qIndex);
+    c.si->setStateValidityChecker(c.validity);
+    // Edge states every edge_resolution (L2, rad): OMPL counts segments as a fraction of the
+    // space's largest extent.
+    c.si->setStateValidityCheckingResolution(
+        std::min(1.0, options_.edge_resolution / c.space->getMaximumExtent()));
+    if (options_.clearance_steps && checker_->backendName() == "spheres") {
+      auto rate = motionRates(*checker_, g.joints);
+      if (!rate.empty()) {
+        c.motion = std::make_shared<ClearanceMotionValidator>(c.si, std::move(rate), S.selfPairs(),
+                                                              g.qIndex, options_.edge_resolution);
+        c.si->setMotionValidator(c.motion);
+      }
+    }
+    c.si->setup();
+    c.planner = makePlanner(req.planner_id, c.si, options_.range);
+    if (!c.planner) {
+      return fail(PlanErrorCode::kPlanningFailed, "unknown planner_id '" + req.planner_id + "'",
+                  t0);
+    }
+    c.simplifier = std::make_unique<og::PathSimplifier>(c.si);
+    contexts.push_back(std::move(c));
+    ctx = &contexts.back();
+  }
+  ctx->validity->reset(ws, req.start_state, qo);
+  if (ctx->motion) ctx->motion->reset(ws, req.start_state, qo);
+  const auto& space = ctx->space;
+  const auto& si = ctx->si;
   auto toState = [&](const Eigen::VectorXd& q, ob::State* s) {
     for (int i = 0; i < n; ++i)
       s->as<ob::RealVectorStateSpace::StateType>()->values[i] = q[i];
@@ -380,13 +614,10 @@ MotionPlanResponse ArmPlanner::plan(const MotionPlanRequest& req, CollisionWorks
       }
       pdef->setGoal(goal);
     }
-    ob::PlannerPtr planner = makePlanner(req.planner_id, si, options_.range);
-    if (!planner) {
-      return fail(PlanErrorCode::kPlanningFailed, "unknown planner_id '" + req.planner_id + "'",
-                  t0);
-    }
+    const ob::PlannerPtr& planner = ctx->planner;
+    planner->clear();
     planner->setProblemDefinition(pdef);
-    planner->setup();
+    if (!planner->isSetup()) planner->setup();
     const double budget = left / (req.num_planning_attempts - attempt);
     const ob::PlannerStatus status = planner->solve(budget);
     if (status != ob::PlannerStatus::EXACT_SOLUTION) {
@@ -401,8 +632,7 @@ MotionPlanResponse ArmPlanner::plan(const MotionPlanRequest& req, CollisionWorks
     auto* pg = pdef->getSolutionPath()->as<og::PathGeometric>();
     og::PathGeometric path(*pg);
     if (options_.simplify) {
-      og::PathSimplifier ps(si);
-      ps.reduceVertices(path);
+      ctx->simplifier->reduceVertices(path);
       // Greedy shortcut: from each kept waypoint jump to the farthest one reachable straight.
       std::vector<ob::State*>& s = path.getStates();
       std::vector<ob::State*> kept{s.front()};
@@ -448,38 +678,56 @@ JointTrajectory timeParametrize(const std::vector<Eigen::VectorXd>& path,
   JointTrajectory traj;
   traj.joint_names = names;
   if (path.empty()) return traj;
-  const int n = static_cast<int>(path.front().size());
-  auto push = [&](const Eigen::VectorXd& q, const Eigen::VectorXd& v, const Eigen::VectorXd& a,
+  const std::size_t n = static_cast<std::size_t>(path.front().size());
+  // One law per segment, computed first so the points are allocated once (the points' own
+  // vectors are the output format's; no temporaries beyond them).
+  std::vector<double> len(n), vlim(n), alim(n);
+  std::vector<Trapezoid> laws(path.size());
+  std::size_t count = 1;
+  for (std::size_t k = 1; k < path.size(); ++k) {
+    // Path parameter s in [0, 1]: q = q_k-1 + s d; joint j moves at |d_j| s'.
+    for (std::size_t j = 0; j < n; ++j) {
+      len[j] = std::abs(path[k][j] - path[k - 1][j]);
+      vlim[j] = vmax[j] * sv;
+      alim[j] = amax[j] * sa;
+    }
+    laws[k] = Trapezoid::synchronized(len, vlim, alim);
+    if (laws[k].length() > 0)
+      count += std::max<std::size_t>(1, std::ceil(laws[k].duration() / period));
+  }
+  traj.points.resize(count);
+  auto fill = [&](JointTrajectoryPoint& p, std::size_t k, double s, double sd, double sdd,
                   double t) {
-    JointTrajectoryPoint p;
-    p.positions.assign(q.data(), q.data() + n);
-    p.velocities.assign(v.data(), v.data() + n);
-    p.accelerations.assign(a.data(), a.data() + n);
+    p.positions.resize(n);
+    p.velocities.resize(n);
+    p.accelerations.resize(n);
+    for (std::size_t j = 0; j < n; ++j) {
+      const double a = path[k - 1][j], d = path[k][j] - a;
+      p.positions[j] = a + s * d;
+      p.velocities[j] = sd * d;
+      p.accelerations[j] = sdd * d;
+    }
     p.time_from_start = t;
-    traj.points.push_back(std::move(p));
   };
-  const Eigen::VectorXd zero = Eigen::VectorXd::Zero(n);
-  push(path.front(), zero, zero, 0.0);
+  traj.points[0].positions.assign(path.front().data(), path.front().data() + n);
+  traj.points[0].velocities.assign(n, 0.0);
+  traj.points[0].accelerations.assign(n, 0.0);
+  std::size_t out = 1;
   double t0 = 0.0;
   for (std::size_t k = 1; k < path.size(); ++k) {
-    const Eigen::VectorXd d = path[k] - path[k - 1];
-    // Path parameter s in [0, 1]: q = q_k-1 + s d; joint j moves at |d_j| s'.
-    double V = std::numeric_limits<double>::infinity(), A = V;
-    for (int j = 0; j < n; ++j) {
-      if (std::abs(d[j]) < 1e-12) continue;
-      V = std::min(V, vmax[j] * sv / std::abs(d[j]));
-      A = std::min(A, amax[j] * sa / std::abs(d[j]));
-    }
-    if (!std::isfinite(V)) continue;  // repeated waypoint
-    const TrapezoidLaw law = TrapezoidLaw::fastest(1.0, V, A);
+    const Trapezoid& law = laws[k];
+    if (law.length() <= 0) continue;  // repeated waypoint
     const double T = law.duration();
     const int steps = std::max(1, static_cast<int>(std::ceil(T / period)));
     for (int i = 1; i <= steps; ++i) {
       const double t = (i == steps) ? T : i * period;
-      push(path[k - 1] + law.s(t) * d, law.sd(t) * d, law.sdd(t) * d, t0 + t);
+      double s, sd, sdd;
+      law.sample(t, s, sd, sdd);
+      fill(traj.points[out++], k, s, sd, sdd, t0 + t);
     }
     t0 += T;
   }
+  traj.points.resize(out);
   return traj;
 }
 

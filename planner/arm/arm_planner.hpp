@@ -83,6 +83,10 @@ struct ArmPlannerOptions {
   bool simplify = true;             // vertex reduction + greedy shortcuts
   double trajectory_period = 0.01;  // s between trajectory samples
   int tolerance_samples = 16;       // extra tool poses sampled inside the tolerances when needed
+  // With the sphere checker: edges are validated by conservative advancement (per-link
+  // clearances and Lipschitz bounds skip states certified free; never coarser than
+  // edge_resolution). Other backends always use OMPL's discrete validator.
+  bool clearance_steps = true;
 };
 
 // Shared, thread-safe: plan() uses only its arguments and a workspace.

@@ -11,5 +11,5 @@ add_library(fiore_planner_base
 )
 add_library(fiore::planner_base ALIAS fiore_planner_base)
 target_link_libraries(fiore_planner_base
-  PUBLIC fiore::core fiore::robots fiore::worlds
+  PUBLIC fiore::core fiore::robots fiore::worlds fiore::planner_common
   PRIVATE fiore::options fiore::opencv)

@@ -7,40 +7,14 @@
 
 namespace fiore::planner {
 
-TrapezoidalProfile::TrapezoidalProfile(double length, double speed, double acceleration)
-    : L_(length), v_(speed), a_(acceleration) {
+TrapezoidalProfile::TrapezoidalProfile(double length, double speed, double acceleration) {
   if (!(std::isfinite(length) && length >= 0.0))
     throw Error(ErrorCode::kInvalidArgument, "time law", "length", "must be finite and >= 0 m");
   if (!(std::isfinite(speed) && speed > 0.0))
     throw Error(ErrorCode::kInvalidArgument, "time law", "cruise speed", "must be finite and > 0");
   if (!(std::isfinite(acceleration) && acceleration > 0.0))
     throw Error(ErrorCode::kInvalidArgument, "time law", "acceleration", "must be finite and > 0");
-  triangular_ = L_ < v_ * v_ / a_;
-  if (triangular_) v_ = std::sqrt(L_ * a_);
-  ts_ = v_ / a_;
-  T_ = triangular_ ? 2.0 * ts_ : L_ / v_ + v_ / a_;
-}
-
-double TrapezoidalProfile::s(double t) const {
-  if (t <= 0.0) return 0.0;
-  if (t >= T_) return L_;
-  if (t <= ts_) return 0.5 * a_ * t * t;
-  if (t >= T_ - ts_) return L_ - 0.5 * a_ * (T_ - t) * (T_ - t);
-  return v_ * t - 0.5 * v_ * v_ / a_;
-}
-
-double TrapezoidalProfile::sd(double t) const {
-  if (t <= 0.0 || t >= T_) return 0.0;
-  if (t <= ts_) return a_ * t;
-  if (t >= T_ - ts_) return a_ * (T_ - t);
-  return v_;
-}
-
-double TrapezoidalProfile::sdd(double t) const {
-  if (t < 0.0 || t > T_) return 0.0;
-  if (t < ts_) return a_;
-  if (t > T_ - ts_) return -a_;
-  return 0.0;
+  static_cast<Trapezoid&>(*this) = Trapezoid::fastest(length, speed, acceleration);
 }
 
 namespace {

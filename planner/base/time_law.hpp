@@ -1,41 +1,23 @@
 #pragma once
 // Time law along a base path (thesis 3.3.2) with the trapezoidal speed profile of 4.4.1.
 //
-// Derivation (the thesis' 4.57-4.61 with its typos fixed). Path length L, cruise speed V,
-// acceleration A. Accelerate for Ts = V / A over V^2 / (2A), cruise, decelerate symmetrically:
-// L = V^2 / A + V (T - 2 Ts)  =>  T = L / V + V / A = (L A + V^2) / (A V)        (4.58, 4.59)
-//   s(t) = A t^2 / 2                      0 <= t <= Ts
-//   s(t) = V t - V^2 / (2A)               Ts < t < T - Ts
-//   s(t) = L - A (T - t)^2 / 2            T - Ts <= t <= T                      (4.60)
-// (the thesis writes the last piece as -A (t-T)^2/2 + V T - V^2/A, equal since V T - V^2/A = L;
-// its 4.57 "s = s_hat / l" is s = l s_hat). When L < V^2 / A the cruise phase vanishes: the
-// profile is triangular with peak speed sqrt(L A), Ts = sqrt(L / A), T = 2 Ts.
+// The 1-D law itself (derivation of 4.57-4.61, triangle case) is planner/common/trapezoid.hpp,
+// shared with the arm planner; this file adds the polyline, heading and corner limits.
 
 #include <vector>
 
 #include "planner/base/base_types.hpp"
+#include "planner/common/trapezoid.hpp"
 
 namespace fiore::planner {
 
-class TrapezoidalProfile {
+// The shared trapezoid (planner/common/trapezoid.hpp) with validated inputs.
+class TrapezoidalProfile : public Trapezoid {
  public:
   // Throws fiore::Error(kInvalidArgument) unless length >= 0 and speed, acceleration > 0
   // (all finite).
   TrapezoidalProfile(double length, double speed, double acceleration);
-  double length() const { return L_; }
-  double peakSpeed() const { return v_; }
-  double acceleration() const { return a_; }
-  double rampTime() const { return ts_; }  // Ts
-  double duration() const { return T_; }   // T
-  bool triangular() const { return triangular_; }
-  // s, ds/dt, d2s/dt2 at t (clamped to [0, T]).
-  double s(double t) const;
-  double sd(double t) const;
-  double sdd(double t) const;
-
- private:
-  double L_, v_, a_, ts_, T_;
-  bool triangular_;
+  double peakSpeed() const { return peakVelocity(); }
 };
 
 enum class HeadingMode {

@@ -46,6 +46,16 @@ class CollisionWorkspace {
   // closest (optional) receives the pair. Backends that cannot answer throw kUnsupported.
   virtual double minDistance(const RobotState& state, const QueryOptions& options = {},
                              CollisionPair* closest = nullptr) = 0;
+  // inCollision(), plus, when free, lower bounds for conservative advancement (a motion
+  // validator skips states certified free): linkClearance[l] (m) for robot link l (index into
+  // robotLinks()): how far any point of l may move before it can touch the environment or a
+  // link fixed on the base; pairClearance[k] (m) for the k-th of scene().selfPairs(): the
+  // distance between the two links (how far they may move relative to each other). Allowed
+  // pairs are not excluded (still conservative). Backends without distance information fill 0
+  // (no skip). Sizes: robotLinks().size() and selfPairs().size().
+  virtual bool inCollisionWithClearance(const RobotState& state, std::span<float> linkClearance,
+                                        std::span<float> pairClearance,
+                                        const QueryOptions& options = {});
   // out[i] = inCollision(states[i]). out.size() must equal states.size().
   virtual void inCollisionBatch(std::span<const RobotState> states, std::span<std::uint8_t> out,
                                 const QueryOptions& options = {});

@@ -280,6 +280,15 @@ double FclWorkspace::minDistance(const RobotState& state, const QueryOptions& op
 
 }  // namespace
 
+bool CollisionWorkspace::inCollisionWithClearance(const RobotState& state,
+                                                  std::span<float> linkClearance,
+                                                  std::span<float> pairClearance,
+                                                  const QueryOptions& options) {
+  std::fill(linkClearance.begin(), linkClearance.end(), 0.0f);
+  std::fill(pairClearance.begin(), pairClearance.end(), 0.0f);
+  return inCollision(state, options);
+}
+
 void CollisionWorkspace::inCollisionBatch(std::span<const RobotState> states,
                                           std::span<std::uint8_t> out,
                                           const QueryOptions& options) {

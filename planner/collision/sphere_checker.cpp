@@ -648,6 +648,9 @@ class SphereWorkspace final : public CollisionWorkspace {
                       const QueryOptions& options) override;
   double minDistance(const RobotState& state, const QueryOptions& options,
                      CollisionPair* closest) override;
+  bool inCollisionWithClearance(const RobotState& state, std::span<float> linkClearance,
+                                std::span<float> pairClearance,
+                                const QueryOptions& options) override;
 
  private:
   void update(const RobotState& state);
@@ -733,8 +736,9 @@ class SphereChecker final : public CollisionChecker,
   std::vector<int> partnerField_;                  // moving link -> partnerFields_ index or -1
   std::vector<DistanceField> partnerFields_;       // base frame
   std::vector<std::pair<int, int>> fixedSelfHits_, movingPairs_;
-  DistanceField envField_;   // map frame
-  DistanceField envCoarse_;  // envField_ on 4x larger cells
+  std::vector<int> movingPairSlot_;  // movingPairs_[k] is scene().selfPairs()[slot]
+  DistanceField envField_;           // map frame
+  DistanceField envCoarse_;          // envField_ on 4x larger cells
 };
 
 SphereChecker::SphereChecker(ScenePtr scene, const SphereCheckerOptions& opt)
@@ -1067,6 +1071,11 @@ void SphereChecker::compileFast() {
     } else {
       movingPairs_.emplace_back(a, b);
     }
+  }
+  movingPairSlot_.clear();
+  for (const auto& mp : movingPairs_) {
+    const auto& sp = S.selfPairs();
+    movingPairSlot_.push_back(static_cast<int>(std::find(sp.begin(), sp.end(), mp) - sp.begin()));
   }
   std::vector<int> stepOf(nl, -1);
   linksAtStep_.assign(fk_.size(), {});
@@ -1470,6 +1479,86 @@ void SphereWorkspace::collidingPairs(const RobotState& state, std::vector<Collis
       if (selfPair(a, b)) out.push_back({a, b, -1});
     }
   }
+}
+
+bool SphereWorkspace::inCollisionWithClearance(const RobotState& state, std::span<float> c,
+                                               std::span<float> pc, const QueryOptions& o) {
+  if (inCollision(state, o)) return true;
+  // A free fast-path query has placed every moving link (F_, bRoot_). Bounding spheres first;
+  // per-sphere bounds only where the bounding sphere is within kRefine of something.
+  constexpr float kBig = 1e30f, kRefine = 0.05f;
+  std::fill(c.begin(), c.end(), kBig);
+  std::fill(pc.begin(), pc.end(), kBig);
+  const bool env = o.checkEnvironment && !ck_.envField_.empty();
+  for (int l : ck_.moving_) {
+    float m[3];
+    if (env) {
+      apply(X_MapBase_, bRoot_[l].c, m);
+      float d = ck_.envField_.lowerBound(m) - ck_.boundRadius_[l];
+      if (d < kRefine) {
+        ensureSpheres(l);
+        d = kBig;
+        for (int i = ck_.begin_[l]; i < ck_.begin_[l + 1]; ++i) {
+          const float p[3] = {x_[i], y_[i], z_[i]};
+          apply(X_MapBase_, p, m);
+          d = std::min(d, ck_.envField_.lowerBound(m) - r_[i]);
+        }
+      }
+      c[l] = std::min(c[l], d);
+    }
+    if (o.checkSelf && ck_.partnerField_[l] >= 0) {
+      const DistanceField& F = ck_.partnerFields_[ck_.partnerField_[l]];
+      float d = F.lowerBound(bRoot_[l].c) - ck_.boundRadius_[l];
+      if (d < kRefine) {
+        ensureSpheres(l);
+        d = kBig;
+        for (int i = ck_.begin_[l]; i < ck_.begin_[l + 1]; ++i) {
+          const float p[3] = {x_[i], y_[i], z_[i]};
+          d = std::min(d, F.lowerBound(p) - r_[i]);
+        }
+      }
+      c[l] = std::min(c[l], d);
+    }
+  }
+  if (o.checkSelf) {
+    for (std::size_t k = 0; k < ck_.movingPairs_.size(); ++k) {
+      const auto [a, b] = ck_.movingPairs_[k];
+      const float dx = bRoot_[a].c[0] - bRoot_[b].c[0], dy = bRoot_[a].c[1] - bRoot_[b].c[1],
+                  dz = bRoot_[a].c[2] - bRoot_[b].c[2];
+      float d = std::sqrt(dx * dx + dy * dy + dz * dz) - ck_.boundRadius_[a] - ck_.boundRadius_[b];
+      if (d < kRefine) {
+        // As fastMovingPair tests the pair: one link's spheres against the other's exact
+        // shapes where it has them (neighbours' spheres overlap), else sphere to sphere.
+        const int e = !ck_.linkPrims_[b].empty() ? b : (!ck_.linkPrims_[a].empty() ? a : -1);
+        d = kBig;
+        if (e >= 0) {
+          const int sl = e == b ? a : b;
+          ensureSpheres(sl);
+          ensurePrims(e);
+          for (const Prim& p : rootPrims_[e]) {
+            for (int i = ck_.begin_[sl]; i < ck_.begin_[sl + 1]; ++i)
+              d = std::min(d, std::sqrt(primDist2(p, x_[i], y_[i], z_[i])) - r_[i]);
+          }
+        } else {
+          ensureSpheres(a);
+          ensureSpheres(b);
+          for (int i = ck_.begin_[a]; i < ck_.begin_[a + 1]; ++i) {
+            for (int j = ck_.begin_[b]; j < ck_.begin_[b + 1]; ++j) {
+              const float ex = x_[j] - x_[i], ey = y_[j] - y_[i], ez = z_[j] - z_[i];
+              d = std::min(d, std::sqrt(ex * ex + ey * ey + ez * ez) - r_[i] - r_[j]);
+            }
+          }
+        }
+      }
+      pc[ck_.movingPairSlot_[k]] = d;
+    }
+  }
+  // Float round-off and the fields' own rounding: keep a small margin, never negative.
+  for (float& v : c)
+    v = std::max(0.0f, v - 1e-4f);
+  for (float& v : pc)
+    v = std::max(0.0f, v - 1e-4f);
+  return false;
 }
 
 double SphereWorkspace::minDistance(const RobotState& state, const QueryOptions& o,

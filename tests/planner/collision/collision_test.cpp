@@ -318,5 +318,62 @@ TEST(SphereChecker, FastPathMatchesGeneralPathAndCache) {
   EXPECT_LT(hits, 1400);
 }
 
+// The clearances a motion validator advances by are conservative: moving the arm by less than
+// they allow (with a crude Lipschitz bound of 2 m per rad, L1 over the arm joints, for every
+// link and twice that for pairs) never reaches a colliding state.
+TEST(SphereChecker, ClearancesAreConservative) {
+  const auto& w = testWorld();
+  const Model& M = w.scene->robot();
+  const auto ck = makeSphereChecker(w.scene);
+  auto ws = ck->makeWorkspace();
+  auto ref = ck->makeWorkspace();
+  QueryOptions o;
+  o.allowed = &w.ground;
+  std::vector<int> armQ;
+  for (int j : groupJointIndices(M, w.scene->srdf(), "arm"))
+    armQ.push_back(M.joints[j].qIndex);
+  std::vector<std::size_t> armLinks;
+  for (std::size_t l = 0; l < w.scene->robotLinks().size(); ++l) {
+    const auto& n = w.scene->robotLinks()[l].name;
+    if (n.rfind("wheel", 0) != 0) armLinks.push_back(l);  // wheels do not move with the arm
+  }
+  std::mt19937_64 rng(77);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  const auto states = testing::groupedStates(w, rng, 20, 50);
+  std::vector<float> c(w.scene->robotLinks().size()), pc(w.scene->selfPairs().size());
+  int free = 0, moved = 0;
+  for (const auto& s : states) {
+    const bool hit = ws->inCollisionWithClearance(s, c, pc, o);
+    ASSERT_EQ(hit, ref->inCollision(s, o));
+    if (hit) continue;
+    ++free;
+    double budget = 1e9;
+    for (std::size_t l : armLinks)
+      budget = std::min<double>(budget, c[l]);
+    for (float v : pc)
+      budget = std::min<double>(budget, 0.5 * v);
+    budget /= 2.0;  // rad, L1 over the arm joints
+    if (budget <= 1e-4) continue;
+    ++moved;
+    for (int k = 0; k < 5; ++k) {
+      RobotState m = s;
+      double l1 = 0;
+      std::vector<double> d(armQ.size());
+      for (double& x : d)
+        l1 += std::abs(x = u(rng));
+      for (std::size_t i = 0; i < armQ.size(); ++i)
+        m.q[armQ[i]] += 0.999 * budget * d[i] / l1;
+      EXPECT_FALSE(ref->inCollision(m, o));
+    }
+  }
+  std::printf("clearance: %d free states, %d moved within their clearance\n", free, moved);
+  EXPECT_GT(moved, 50);
+  // FCL has no distance bounds to offer: zeros, same answer.
+  auto fcl = makeFclChecker(w.scene)->makeWorkspace();
+  std::fill(c.begin(), c.end(), 1.0f);
+  EXPECT_EQ(fcl->inCollisionWithClearance(states[0], c, pc, o), fcl->inCollision(states[0], o));
+  EXPECT_EQ(*std::max_element(c.begin(), c.end()), 0.0f);
+}
+
 }  // namespace
 }  // namespace fiore::planner
