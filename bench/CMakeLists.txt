@@ -3,3 +3,4 @@
 add_subdirectory(planner)
 add_subdirectory(base)
 add_subdirectory(twin)
+add_subdirectory(mbm)

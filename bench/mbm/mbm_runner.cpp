@@ -1,0 +1,485 @@
+#include "bench/mbm/mbm_runner.hpp"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <ctime>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <memory>
+
+#include "core/error.hpp"
+#include "planner/arm/arm_planner.hpp"
+#include "planner/collision/sphere_checker.hpp"
+#include "planner/moveit/moveit_io.hpp"
+#include "planner/moveit/sphere_model.hpp"
+#include "planner/moveit/tight_sphere_checker.hpp"
+
+#include <ompl/config.h>
+#include <ompl/util/RandomNumbers.h>
+
+namespace fiore::bench {
+
+namespace fs = std::filesystem;
+using namespace fiore::planner;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+// The published order of the MotionBenchMaker scenes.
+const std::vector<std::string> kScenes = {
+    "table_pick",     "table_under_pick", "box", "bookshelf_small",
+    "bookshelf_tall", "bookshelf_thin",   "cage"};
+
+struct Run {
+  std::string scene;
+  int problem = 0;
+  bool valid = false;     // start and goal collision-free (FCL, exact meshes)
+  bool solved = false;    // planner success AND the returned path passed the dense re-check
+  bool collided = false;  // planner returned a path that collides
+  PlanErrorCode code = PlanErrorCode::kPlanningFailed;
+  double planTime = 0, simplifyTime = 0;  // s
+  double initialLength = 0, simplifiedLength = 0;
+  int initialWaypoints = 0, simplifiedWaypoints = 0;
+};
+
+struct PlannerSetup {
+  std::string name;  // table heading and Planner Arena name
+  std::string checker;
+  std::vector<Run> runs;
+};
+
+// Collision test of one joint-space segment: interior states every `res` (L2), in bisection
+// order so a blocked edge is usually found after a few checks (as OMPL's motion validator).
+class SegmentChecker {
+ public:
+  SegmentChecker(CollisionWorkspace& ws, RobotState base, std::vector<int> qIndex, QueryOptions qo)
+      : ws_(ws), probe_(std::move(base)), qIndex_(std::move(qIndex)), qo_(qo) {}
+
+  bool stateFree(const Eigen::VectorXd& q) {
+    for (std::size_t i = 0; i < qIndex_.size(); ++i)
+      probe_.q[qIndex_[i]] = q[static_cast<Eigen::Index>(i)];
+    return !ws_.inCollision(probe_, qo_);
+  }
+  // Interior states only; endpoints are the caller's.
+  bool segmentFree(const Eigen::VectorXd& a, const Eigen::VectorXd& b, double res) {
+    const int n = std::max(1, static_cast<int>(std::ceil((b - a).norm() / res)));
+    if (n < 2) return true;
+    // Breadth-first bisection of (0, n).
+    std::vector<std::pair<int, int>> queue{{0, n}};
+    for (std::size_t k = 0; k < queue.size(); ++k) {
+      const auto [lo, hi] = queue[k];
+      if (hi - lo < 2) continue;
+      const int mid = (lo + hi) / 2;
+      if (!stateFree(a + (b - a) * (static_cast<double>(mid) / n))) return false;
+      queue.emplace_back(lo, mid);
+      queue.emplace_back(mid, hi);
+    }
+    return true;
+  }
+  // Dense check of every state along a path (endpoints included) at step res: the first
+  // colliding state, or -1.
+  double firstCollision(const std::vector<Eigen::VectorXd>& path, double res,
+                        std::vector<CollisionPair>* pairs) {
+    for (std::size_t k = 0; k < path.size(); ++k) {
+      if (!stateFree(path[k])) {
+        if (pairs) ws_.collidingPairs(probe_, *pairs, qo_);
+        return static_cast<double>(k);
+      }
+      if (k + 1 == path.size()) break;
+      const Eigen::VectorXd& a = path[k];
+      const Eigen::VectorXd& b = path[k + 1];
+      const int n = std::max(1, static_cast<int>(std::ceil((b - a).norm() / res)));
+      for (int i = 1; i < n; ++i) {
+        const double s = static_cast<double>(i) / n;
+        if (!stateFree(a + (b - a) * s)) {
+          if (pairs) ws_.collidingPairs(probe_, *pairs, qo_);
+          return static_cast<double>(k) + s;
+        }
+      }
+    }
+    return -1;
+  }
+
+ private:
+  CollisionWorkspace& ws_;
+  RobotState probe_;
+  std::vector<int> qIndex_;
+  QueryOptions qo_;
+};
+
+// The planner's own simplification (arm_planner.cpp, greedy shortcut: from each kept waypoint
+// jump to the farthest one reachable in a straight line), run here so that its time and the
+// initial path length can be reported apart from planning as the published tables do.
+std::vector<Eigen::VectorXd> shortcut(const std::vector<Eigen::VectorXd>& path, SegmentChecker& sc,
+                                      double res) {
+  if (path.size() < 3) return path;
+  std::vector<Eigen::VectorXd> kept{path.front()};
+  std::size_t i = 0;
+  while (i + 1 < path.size()) {
+    std::size_t j = path.size() - 1;
+    while (j > i + 1 && !sc.segmentFree(path[i], path[j], res))
+      --j;
+    kept.push_back(path[j]);
+    i = j;
+  }
+  return kept;
+}
+
+double pathLength(const std::vector<Eigen::VectorXd>& p) {
+  double l = 0;
+  for (std::size_t i = 1; i < p.size(); ++i)
+    l += (p[i] - p[i - 1]).norm();
+  return l;
+}
+
+double quantile(std::vector<double> v, double q) {
+  if (v.empty()) return NAN;
+  std::sort(v.begin(), v.end());
+  const std::size_t k =
+      std::min(v.size() - 1, static_cast<std::size_t>(std::ceil(q * v.size())) - (q > 0 ? 1 : 0));
+  return v[k];
+}
+double mean(const std::vector<double>& v) {
+  if (v.empty()) return NAN;
+  double s = 0;
+  for (double x : v)
+    s += x;
+  return s / static_cast<double>(v.size());
+}
+
+std::string sceneDirName(const std::string& s) {
+  return s.size() > 6 && s.compare(s.size() - 6, 6, "_panda") == 0 ? s : s + "_panda";
+}
+
+void ensureExtracted(const MbmOptions& o) {
+  const fs::path marker = fs::path(o.cacheDir) / "problems" / "cage_panda" / "request0100.yaml";
+  if (fs::exists(marker)) return;
+  const fs::path tarball = fs::path(o.dataDir) / "problems.tar.bz2";
+  if (!fs::exists(tarball))
+    throw Error(ErrorCode::kFileNotFound, tarball.string(), "", "MBM problem archive missing");
+  fs::create_directories(o.cacheDir);
+  const std::string cmd = "tar -xjf '" + tarball.string() + "' -C '" + o.cacheDir + "'";
+  std::printf("extracting %s into %s\n", tarball.c_str(), o.cacheDir.c_str());
+  if (std::system(cmd.c_str()) != 0 || !fs::exists(marker))
+    throw Error(ErrorCode::kInternal, cmd, "", "extraction failed");
+}
+
+std::string fmtUs(double s) {
+  char b[32];
+  if (std::isnan(s)) return "-";
+  const double us = s * 1e6;
+  if (us < 10000)
+    std::snprintf(b, sizeof b, "%.0f us", us);
+  else
+    std::snprintf(b, sizeof b, "%.1f ms", us / 1000);
+  return b;
+}
+
+void printTable(const PlannerSetup& p, const std::vector<std::string>& scenes) {
+  std::printf("\n== %s (collision checker: %s)\n", p.name.c_str(), p.checker.c_str());
+  std::printf("%-17s %15s | %9s %9s %9s %9s | %9s %9s | %8s %8s\n", "scene", "solved/valid/all",
+              "plan mean", "median", "p95", "max", "simp mean", "median", "len init", "simpl.");
+  auto row = [&](const std::string& label, const std::vector<const Run*>& rs) {
+    int valid = 0, solved = 0;
+    std::vector<double> pt, st, li, ls;
+    for (const Run* r : rs) {
+      valid += r->valid;
+      if (!r->valid || !r->solved) continue;
+      ++solved;
+      pt.push_back(r->planTime);
+      st.push_back(r->simplifyTime);
+      li.push_back(r->initialLength);
+      ls.push_back(r->simplifiedLength);
+    }
+    char counts[32];
+    std::snprintf(counts, sizeof counts, "%d/%d/%zu", solved, valid, rs.size());
+    std::printf("%-17s %15s | %9s %9s %9s %9s | %9s %9s | %8.2f %8.2f\n", label.c_str(), counts,
+                fmtUs(mean(pt)).c_str(), fmtUs(quantile(pt, 0.5)).c_str(),
+                fmtUs(quantile(pt, 0.95)).c_str(), fmtUs(quantile(pt, 1.0)).c_str(),
+                fmtUs(mean(st)).c_str(), fmtUs(quantile(st, 0.5)).c_str(), mean(li), mean(ls));
+  };
+  std::vector<const Run*> all;
+  for (const std::string& s : scenes) {
+    std::vector<const Run*> rs;
+    for (const Run& r : p.runs) {
+      if (r.scene == s) rs.push_back(&r);
+    }
+    all.insert(all.end(), rs.begin(), rs.end());
+    row(s, rs);
+  }
+  row("all", all);
+  int collided = 0, failedValid = 0;
+  std::map<std::string, int> codes;
+  for (const Run& r : p.runs) {
+    collided += r.collided;
+    if (r.valid && !r.solved) {
+      ++failedValid;
+      ++codes[r.collided ? "PATH_IN_COLLISION (dense FCL re-check)" : toString(r.code)];
+    }
+  }
+  std::printf("  failures on valid problems: %d", failedValid);
+  for (const auto& [c, n] : codes)
+    std::printf("  %s x%d", c.c_str(), n);
+  std::printf("\n  returned paths that collide (dense FCL re-check): %d%s\n", collided,
+              collided ? "   <<<<<<<<<< FAILURE" : "");
+}
+
+// OMPL's benchmark log (what ompl_benchmark_statistics.py / Planner Arena read): one experiment
+// per scene, one run per problem.
+void writeLog(const MbmOptions& o, const std::string& scene, const std::vector<PlannerSetup>& ps,
+              double seconds) {
+  fs::create_directories(o.outDir);
+  const fs::path file = fs::path(o.outDir) / ("mbm_" + scene + ".log");
+  std::ofstream out(file);
+  char host[256] = "unknown";
+  gethostname(host, sizeof host - 1);
+  char date[64];
+  const std::time_t now = std::time(nullptr);
+  std::strftime(date, sizeof date, "%Y-%m-%d %H:%M:%S", std::localtime(&now));
+  out << "OMPL version " << OMPL_MAJOR_VERSION << "." << OMPL_MINOR_VERSION << "."
+      << OMPL_PATCH_VERSION << "\n";
+  out << "Experiment mbm_" << scene << "\n";
+  out << "0 experiment properties\n";
+  out << "Running on " << host << "\n";
+  out << "Starting at " << date << "\n";
+  out << "<<<|\nMotionBenchMaker Panda " << scene << " via fiore_bench_mbm; edge resolution "
+      << o.edgeResolution << " rad, range " << o.range << "\n|>>>\n";
+  out << "<<<|\n2 vCPU\n|>>>\n";
+  out << o.seed << " is the random seed\n";
+  out << o.timeLimit << " seconds per run\n";
+  out << "0 MB per run\n";
+  out << "1 runs per planner\n";
+  out << seconds << " seconds spent to collect the data\n";
+  out << "0 enum types\n";
+  out << ps.size() << " planners\n";
+  for (const PlannerSetup& p : ps) {
+    out << p.name << "\n";
+    out << "1 common properties\n";
+    out << "collision_checker = " << p.checker << "\n";
+    out << "10 properties for each run\n"
+           "problem INTEGER\nvalid BOOLEAN\nsolved BOOLEAN\npath_in_collision BOOLEAN\n"
+           "status INTEGER\ntime REAL\nsimplification time REAL\nsolution length REAL\n"
+           "simplified solution length REAL\nsimplified solution waypoints INTEGER\n";
+    std::vector<const Run*> rs;
+    for (const Run& r : p.runs) {
+      if (r.scene == scene) rs.push_back(&r);
+    }
+    out << rs.size() << " runs\n";
+    for (const Run* r : rs) {
+      out << r->problem << "; " << r->valid << "; " << r->solved << "; " << r->collided << "; "
+          << static_cast<int>(r->code) << "; " << r->planTime << "; ";
+      if (r->solved) {
+        out << r->simplifyTime << "; " << r->initialLength << "; " << r->simplifiedLength << "; "
+            << r->simplifiedWaypoints << "; ";
+      } else {
+        out << "; ; ; ; ";
+      }
+      out << "\n";
+    }
+    out << ".\n";
+  }
+}
+
+}  // namespace
+
+int runMbm(const MbmOptions& o) {
+  ompl::RNG::setSeed(o.seed);  // effective only before the process's first OMPL RNG
+  ensureExtracted(o);
+  std::vector<std::string> scenes;
+  if (o.scenes.empty()) {
+    scenes = kScenes;
+  } else {
+    for (std::string s : o.scenes) {
+      if (s.size() > 6 && s.compare(s.size() - 6, 6, "_panda") == 0) s.resize(s.size() - 6);
+      if (std::find(kScenes.begin(), kScenes.end(), s) == kScenes.end()) {
+        std::string list;
+        for (const auto& k : kScenes)
+          list += (list.empty() ? "" : ", ") + k;
+        throw Error(ErrorCode::kInvalidArgument, "fiore bench mbm", "--scene",
+                    "unknown scene '" + s + "' (scenes: " + list + ")");
+      }
+      scenes.push_back(s);
+    }
+  }
+  const auto robot = moveit::loadRobotDescription((fs::path(o.dataDir) / "panda.urdf").string(),
+                                                  (fs::path(o.dataDir) / "panda.srdf").string());
+  // Our checker's robot: the meshes as tight enclosing spheres (sphere_model.hpp explains why).
+  moveit::RobotDescription sphereRobot;
+  if (o.withSphereChecker) {
+    sphereRobot = {moveit::sphereApproximatedModel(*robot.model, o.sphereResolution), robot.srdf};
+    std::size_t n = 0;
+    for (const Link& l : sphereRobot.model->links)
+      n += l.collisions.size();
+    std::printf("Panda sphere model for the sphere checker: %zu spheres (voxel %.3g m)\n", n,
+                o.sphereResolution);
+  }
+  moveit::TightSphereOptions to;
+  to.cell = o.sphereResolution;
+  to.clusterCell = o.clusterResolution;
+
+  ArmPlannerOptions po;
+  po.edge_resolution = o.edgeResolution;
+  po.range = o.range;
+  po.simplify = false;  // simplified below, timed on its own
+  // Only segment ends are sampled: the MBM figures are about planning, and a 10 ms sampled
+  // trajectory of a raw RRT path costs more than the plan itself (tested in the unit tests).
+  po.trajectory_period = 1e6;
+
+  std::vector<PlannerSetup> planners;
+  planners.push_back(
+      {"fiore_RRTConnect_tight", "fiore sphere hierarchy + exact FCL confirmation", {}});
+  if (o.withSphereChecker) {
+    planners.push_back(
+        {"fiore_RRTConnect_spheres", "planner/collision sphere checker, tight Panda spheres", {}});
+  }
+  if (o.baseline) planners.push_back({"ompl_RRTConnect_FCL", "FCL 0.7 (MoveIt-style)", {}});
+
+  moveit::RequestConversionOptions conv;
+  conv.planner_id = "RRTConnect";  // MBM requests name MoveIt configs (BKPIECEGood)
+  conv.allowed_planning_time = o.timeLimit;
+  conv.num_planning_attempts = 1;
+
+  std::printf(
+      "MotionBenchMaker Panda: %zu scene(s), %s problems each; time limit %.3g s; edge "
+      "resolution %.3g rad; range %s; dense FCL re-check every %.3g rad\n",
+      scenes.size(), o.limit > 0 ? std::to_string(o.limit).c_str() : "all", o.timeLimit,
+      o.edgeResolution, o.range > 0 ? std::to_string(o.range).c_str() : "OMPL default",
+      o.recheckResolution);
+  bool anyCollided = false, anyError = false;
+  double buildSphere = 0, buildFcl = 0;
+  int built = 0;
+  for (const std::string& scene : scenes) {
+    const auto t0 = Clock::now();
+    const fs::path dir = fs::path(o.cacheDir) / "problems" / sceneDirName(scene);
+    const int count = o.limit > 0 ? std::min(o.limit, 100) : 100;
+    for (int i = 1; i <= count; ++i) {
+      char stem[32];
+      std::snprintf(stem, sizeof stem, "%04d.yaml", i);
+      Run base;
+      base.scene = scene;
+      base.problem = i;
+      try {
+        const auto ps =
+            moveit::loadPlanningSceneFile((dir / ("scene" + std::string(stem))).string());
+        const auto rq =
+            moveit::loadMotionPlanRequestFile((dir / ("request" + std::string(stem))).string());
+        const auto tb0 = Clock::now();
+        const ScenePtr S = moveit::makeCollisionScene(robot, ps);
+        const MotionPlanRequest req = moveit::toPlanRequest(rq, *S, &ps, conv);
+        const CheckerPtr fcl = makeFclChecker(S);
+        const auto tb1 = Clock::now();
+        const CheckerPtr tight = moveit::makeTightSphereChecker(S, to);
+        CheckerPtr spheres;
+        if (o.withSphereChecker) {
+          SphereCheckerOptions so;
+          so.resolution = o.sphereResolution;
+          so.maxSpheresPerGeometry = o.maxSpheresPerGeometry;
+          spheres = makeSphereChecker(
+              CollisionScene::create(sphereRobot.model, sphereRobot.srdf, S->objects()), so);
+        }
+        const auto tb2 = Clock::now();
+        buildFcl += std::chrono::duration<double>(tb1 - tb0).count();
+        buildSphere += std::chrono::duration<double>(tb2 - tb1).count();
+        ++built;
+
+        const std::vector<int> joints = groupJointIndices(S->robot(), S->srdf(), req.group_name);
+        std::vector<int> qIndex;
+        Eigen::VectorXd goal(static_cast<Eigen::Index>(joints.size()));
+        for (std::size_t k = 0; k < joints.size(); ++k) {
+          const Joint& j = S->robot().joints[joints[k]];
+          qIndex.push_back(j.qIndex);
+          goal[static_cast<Eigen::Index>(k)] = req.goal.joints.at(j.name);
+        }
+        const AllowedMatrix acm(*S, req.allowed);
+        QueryOptions qo;
+        qo.allowed = &acm;
+        auto fclWs = fcl->makeWorkspace();
+        SegmentChecker exact(*fclWs, req.start_state, qIndex, qo);
+        Eigen::VectorXd start(goal.size());
+        for (std::size_t k = 0; k < qIndex.size(); ++k)
+          start[static_cast<Eigen::Index>(k)] = req.start_state.q[qIndex[k]];
+        base.valid = exact.stateFree(start) && exact.stateFree(goal);
+
+        for (PlannerSetup& p : planners) {
+          Run r = base;
+          const CheckerPtr& checker = p.name == "fiore_RRTConnect_tight"     ? tight
+                                      : p.name == "fiore_RRTConnect_spheres" ? spheres
+                                                                             : fcl;
+          const ArmPlanner planner(checker, po);
+          auto ws = checker->makeWorkspace();
+          const MotionPlanResponse res = planner.plan(req, *ws);
+          r.code = res.error_code;
+          r.planTime = res.planning_time;
+          if (res.error_code == PlanErrorCode::kSuccess) {
+            r.initialLength = pathLength(res.path);
+            r.initialWaypoints = static_cast<int>(res.path.size());
+            SegmentChecker sc(*ws, req.start_state, qIndex, qo);
+            const auto ts = Clock::now();
+            const auto simple = shortcut(res.path, sc, o.edgeResolution);
+            r.simplifyTime = std::chrono::duration<double>(Clock::now() - ts).count();
+            r.simplifiedLength = pathLength(simple);
+            r.simplifiedWaypoints = static_cast<int>(simple.size());
+            std::vector<CollisionPair> pairs;
+            const double hitInitial = exact.firstCollision(res.path, o.recheckResolution, &pairs);
+            const double hit = hitInitial >= 0
+                                   ? hitInitial
+                                   : exact.firstCollision(simple, o.recheckResolution, &pairs);
+            if (hit >= 0) {
+              r.collided = true;
+              anyCollided = true;
+              std::printf(
+                  "!!! PATH IN COLLISION: %s problem %d, planner %s: %s path, segment %.3f: %s\n",
+                  scene.c_str(), i, p.name.c_str(), hitInitial >= 0 ? "initial" : "simplified", hit,
+                  pairs.empty() ? "?" : describe(*S, pairs.front()).c_str());
+            } else {
+              r.solved = true;
+            }
+          }
+          if (o.verbose) {
+            std::printf("%s %03d %-26s valid=%d %-26s plan %s simp %s len %.2f -> %.2f %s\n",
+                        scene.c_str(), i, p.name.c_str(), r.valid, toString(r.code),
+                        fmtUs(r.planTime).c_str(), fmtUs(r.simplifyTime).c_str(), r.initialLength,
+                        r.simplifiedLength, res.message.c_str());
+          }
+          p.runs.push_back(r);
+        }
+      } catch (const Error& e) {
+        anyError = true;
+        std::printf("!!! %s problem %d: %s\n", scene.c_str(), i, e.what());
+        for (PlannerSetup& p : planners)
+          p.runs.push_back(base);
+      }
+    }
+    writeLog(o, scene, planners, std::chrono::duration<double>(Clock::now() - t0).count());
+    std::fflush(stdout);
+  }
+  for (const PlannerSetup& p : planners)
+    printTable(p, scenes);
+  if (o.baseline) {
+    auto medianOf = [](const PlannerSetup& p) {
+      std::vector<double> t;
+      for (const Run& r : p.runs) {
+        if (r.valid && r.solved) t.push_back(r.planTime);
+      }
+      return quantile(t, 0.5);
+    };
+    const double a = medianOf(planners.front()), b = medianOf(planners.back());
+    std::printf("\nmedian planning time: ours %s, OMPL + FCL %s: %.1fx lower\n", fmtUs(a).c_str(),
+                fmtUs(b).c_str(), b / a);
+  }
+  if (built > 0) {
+    std::printf(
+        "scene build per problem (not in planning time): FCL %s, sphere hierarchy (+ sphere "
+        "checker if on) %s\n",
+        fmtUs(buildFcl / built).c_str(), fmtUs(buildSphere / built).c_str());
+  }
+  std::printf("OMPL benchmark logs: %s/mbm_<scene>.log\n", o.outDir.c_str());
+  return (anyCollided || anyError) ? 1 : 0;
+}
+
+}  // namespace fiore::bench

@@ -1,0 +1,42 @@
+#pragma once
+// MotionBenchMaker (Panda, 7 scenes x 100 problems) through fiore's MoveIt input: our default
+// planner (RRTConnect + sphere hierarchy with exact confirmation) and the OMPL RRTConnect + FCL
+// baseline configured as MoveIt would, on every problem in the same run. Every returned path is
+// re-checked densely with FCL against the exact meshes; a colliding path is a failure, printed
+// loudly. Shared by the fiore_bench_mbm executable and `fiore bench mbm`.
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace fiore::bench {
+
+struct MbmOptions {
+  std::string dataDir = "/work/shared/benchmarks/mbm-panda";  // problems.tar.bz2, panda.*
+  std::string cacheDir = "build/mbm-cache";                   // problems/ extracted here
+  std::string outDir = "out/bench";                           // OMPL benchmark logs
+  std::vector<std::string> scenes;  // empty = all seven; names with or without "_panda"
+  int limit = 0;                    // problems per scene, 0 = all
+  double timeLimit = 1.0;           // s per problem and planner
+  bool baseline = true;             // also run OMPL RRTConnect + FCL
+  // Shared by both planners (the comparison is about collision checking, not tuning).
+  double edgeResolution = 0.01;      // rad, L2 joint step between checked edge states
+  double range = 0.0;                // RRTConnect range, 0 = OMPL's default (MoveIt's too)
+  double recheckResolution = 0.005;  // rad, dense FCL re-check step
+  // Our default checker: planner/moveit's sphere hierarchy + exact FCL confirmation
+  // (tight_sphere_checker.hpp), with these voxels.
+  double sphereResolution = 0.03;   // m, fine sphere voxel
+  double clusterResolution = 0.08;  // m, cluster voxel
+  // Also run planner/collision's sphere checker on the tight sphere model of the Panda
+  // (sphere_model.hpp); off by default: at 2,700 spheres it is slower than FCL.
+  bool withSphereChecker = false;
+  int maxSpheresPerGeometry = 256;
+  std::uint64_t seed = 1;
+  bool verbose = false;  // one line per problem
+};
+
+// Returns 0 when every planner's returned paths were collision-free, 1 when any path collided
+// (or a problem file could not be read), after printing the tables.
+int runMbm(const MbmOptions& options);
+
+}  // namespace fiore::bench

@@ -1,0 +1,24 @@
+# planner/moveit: MoveIt PlanningScene / MotionPlanRequest (YAML or JSON text) into fiore's
+# collision scene and arm planner request. yaml-cpp from Debian; its headers stay in the .cpp.
+find_package(yaml-cpp REQUIRED)
+find_package(fcl REQUIRED)
+
+add_library(fiore_planner_moveit
+  moveit_io.cpp
+  sphere_model.cpp
+  tight_sphere_checker.cpp
+)
+add_library(fiore::planner_moveit ALIAS fiore_planner_moveit)
+target_link_libraries(fiore_planner_moveit
+  PUBLIC fiore::planner_arm fiore::planner_collision fiore::core
+  PRIVATE fiore::options yaml-cpp fcl)
+get_target_property(_fiore_yaml_inc yaml-cpp INTERFACE_INCLUDE_DIRECTORIES)
+target_include_directories(fiore_planner_moveit SYSTEM PRIVATE ${_fiore_yaml_inc})
+
+include(GNUInstallDirs)
+install(TARGETS fiore_planner_moveit
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(FILES moveit_io.hpp sphere_model.hpp tight_sphere_checker.hpp DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/fiore/planner/moveit)
+# The sphere-hierarchy loops are the planner's hot path.
+set_source_files_properties(tight_sphere_checker.cpp PROPERTIES COMPILE_OPTIONS "-O3")
