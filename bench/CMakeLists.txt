@@ -3,4 +3,5 @@
 add_subdirectory(planner)
 add_subdirectory(base)
 add_subdirectory(twin)
+add_subdirectory(server)
 add_subdirectory(mbm)

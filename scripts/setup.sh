@@ -8,13 +8,13 @@ cd "$(dirname "$0")/.."
 
 # Exactly the Debian packages the project builds and tests with.
 PACKAGES=(
-  build-essential cmake pkg-config ccache clang-format python3
+  build-essential cmake pkg-config ccache clang-format python3 clang libclang-rt-14-dev
   libeigen3-dev liburdfdom-dev libtinyxml2-dev
-  nlohmann-json3-dev libspdlog-dev libcli11-dev
+  nlohmann-json3-dev libspdlog-dev libcli11-dev libasio-dev
   libopencv-core-dev libopencv-imgproc-dev libopencv-imgcodecs-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libbullet-dev libosmesa6-dev
-  libfcl-dev libccd-dev libompl-dev
+  libfcl-dev libccd-dev libompl-dev libyaml-cpp-dev
   libboost-serialization-dev libboost-filesystem-dev libboost-system-dev
 )
 

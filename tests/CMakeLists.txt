@@ -6,6 +6,7 @@ add_subdirectory(worlds)
 add_subdirectory(perception)
 add_subdirectory(twin)
 add_subdirectory(planner)
+add_subdirectory(server)
 
 # Repository hygiene: module dependency rules (docs/ARCHITECTURE.md) and formatting.
 add_test(NAME repo.dependency_rules COMMAND bash ${CMAKE_SOURCE_DIR}/scripts/check_dependencies.sh)
