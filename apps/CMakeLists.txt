@@ -9,3 +9,17 @@ target_link_libraries(fiore PRIVATE fiore::core fiore::robots fiore::worlds
   CLI11::CLI11 nlohmann_json::nlohmann_json)
 # fiore twin ...
 target_link_libraries(fiore PRIVATE fiore::twin fiore::opencv)
+# fiore serve / fiore call
+target_sources(fiore PRIVATE server_commands.cpp)
+target_link_libraries(fiore PRIVATE fiore::server)
+# fiore bench mbm
+target_sources(fiore PRIVATE bench_commands.cpp)
+target_link_libraries(fiore PRIVATE fiore::bench_mbm_runner)
+# fiore perception eval: the harness is a library (bench/perception and tests use it too)
+add_library(fiore_apps_perception_eval STATIC perception_eval.cpp)
+add_library(fiore::apps_perception_eval ALIAS fiore_apps_perception_eval)
+target_link_libraries(fiore_apps_perception_eval
+  PUBLIC fiore::core
+  PRIVATE fiore::options fiore::perception fiore::twin fiore::worlds fiore::robots fiore::opencv)
+target_sources(fiore PRIVATE perception_commands.cpp)
+target_link_libraries(fiore PRIVATE fiore::apps_perception_eval)

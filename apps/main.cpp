@@ -5,8 +5,11 @@
 #include <string>
 #include <vector>
 
+#include "apps/bench_commands.hpp"
 #include "apps/exit_codes.hpp"
 #include "apps/kin_commands.hpp"
+#include "apps/perception_commands.hpp"
+#include "apps/server_commands.hpp"
 #include "apps/twin_commands.hpp"
 #include "apps/world_commands.hpp"
 #include "core/error.hpp"
@@ -122,6 +125,91 @@ int main(int argc, char** argv) {
   twinStepCmd->add_option("--out", tstep.outDir, "Output directory")->capture_default_str();
   twinStepCmd->add_option("--seed", tstep.seed, "Noise seed")->capture_default_str();
 
+  // fiore serve / fiore call
+  ServeOptions serveOpt;
+  auto* serveCmd = app.add_subcommand(
+      "serve",
+      "JSON-RPC 2.0 server on a Unix socket (and optionally 127.0.0.1 TCP); docs/PROTOCOL.md");
+  serveCmd->add_option("--socket", serveOpt.socketPath,
+                       "Unix socket path (default: $XDG_RUNTIME_DIR/fiore.sock)");
+  serveCmd->add_flag("--no-unix", serveOpt.noUnix, "Do not listen on a Unix socket (TCP only)");
+  auto* serveTcp = serveCmd->add_option("--tcp", serveOpt.tcpPort, "Also listen on 127.0.0.1:PORT")
+                       ->check(CLI::Range(0, 65535));
+  auto* serveToken =
+      serveCmd->add_option("--token", serveOpt.token, "Token TCP clients must present");
+  serveTcp->needs(serveToken);
+  serveCmd->add_option("--workers", serveOpt.workers, "Worker threads (0: one per core)")
+      ->check(CLI::Range(0, 256));
+  serveCmd->add_option("--max-message-bytes", serveOpt.maxMessageBytes, "Largest message")
+      ->capture_default_str()
+      ->check(CLI::Range(std::size_t{64}, std::size_t{1} << 30));
+  serveCmd->add_option("--max-connections", serveOpt.maxConnections, "Concurrent connections")
+      ->capture_default_str();
+  serveCmd->add_option("--max-queued", serveOpt.maxQueued, "Requests waiting for a worker")
+      ->capture_default_str();
+  serveCmd->add_option("--request-timeout", serveOpt.requestTimeout, "Default deadline, s")
+      ->capture_default_str()
+      ->check(CLI::Range(0.001, 3600.0));
+  serveCmd->add_flag("--default-world", serveOpt.defaultWorld, "Load the embedded default world");
+  CallOptions callOpt;
+  auto* callCmd = app.add_subcommand("call", "Send one JSON-RPC request to a running fiore serve");
+  callCmd->add_option("method", callOpt.method, "Method name, e.g. server.info")->required();
+  callCmd->add_option("params", callOpt.params, "Params as a JSON object")->capture_default_str();
+  callCmd->add_option("--socket", callOpt.socketPath, "Unix socket path");
+  auto* callTcp = callCmd->add_option("--tcp", callOpt.tcpPort, "Connect to 127.0.0.1:PORT")
+                      ->check(CLI::Range(1, 65535));
+  auto* callToken = callCmd->add_option("--token", callOpt.token, "Server token (TCP)");
+  callTcp->needs(callToken);
+  callCmd->add_option("--timeout", callOpt.timeout, "Seconds to wait")->capture_default_str();
+
+  // fiore bench ...
+  auto* benchCmd = app.add_subcommand("bench", "Benchmarks that print figures against peers");
+  benchCmd->require_subcommand(1);
+  BenchMbmOptions mbm;
+  auto* mbmCmd = benchCmd->add_subcommand(
+      "mbm", "MotionBenchMaker (Panda): our planner vs OMPL RRTConnect + FCL, same run");
+  mbmCmd->add_option("--data", mbm.dataDir, "Dir with problems.tar.bz2, panda.urdf/.srdf")
+      ->capture_default_str();
+  mbmCmd->add_option("--cache", mbm.cacheDir, "Where problems are extracted")
+      ->capture_default_str();
+  mbmCmd->add_option("--out", mbm.outDir, "OMPL benchmark logs (Planner Arena)")
+      ->capture_default_str();
+  mbmCmd->add_option("--scene", mbm.scenes, "Scene(s) to run, e.g. box (default: all seven)");
+  mbmCmd->add_option("--limit", mbm.limit, "Problems per scene (0 = all 100)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 100));
+  mbmCmd->add_option("--time-limit", mbm.timeLimit, "Seconds per problem and planner")
+      ->capture_default_str()
+      ->check(CLI::Range(0.001, 600.0));
+  mbmCmd->add_option("--edge-resolution", mbm.edgeResolution, "Edge check step (rad), both")
+      ->capture_default_str()
+      ->check(CLI::Range(1e-4, 1.0));
+  mbmCmd->add_option("--range", mbm.range, "RRTConnect range (0 = OMPL default), both")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 100.0));
+  mbmCmd->add_option("--seed", mbm.seed, "OMPL random seed")->capture_default_str();
+  mbmCmd->add_flag("--no-baseline", mbm.noBaseline, "Skip OMPL RRTConnect + FCL");
+  mbmCmd->add_flag("--with-sphere-checker", mbm.withSphereChecker,
+                   "Also run planner/collision's sphere checker");
+  mbmCmd->add_flag("--per-problem", mbm.verbose, "One line per problem and planner");
+
+  // fiore perception ...
+  auto* perceptionCmd = app.add_subcommand("perception", "Perception: evaluation on the twin");
+  perceptionCmd->require_subcommand(1);
+  PerceptionEvalOptions pev;
+  auto* pevCmd = perceptionCmd->add_subcommand(
+      "eval", "Render randomized views, score thesis vs fiore against ground truth");
+  pevCmd->add_option("--views", pev.views, "Number of views")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 10000));
+  pevCmd->add_option("--seed", pev.seed, "Worlds and views seed")->capture_default_str();
+  pevCmd->add_option("--out", pev.outDir, "Overlay PNGs and worlds")->capture_default_str();
+  pevCmd->add_option("--config", pev.config, "thesis, fiore or both")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"thesis", "fiore", "both"}));
+  bool pevNoOverlays = false;
+  pevCmd->add_flag("--no-overlays", pevNoOverlays, "Skip the overlay PNGs");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -143,6 +231,13 @@ int main(int argc, char** argv) {
       return twinRender(tren);
     }
     if (*twinStepCmd) return twinStep(tstep);
+    if (*serveCmd) return serve(serveOpt);
+    if (*mbmCmd) return benchMbm(mbm);
+    if (*pevCmd) {
+      pev.overlays = !pevNoOverlays;
+      return perceptionEval(pev);
+    }
+    if (*callCmd) return call(callOpt);
     if (*generate) return worldGenerate(gen);
     if (*describe) return worldDescribe(desc);
     if (*defaultSpec) return worldDefaultSpec();

@@ -3,7 +3,9 @@
 add_library(fiore_perception
   color.cpp
   localization.cpp
+  peduncle.cpp
   pipeline.cpp
+  refine.cpp
   segmentation.cpp
   types.cpp
 )

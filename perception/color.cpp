@@ -8,6 +8,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "core/error.hpp"
+#include "perception/types.hpp"
 
 namespace fiore::perception {
 
@@ -78,6 +79,30 @@ std::vector<cv::Vec2f> lloyd(const cv::Mat& samples, std::vector<cv::Vec2f> cent
 }
 
 }  // namespace
+
+cv::Mat normalizeBrightness(const cv::Mat& bgr, int min_value) {
+  validateColor(bgr, nullptr);
+  if (min_value < 1 || min_value > 255)
+    throw Error(ErrorCode::kInvalidArgument, "normalizeBrightness", "min_value",
+                "must be in [1, 255], got " + std::to_string(min_value));
+  // 16.16 fixed-point reciprocals: one multiply per channel.
+  std::uint32_t scale[256];
+  for (int m = 0; m < 256; ++m)
+    scale[m] = m >= min_value ? static_cast<std::uint32_t>((255u << 16) / m) : 0u;
+  cv::Mat out(bgr.size(), CV_8UC3);
+  for (int y = 0; y < bgr.rows; ++y) {
+    const auto* in = bgr.ptr<cv::Vec3b>(y);
+    auto* o = out.ptr<cv::Vec3b>(y);
+    for (int x = 0; x < bgr.cols; ++x) {
+      const cv::Vec3b p = in[x];
+      const std::uint32_t k = scale[std::max({p[0], p[1], p[2]})];
+      for (int c = 0; c < 3; ++c)
+        o[x][c] =
+            static_cast<std::uint8_t>(std::min<std::uint32_t>(255u, (p[c] * k + 32768u) >> 16));
+    }
+  }
+  return out;
+}
 
 cv::Mat rangeMask(const cv::Mat& bgr, const RgbRange& range) {
   requireBgr(bgr, "rangeMask");

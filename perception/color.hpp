@@ -28,6 +28,12 @@ struct RgbRange {
   static RgbRange ripeness() { return {240, 180, 255, 0, 40, std::nullopt}; }
 };
 
+// Brightness normalization (fiore): every pixel scaled so its largest channel is 255, which
+// keeps hue and saturation and removes the light level (shading, flash fall-off, dim light)
+// that the thesis' absolute RGB ranges are sensitive to. Pixels whose largest channel is below
+// `min_value` (too dark for a reliable hue) become black. Returns a new CV_8UC3 image.
+cv::Mat normalizeBrightness(const cv::Mat& bgr, int min_value);
+
 // CV_8U 0/255 mask of the pixels of `bgr` (CV_8UC3) inside `range`.
 cv::Mat rangeMask(const cv::Mat& bgr, const RgbRange& range);
 // Share of the non-zero pixels of `mask` (CV_8U, same size) whose colour is inside `range`;

@@ -12,6 +12,8 @@ namespace fiore::perception {
 PipelineConfig PipelineConfig::thesis() {
   PipelineConfig c;
   c.name = "thesis";
+  c.colour_stage = ColourStage::kKmeans;
+  c.normalize_min_value = 0;
   c.kmeans.clusters = 3;  // listing B.1: n_Clusters = 3, 'NumAttempt', 3
   c.kmeans.attempts = 3;
   c.kmeans.fit_samples = 0;
@@ -34,7 +36,11 @@ PipelineConfig PipelineConfig::thesis() {
 PipelineConfig PipelineConfig::fiore() {
   PipelineConfig c;
   c.name = "fiore";
-  c.kmeans.clusters = 3;
+  c.colour_stage = ColourStage::kPixelRange;
+  c.normalize_min_value = 20;
+  // Normalized colours bring soil and wood close to the petals' orange: one more cluster keeps
+  // them apart (sky/walls, leaves, soil, flowers).
+  c.kmeans.clusters = 4;
   c.kmeans.attempts = 3;
   c.kmeans.fit_samples = 20000;
   c.reuse_centres = true;
@@ -66,6 +72,8 @@ void PipelineConfig::validate() const {
   if (!(presence_fraction >= 0 && presence_fraction <= 1))
     bad("presence_fraction", "must be in [0, 1]");
   if (!(ripe_fraction >= 0 && ripe_fraction <= 1)) bad("ripe_fraction", "must be in [0, 1]");
+  if (normalize_min_value < 0 || normalize_min_value > 255)
+    bad("normalize_min_value", "must be in [0, 255]");
   if (min_area < 0) bad("min_area", "must be >= 0");
   if (close_radius < 0) bad("close_radius", "must be >= 0");
   if (!(split.peak_ratio > 0 && split.peak_ratio < 1)) bad("split.peak_ratio", "must be in (0, 1)");
@@ -98,37 +106,48 @@ FlowerDetector::FlowerDetector(PipelineConfig config) : config_(std::move(config
   config_.validate();
 }
 
-DetectionResult FlowerDetector::detect(const cv::Mat& bgr, View view) {
-  validateColor(bgr, nullptr);
+DetectionResult FlowerDetector::detect(const cv::Mat& raw, View view) {
+  validateColor(raw, nullptr);
+  const cv::Mat bgr =
+      config_.normalize_min_value > 0 ? normalizeBrightness(raw, config_.normalize_min_value) : raw;
   DetectionResult out;
   out.view = view;
-  const cv::Mat ab = abPlane(bgr);
+  cv::Mat clusterMask;
+  if (config_.colour_stage == ColourStage::kPixelRange) {
+    // Brightness-normalized colours make the identification range a per-pixel test: no
+    // clusters for small or dim flowers to be merged into.
+    clusterMask = rangeMask(bgr, config_.identification);
+    out.flowers_present = cv::countNonZero(clusterMask) >= std::max(config_.min_area, 1);
+  } else {
+    const cv::Mat ab = abPlane(bgr);
 
-  const bool reuse = config_.reuse_centres && !centres_.empty();
-  out.clustering = clusterAb(bgr, ab, config_.kmeans, config_.identification,
-                             reuse ? centres_ : std::vector<cv::Vec2f>{});
-  out.flower_clusters = flowerClusters(out.clustering, config_.cluster_rule);
-  if (reuse && out.flower_clusters.empty()) {
-    // The scene may have changed under the old centres: refit from scratch once.
-    out.clustering = clusterAb(bgr, ab, config_.kmeans, config_.identification);
+    const bool reuse = config_.reuse_centres && !centres_.empty();
+    out.clustering = clusterAb(bgr, ab, config_.kmeans, config_.identification,
+                               reuse ? centres_ : std::vector<cv::Vec2f>{});
     out.flower_clusters = flowerClusters(out.clustering, config_.cluster_rule);
-  }
-  if (config_.reuse_centres) centres_ = out.clustering.centres;
+    if (reuse && out.flower_clusters.empty()) {
+      // The scene may have changed under the old centres: refit from scratch once.
+      out.clustering = clusterAb(bgr, ab, config_.kmeans, config_.identification);
+      out.flower_clusters = flowerClusters(out.clustering, config_.cluster_rule);
+    }
+    if (config_.reuse_centres) centres_ = out.clustering.centres;
 
-  if (!config_.merge_passing_clusters && out.flower_clusters.size() > 1)
-    out.flower_clusters.erase(out.flower_clusters.begin() + 1, out.flower_clusters.end());
-  // Presence (4.3.2): the best flower cluster must hold enough identification-range pixels.
-  out.flowers_present =
-      !out.flower_clusters.empty() &&
-      out.clustering.identified_fraction[out.flower_clusters[0]] >= config_.presence_fraction;
+    if (!config_.merge_passing_clusters && out.flower_clusters.size() > 1)
+      out.flower_clusters.erase(out.flower_clusters.begin() + 1, out.flower_clusters.end());
+    // Presence (4.3.2): the best flower cluster must hold enough identification-range pixels.
+    out.flowers_present =
+        !out.flower_clusters.empty() &&
+        out.clustering.identified_fraction[out.flower_clusters[0]] >= config_.presence_fraction;
+    if (out.flowers_present) {
+      clusterMask = cv::Mat::zeros(bgr.size(), CV_8U);
+      for (int k : out.flower_clusters)
+        clusterMask |= (out.clustering.labels == k);
+    }
+  }
   if (!out.flowers_present) {
     out.flower_mask = cv::Mat::zeros(bgr.size(), CV_8U);
     return out;
   }
-
-  cv::Mat clusterMask = cv::Mat::zeros(bgr.size(), CV_8U);
-  for (int k : out.flower_clusters)
-    clusterMask |= (out.clustering.labels == k);
 
   cv::Mat bw =
       config_.binarize == Binarize::kOtsuGray ? binarizeOtsu(bgr, clusterMask) : clusterMask;

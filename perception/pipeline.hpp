@@ -3,9 +3,11 @@
 //  - thesis(): the thesis' pipeline as published (listing B.1 + C.1, 4.3.2-4.3.4): k-means on
 //    every pixel, one flower cluster by the mean-RGB rule, Otsu binarization, bwareaopen(20),
 //    imfill, labelling; depth at the shrunk centroid; pre-approach eta along the optical axis.
-//  - fiore(): subsample-fit k-means with centres reused across frames, all clusters passing
-//    the rule, touching flowers split, robust median depth on reprojected masks, pre-approach
-//    exactly eta along the viewing ray with a continuous roll.
+//  - fiore(): brightness-normalized colour (shading and light level removed, hue kept) tested
+//    per pixel against the identification range (the k-means path stays available: subsample
+//    fit, centres reused, all passing clusters merged), touching flowers split, robust median
+//    depth on reprojected masks, pre-approach exactly eta along the viewing ray with a
+//    continuous roll. refine.hpp and peduncle.hpp add the depth-based steps after localization.
 
 #include <string>
 #include <vector>
@@ -20,6 +22,11 @@ namespace fiore::perception {
 // Far view: identification only (is there a flower?); close view: ripeness too (4.3.3).
 enum class View { kFar, kClose };
 
+enum class ColourStage {
+  kKmeans,      // appendix B: k-means in a*b*, flower clusters by the mean-RGB rule
+  kPixelRange,  // the identification range per pixel (meant for brightness-normalized colour)
+};
+
 enum class Binarize {
   kOtsuGray,     // listing C.1: grey of the masked cluster image, Otsu threshold
   kClusterMask,  // the cluster's label mask itself (no threshold to fool on dark petals)
@@ -28,6 +35,8 @@ enum class Binarize {
 struct PipelineConfig {
   std::string name = "fiore";
   // Colour
+  ColourStage colour_stage = ColourStage::kKmeans;
+  int normalize_min_value = 0;  // > 0: normalizeBrightness() first (fiore); 0: raw RGB (thesis)
   KmeansParams kmeans;
   bool reuse_centres = false;  // seed the next frame's fit with this frame's centres
   MeanRgbRule cluster_rule;
@@ -66,7 +75,8 @@ class FlowerDetector {
   explicit FlowerDetector(PipelineConfig config);
   const PipelineConfig& config() const { return config_; }
 
-  // Colour stage + separation on one BGR8 image. In the far view the detections carry the
+  // Colour stage + separation on one BGR8 image (brightness-normalized first when the config
+  // says so). In the far view the detections carry the
   // identification result and ripe = false; in the close view ripeness is evaluated.
   DetectionResult detect(const cv::Mat& bgr, View view = View::kClose);
 

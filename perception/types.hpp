@@ -48,6 +48,7 @@ enum class FlowerType {
   kUnknown,
   kOpen,    // ripe colours (close-view ripeness range): an open male flower, ready to pick
   kClosed,  // flower colours but not ripe ones: closed, unripe or seen from afar
+  kSmall,   // flower colours on a bloom too small for an open male (refine.hpp): female
 };
 
 struct Detection {

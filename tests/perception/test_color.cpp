@@ -138,3 +138,24 @@ TEST(Kmeans, RejectsBadParameters) {
 
 }  // namespace
 }  // namespace fiore::perception
+
+namespace fiore::perception {
+namespace {
+
+TEST(Color, NormalizeBrightnessKeepsHueAndDropsTheLightLevel) {
+  cv::Mat img(1, 4, CV_8UC3);
+  img.at<cv::Vec3b>(0, 0) = cv::Vec3b(0, 110, 128);  // a shaded ripe petal (BGR)
+  img.at<cv::Vec3b>(0, 1) = cv::Vec3b(0, 220, 255);  // already at full brightness
+  img.at<cv::Vec3b>(0, 2) = cv::Vec3b(5, 4, 10);     // too dark for a hue
+  img.at<cv::Vec3b>(0, 3) = cv::Vec3b(64, 64, 64);   // grey stays neutral
+  const cv::Mat n = normalizeBrightness(img, 20);
+  EXPECT_EQ(n.at<cv::Vec3b>(0, 0), cv::Vec3b(0, 219, 255));  // 110 * 255 / 128 = 219.1
+  EXPECT_EQ(n.at<cv::Vec3b>(0, 1), cv::Vec3b(0, 220, 255));
+  EXPECT_EQ(n.at<cv::Vec3b>(0, 2), cv::Vec3b(0, 0, 0));
+  EXPECT_EQ(n.at<cv::Vec3b>(0, 3), cv::Vec3b(255, 255, 255));
+  EXPECT_THROW(normalizeBrightness(img, 0), Error);
+  EXPECT_THROW(normalizeBrightness(cv::Mat(), 20), Error);
+}
+
+}  // namespace
+}  // namespace fiore::perception

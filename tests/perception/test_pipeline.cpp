@@ -147,10 +147,12 @@ TEST(Pipeline, NoFlowersNoDetections) {
 
 TEST(Pipeline, CentresAreReusedAcrossFrames) {
   const Scene s = plantScene();
-  FlowerDetector det(PipelineConfig::fiore());
+  PipelineConfig c = PipelineConfig::fiore();
+  c.colour_stage = ColourStage::kKmeans;  // fiore's k-means path
+  FlowerDetector det(c);
   EXPECT_TRUE(det.centres().empty());
   const DetectionResult first = det.detect(s.img);
-  ASSERT_EQ(det.centres().size(), 3u);
+  ASSERT_EQ(det.centres().size(), static_cast<std::size_t>(det.config().kmeans.clusters));
   const DetectionResult second = det.detect(s.img);
   ASSERT_EQ(second.detections.size(), first.detections.size());
   EXPECT_EQ(cv::countNonZero(first.flower_mask != second.flower_mask), 0);

@@ -1,0 +1,19 @@
+#pragma once
+// `fiore perception ...` subcommands. Parsing lives in main.cpp; these take plain options.
+#include <cstdint>
+#include <string>
+
+namespace fiore::apps {
+
+struct PerceptionEvalOptions {
+  int views = 24;
+  std::uint64_t seed = 1;
+  std::string outDir = "out/perception_eval";
+  std::string config = "both";  // thesis | fiore | both
+  bool overlays = true;
+};
+// Renders randomized views of small generated worlds (one per lighting mode), runs the chosen
+// configurations, prints the thesis-vs-fiore table and writes one overlay PNG per view.
+int perceptionEval(const PerceptionEvalOptions& options);
+
+}  // namespace fiore::apps

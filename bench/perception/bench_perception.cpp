@@ -1,0 +1,155 @@
+// fiore_bench_perception: milliseconds per frame of the far-view (detect + localize) and
+// close-view (detect + localize + peduncle) pipelines at 640x480 and 1280x720, thesis vs fiore
+// configuration on the same rendered frames in the same run; median and p95.
+// Goal (issue): fiore < 15 ms per 640x480 frame.
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <opencv2/imgproc.hpp>
+#include <string>
+#include <vector>
+
+#include "perception/localization.hpp"
+#include "perception/peduncle.hpp"
+#include "perception/pipeline.hpp"
+#include "perception/refine.hpp"
+#include "robots/robot_description.hpp"
+#include "twin/camera.hpp"
+#include "twin/twin.hpp"
+#include "worlds/spec.hpp"
+#include "worlds/world.hpp"
+
+namespace {
+
+using namespace fiore;
+using Clock = std::chrono::steady_clock;
+
+Pose lookAt(const Vec3& eye, const Vec3& target) {
+  const Vec3 z = (target - eye).normalized();
+  const Vec3 x = Vec3(0, 0, -1).cross(z).normalized();
+  Pose X = Pose::Identity();
+  X.linear().col(0) = x;
+  X.linear().col(1) = z.cross(x);
+  X.linear().col(2) = z;
+  X.translation() = eye;
+  return X;
+}
+
+struct Frames {
+  std::vector<perception::RgbdFrame> far, close;
+};
+
+// Renders `n` far (0.9 m) and close (0.35 m) views of ripe flowers at the given colour size.
+Frames render(twin::TwinCamera& cam, const robots::RobotDescription& robot,
+              const worlds::LoadedWorld& world, int w, int h, int n) {
+  CameraIntrinsics kc = cam.colorIntrinsics();
+  const double s = static_cast<double>(w) / kc.width;
+  kc = {w, h, kc.fx * s, kc.fy * s, w / 2.0, h / 2.0};
+  const CameraIntrinsics kd = cam.depthIntrinsics();
+  const Pose X_ColorDepth = robot.X_Tool0_CameraColor.inverse() * robot.X_Tool0_CameraDepth;
+  Frames out;
+  std::vector<const worlds::FlowerTruth*> ripe;
+  for (const auto& f : world.data.truth.flowers)
+    if (f.ripe) ripe.push_back(&f);
+  twin::render::Frame cf, df;
+  for (int i = 0; i < 2 * n; ++i) {
+    const worlds::FlowerTruth& f = *ripe[static_cast<std::size_t>(i / 2) % ripe.size()];
+    const bool close = i % 2 == 1;
+    const double side = f.aisle > f.bed ? 1.0 : -1.0;
+    const double az = 0.5 * std::sin(1.7 * i);
+    const Vec3 dir(std::sin(az), side * std::cos(az), 0.25);
+    const Pose X = lookAt(f.center + (close ? 0.35 : 0.9) * dir.normalized(), f.center);
+    cam.renderView(X, kc, 0.05, 10.0, cf, true, false, false, false);
+    cam.renderView(X * X_ColorDepth, kd, 0.05, 5.0, df, false, true, false, true);
+    perception::RgbdFrame fr;
+    cv::cvtColor(cv::Mat(h, w, CV_8UC3, cf.rgb.data()), fr.color, cv::COLOR_RGB2BGR);
+    fr.color_intrinsics = {w, h, kc.fx, kc.fy, kc.cx - 0.5, kc.cy - 0.5};
+    fr.depth = cv::Mat(kd.height, kd.width, CV_32F, df.depth.data()).clone();
+    fr.depth_intrinsics = {kd.width, kd.height, kd.fx, kd.fy, kd.cx - 0.5, kd.cy - 0.5};
+    fr.X_ColorDepth = X_ColorDepth;
+    (close ? out.close : out.far).push_back(std::move(fr));
+  }
+  return out;
+}
+
+struct Figures {
+  double median = 0, p95 = 0;
+  int detections = 0;
+};
+
+Figures time(const std::vector<perception::RgbdFrame>& frames, const perception::PipelineConfig& c,
+             bool close, bool fiorePath, int repeats) {
+  perception::FlowerDetector det(c);
+  const perception::PeduncleParams pp;
+  const perception::RefineParams rp;
+  std::vector<double> ms;
+  Figures fig;
+  for (int r = 0; r < repeats; ++r)
+    for (const auto& f : frames) {
+      const auto t0 = Clock::now();
+      auto res = det.detect(f.color, close ? perception::View::kClose : perception::View::kFar);
+      int n = 0;
+      if (fiorePath) {
+        auto located =
+            perception::refineDetections(std::move(res.detections), f, c.localization, rp, close);
+        if (close) {
+          const cv::Mat map = perception::depthToColorMap(f);
+          for (const auto& ld : located)
+            if (ld.detection.ripe && ld.location && ld.location->p_Camera_Flower.z() < 0.8)
+              n += perception::findPeduncle(ld.detection, f, pp, &map).found();
+        }
+        n += static_cast<int>(located.size());
+      } else {
+        n = static_cast<int>(perception::localizeAll(res.detections, f, c.localization).size());
+      }
+      ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+      if (r == 0) fig.detections += n;
+    }
+  std::sort(ms.begin(), ms.end());
+  fig.median = ms[ms.size() / 2];
+  fig.p95 = ms[std::min(ms.size() - 1, static_cast<std::size_t>(std::ceil(0.95 * ms.size())) - 1)];
+  return fig;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const int n = argc > 1 ? std::max(1, std::atoi(argv[1])) : 8;
+  const robots::RobotDescription robot = robots::loadRobotDescription();
+  worlds::GreenhouseSpec spec = worlds::defaultSpec();
+  spec.beds.count = 2;
+  spec.beds.plantsPerBed = 5;
+  const std::string dir =
+      (std::filesystem::temp_directory_path() / "fiore_bench_perception_world").string();
+  worlds::writeWorld(worlds::generateWorld(spec), dir);
+  const worlds::LoadedWorld world = worlds::loadWorld(dir);
+  twin::Twin tw(robot, world);
+  twin::CameraOptions co;
+  co.instanceIds = false;
+  twin::TwinCamera cam(tw, nullptr, co);
+
+  std::printf("fiore_bench_perception: %d far + %d close rendered views per size (%s)\n", n, n,
+              cam.renderer().description().c_str());
+  std::printf("%-10s %-6s %-7s %12s %12s %6s %8s\n", "size", "view", "config", "median ms",
+              "p95 ms", "dets", "ratio");
+  for (const auto& [w, h] : {std::pair{640, 480}, std::pair{1280, 720}}) {
+    const Frames fr = render(cam, robot, world, w, h, n);
+    for (int close = 0; close < 2; ++close) {
+      const auto& frames = close ? fr.close : fr.far;
+      const Figures th = time(frames, perception::PipelineConfig::thesis(), close, false, 1);
+      const Figures fi = time(frames, perception::PipelineConfig::fiore(), close, true, 5);
+      char size[16];
+      std::snprintf(size, sizeof size, "%dx%d", w, h);
+      std::printf("%-10s %-6s %-7s %12.2f %12.2f %6d %8s\n", size, close ? "close" : "far",
+                  "thesis", th.median, th.p95, th.detections, "1.0x");
+      char ratio[16];
+      std::snprintf(ratio, sizeof ratio, "%.1fx", th.median / std::max(fi.median, 1e-9));
+      std::printf("%-10s %-6s %-7s %12.2f %12.2f %6d %8s\n", size, close ? "close" : "far", "fiore",
+                  fi.median, fi.p95, fi.detections, ratio);
+    }
+  }
+  std::printf("goal: fiore < 15 ms per 640x480 frame (ratio: thesis median / fiore median)\n");
+  return 0;
+}

@@ -1,0 +1,116 @@
+#include "perception/refine.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <opencv2/imgproc.hpp>
+
+#include "core/error.hpp"
+
+namespace fiore::perception {
+
+void RefineParams::validate() const {
+  auto bad = [](const char* field, const char* why) {
+    throw Error(ErrorCode::kInvalidArgument, "RefineParams", field, why);
+  };
+  if (!(std::isfinite(merge_distance) && merge_distance >= 0))
+    bad("merge_distance", "must be finite and >= 0");
+  if (!(std::isfinite(min_major_axis) && min_major_axis >= 0))
+    bad("min_major_axis", "must be finite and >= 0");
+  if (!(ripe_fraction >= 0 && ripe_fraction <= 1)) bad("ripe_fraction", "must be in [0, 1]");
+}
+
+namespace {
+
+Detection mergeMasks(const std::vector<const Detection*>& parts) {
+  cv::Rect box = parts[0]->bbox;
+  for (const Detection* p : parts)
+    box |= p->bbox;
+  Detection m;
+  m.bbox = box;
+  m.mask = cv::Mat::zeros(box.size(), CV_8U);
+  double cx = 0, cy = 0, idf = 0, rf = 0, conf = 0;
+  for (const Detection* p : parts) {
+    cv::Mat roi = m.mask(cv::Rect(p->bbox.tl() - box.tl(), p->bbox.size()));
+    roi |= p->mask;
+    cx += p->centroid_color.x * p->area;
+    cy += p->centroid_color.y * p->area;
+    idf += p->identified_fraction * p->area;
+    rf += p->ripe_fraction * p->area;
+    m.area += p->area;
+    conf = std::max(conf, p->confidence);
+  }
+  const double a = std::max(m.area, 1);
+  m.centroid_color = {cx / a, cy / a};
+  m.identified_fraction = idf / a;
+  m.ripe_fraction = rf / a;
+  m.confidence = conf;
+  m.type = parts[0]->type;
+  return m;
+}
+
+// 4 sqrt(lambda_max) of the mask's second moments: the full length of a uniform disc / bar.
+double majorAxisPx(const Detection& d) {
+  const cv::Moments mo = cv::moments(d.mask, true);
+  if (mo.m00 <= 0) return 0;
+  const double a = mo.mu20 / mo.m00, b = mo.mu11 / mo.m00, c = mo.mu02 / mo.m00;
+  const double l = 0.5 * (a + c) + std::sqrt(0.25 * (a - c) * (a - c) + b * b);
+  return 4.0 * std::sqrt(std::max(l, 0.0));
+}
+
+}  // namespace
+
+std::vector<LocatedDetection> refineDetections(std::vector<Detection> dets, const RgbdFrame& f,
+                                               const LocalizationParams& lp, const RefineParams& rp,
+                                               bool close_view) {
+  rp.validate();
+  auto locs = localizeAll(dets, f, lp);
+  // Union-find over located pairs closer than merge_distance.
+  std::vector<std::size_t> parent(dets.size());
+  std::iota(parent.begin(), parent.end(), 0);
+  auto root = [&](std::size_t i) {
+    while (parent[i] != i)
+      i = parent[i] = parent[parent[i]];
+    return i;
+  };
+  for (std::size_t i = 0; i < dets.size(); ++i)
+    for (std::size_t j = i + 1; j < dets.size(); ++j)
+      if (locs[i] && locs[j] &&
+          (locs[i]->p_Camera_Flower - locs[j]->p_Camera_Flower).norm() < rp.merge_distance)
+        parent[root(j)] = root(i);
+
+  std::vector<LocatedDetection> out;
+  for (std::size_t i = 0; i < dets.size(); ++i) {
+    if (root(i) != i) continue;
+    std::vector<const Detection*> parts;
+    for (std::size_t j = 0; j < dets.size(); ++j)
+      if (root(j) == i) parts.push_back(&dets[j]);
+    LocatedDetection ld;
+    if (parts.size() == 1) {
+      ld.detection = std::move(dets[i]);
+      ld.location = locs[i];
+    } else {
+      ld.detection = mergeMasks(parts);
+      if (close_view) ld.detection.ripe = ld.detection.ripe_fraction >= rp.ripe_fraction;
+      std::vector<Detection> one{ld.detection};
+      ld.location = localizeAll(one, f, lp)[0];
+      ld.detection = std::move(one[0]);
+    }
+    if (ld.location) {
+      ld.major_axis =
+          majorAxisPx(ld.detection) * ld.location->p_Camera_Flower.z() / f.color_intrinsics.fx;
+      // A bloom cut by the image border is only partly seen: its size says nothing.
+      const cv::Rect& b = ld.detection.bbox;
+      const bool truncated =
+          b.x <= 0 || b.y <= 0 || b.br().x >= f.color.cols || b.br().y >= f.color.rows;
+      if (!truncated && ld.major_axis < rp.min_major_axis) {
+        ld.detection.type = FlowerType::kSmall;
+        ld.detection.ripe = false;
+      }
+    }
+    out.push_back(std::move(ld));
+  }
+  return out;
+}
+
+}  // namespace fiore::perception

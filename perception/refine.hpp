@@ -1,0 +1,36 @@
+#pragma once
+// fiore's use of depth after localization (the thesis stops at the labels):
+//  - pieces of one bloom (cut apart by a stem or leaf in front, or over-split) are merged when
+//    their 3-D centres are closer than any two blooms can be,
+//  - blooms whose metric size is below a male flower's are marked kSmall and not ripe: female
+//    flowers carry petals about 0.6 times a male's, which colour alone cannot tell apart.
+
+#include <optional>
+#include <vector>
+
+#include "perception/localization.hpp"
+#include "perception/types.hpp"
+
+namespace fiore::perception {
+
+struct RefineParams {
+  double merge_distance = 0.05;  // m; two open blooms touching are >= 0.09 m apart
+  double min_major_axis = 0.06;  // m; open male ~0.09 m across, female petals ~0.055 m
+  double ripe_fraction = 0.5;    // ripeness rule re-applied to merged masks
+  // Throws fiore::Error(kInvalidArgument) naming the field that is out of range.
+  void validate() const;
+};
+
+struct LocatedDetection {
+  Detection detection;
+  std::optional<FlowerLocation> location;  // nullopt: no usable depth
+  double major_axis = 0;                   // m, 4 sqrt(largest mask moment) at the depth
+};
+
+// Localizes, merges and size-checks one frame's detections (colour masks of `f`). In the far
+// view merged detections keep ripe = false. Malformed input throws as localizeAll does.
+std::vector<LocatedDetection> refineDetections(std::vector<Detection> detections,
+                                               const RgbdFrame& f, const LocalizationParams& lp,
+                                               const RefineParams& rp, bool close_view);
+
+}  // namespace fiore::perception
