@@ -4,6 +4,18 @@
 
 namespace fiore::planner {
 
+bool pointInPolygon(const Vec2& p, const std::vector<Vec2>& poly) {
+  bool in = false;
+  for (std::size_t i = 0, j = poly.size() - 1; i < poly.size(); j = i++) {
+    const Vec2& a = poly[i];
+    const Vec2& b = poly[j];
+    if ((a.y() > p.y()) != (b.y() > p.y()) &&
+        p.x() < (b.x() - a.x()) * (p.y() - a.y()) / (b.y() - a.y()) + a.x())
+      in = !in;
+  }
+  return in;
+}
+
 PlatformFootprint footprintOf(const robots::RobotDescription& robot) {
   return PlatformFootprint{robot.footprintLength, robot.footprintWidth};
 }

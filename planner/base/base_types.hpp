@@ -31,6 +31,9 @@ struct PlatformFootprint {
 
 PlatformFootprint footprintOf(const robots::RobotDescription& robot);
 
+// Even-odd rule; the polygon is a closed ring given without repeating its first vertex.
+bool pointInPolygon(const Vec2& p, const std::vector<Vec2>& poly);
+
 // Wraps an angle to (-pi, pi].
 double wrapAngle(double a);
 

@@ -48,18 +48,6 @@ bool segmentsIntersect(const Vec2& a, const Vec2& b, const Vec2& c, const Vec2& 
          d4 != 0;
 }
 
-bool inside(const Vec2& p, const std::vector<Vec2>& poly) {
-  bool in = false;
-  for (std::size_t i = 0, j = poly.size() - 1; i < poly.size(); j = i++) {
-    const Vec2& a = poly[i];
-    const Vec2& b = poly[j];
-    if ((a.y() > p.y()) != (b.y() > p.y()) &&
-        p.x() < (b.x() - a.x()) * (p.y() - a.y()) / (b.y() - a.y()) + a.x())
-      in = !in;
-  }
-  return in;
-}
-
 Pose2 shifted(const Pose2& X, const Vec2& u, double t) {
   return {X.x + t * u.x(), X.y + t * u.y(), X.theta};
 }
@@ -68,7 +56,7 @@ Pose2 shifted(const Pose2& X, const Vec2& u, double t) {
 
 double polygonDistance(const std::vector<Vec2>& a, const std::vector<Vec2>& b) {
   if (a.empty() || b.empty()) return kInf;
-  if (inside(a.front(), b) || inside(b.front(), a)) return 0.0;
+  if (pointInPolygon(a.front(), b) || pointInPolygon(b.front(), a)) return 0.0;
   double m = kInf;
   for (std::size_t i = 0; i < a.size(); ++i) {
     const Vec2& p0 = a[i];

@@ -33,18 +33,6 @@ std::string fmtPoint(const Vec2& p) {
   return os.str();
 }
 
-bool pointInPolygon(const Vec2& p, const std::vector<Vec2>& poly) {
-  bool in = false;
-  for (std::size_t i = 0, j = poly.size() - 1; i < poly.size(); j = i++) {
-    const Vec2& a = poly[i];
-    const Vec2& b = poly[j];
-    if ((a.y() > p.y()) != (b.y() > p.y()) &&
-        p.x() < (b.x() - a.x()) * (p.y() - a.y()) / (b.y() - a.y()) + a.x())
-      in = !in;
-  }
-  return in;
-}
-
 // 8-neighbourhood offsets in ring order E, NE, N, NW, W, SW, S, SE (y up).
 constexpr int kDi[8] = {1, 1, 0, -1, -1, -1, 0, 1};
 constexpr int kDj[8] = {0, 1, 1, 1, 0, -1, -1, -1};
