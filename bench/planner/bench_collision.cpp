@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <random>
 #include <vector>
 
@@ -77,6 +78,18 @@ void report(const char* set, const std::vector<RobotState>& states, const QueryO
   std::printf("  missed collisions (spheres vs FCL): %ld   false alarms: %ld = %.2f%% of free\n",
               missed, alarms,
               100.0 * alarms / std::max(1L, static_cast<long>(states.size()) - colliding));
+  // Where the false alarms come from: environment-only and self-only queries of both backends.
+  QueryOptions envOnly = o, selfOnly = o;
+  envOnly.checkSelf = false;
+  selfOnly.checkEnvironment = false;
+  long envAlarms = 0, selfAlarms = 0;
+  for (std::size_t i = 0; i < states.size(); ++i) {
+    if (!s.hit[i] || f.hit[i]) continue;
+    envAlarms += ours.inCollision(states[i], envOnly) && !fcl.inCollision(states[i], envOnly);
+    selfAlarms += ours.inCollision(states[i], selfOnly) && !fcl.inCollision(states[i], selfOnly);
+  }
+  std::printf("  false alarms from the environment: %ld, from self-collision: %ld\n", envAlarms,
+              selfAlarms);
   std::printf("  (Bullet vs FCL: %ld FCL collisions Bullet does not report)\n", bulletMissed);
 }
 
@@ -85,7 +98,9 @@ void report(const char* set, const std::vector<RobotState>& states, const QueryO
 int main() {
   const auto& w = testing::testWorld();
   const auto t0 = Clock::now();
-  auto sphereChecker = makeSphereChecker(w.scene);
+  SphereCheckerOptions sphereOptions;
+  if (std::getenv("FIORE_LOOSE_COVERS")) sphereOptions.tightCovers = false;  // A/B
+  auto sphereChecker = makeSphereChecker(w.scene, sphereOptions);
   const double buildMs = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
   auto fcl = makeFclChecker(w.scene)->makeWorkspace();
   auto bullet = makeBulletChecker(w.scene)->makeWorkspace();
@@ -94,6 +109,21 @@ int main() {
       "fiore_bench_collision: default greenhouse, %zu objects; sphere checker built in "
       "%.0f ms\n",
       w.scene->objects().size(), buildMs);
+  std::size_t totalSpheres = 0;
+  const int numLinks = static_cast<int>(w.scene->robotLinks().size());
+  for (int l = 0; l < numLinks; ++l) {
+    const auto sp = robotLinkSpheres(*sphereChecker, l);
+    totalSpheres += sp.size();
+    if (std::getenv("FIORE_BENCH_COVER")) {
+      double rmax = 0;
+      for (const auto& s : sp)
+        rmax = std::max(rmax, s.radius);
+      std::printf("  %-20s %3zu spheres, largest r %.4f m\n", w.scene->robotLinks()[l].name.c_str(),
+                  sp.size(), rmax);
+    }
+  }
+  std::printf("sphere cover: %zu robot spheres on %d links\n", totalSpheres, numLinks);
+  if (std::getenv("FIORE_BENCH_COVER")) return 0;  // cover listing only
   QueryOptions o;
   o.allowed = &w.ground;
   std::mt19937_64 rng(4242);

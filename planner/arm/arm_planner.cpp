@@ -319,6 +319,20 @@ struct GroupInfo {
   int chainBase = -1, tip = -1;  // model link indices
 };
 
+struct GroupCacheEntry {
+  std::weak_ptr<const CollisionChecker> checker;
+  std::uint64_t sceneVersion = 0;
+  std::string group;
+  GroupInfo info;
+};
+
+struct AcmCacheEntry {
+  std::weak_ptr<const CollisionChecker> checker;
+  std::uint64_t sceneVersion = 0;
+  std::vector<std::pair<std::string, std::string>> entries, prefixes;  // the request's
+  std::shared_ptr<const AllowedMatrix> matrix;
+};
+
 MotionPlanResponse fail(PlanErrorCode code, std::string msg, Clock::time_point t0) {
   MotionPlanResponse r;
   r.error_code = code;
@@ -366,38 +380,60 @@ MotionPlanResponse ArmPlanner::plan(const MotionPlanRequest& req, CollisionWorks
   if (!group) {
     return fail(PlanErrorCode::kInvalidGroupName, "no group '" + req.group_name + "'", t0);
   }
-  GroupInfo g;
-  try {
-    g.joints = groupJointIndices(M, S.srdf(), req.group_name);
-  } catch (const Error& e) {
-    return fail(PlanErrorCode::kInvalidGroupName, e.what(), t0);
+  // Group data depends only on (checker, scene version, group): cached per thread.
+  thread_local std::vector<GroupCacheEntry> groupCache;
+  const GroupInfo* gp = nullptr;
+  for (const auto& e : groupCache) {
+    if (e.checker.lock().get() == checker_.get() && e.sceneVersion == S.version() &&
+        e.group == req.group_name) {
+      gp = &e.info;
+      break;
+    }
   }
-  if (g.joints.empty()) {
-    return fail(PlanErrorCode::kInvalidGroupName, "group '" + req.group_name + "' has no joints",
-                t0);
+  if (!gp) {
+    GroupCacheEntry e;
+    GroupInfo& g = e.info;
+    try {
+      g.joints = groupJointIndices(M, S.srdf(), req.group_name);
+    } catch (const Error& err) {
+      return fail(PlanErrorCode::kInvalidGroupName, err.what(), t0);
+    }
+    if (g.joints.empty()) {
+      return fail(PlanErrorCode::kInvalidGroupName, "group '" + req.group_name + "' has no joints",
+                  t0);
+    }
+    const int gn = static_cast<int>(g.joints.size());
+    g.lower.resize(gn);
+    g.upper.resize(gn);
+    g.vmax.resize(gn);
+    g.amax.resize(gn);
+    for (int i = 0; i < gn; ++i) {
+      const Joint& j = M.joints[g.joints[i]];
+      g.qIndex.push_back(j.qIndex);
+      g.names.push_back(j.name);
+      g.lower[i] = j.limits.hasPosition ? j.limits.lower : -M_PI;
+      g.upper[i] = j.limits.hasPosition ? j.limits.upper : M_PI;
+      g.vmax[i] = j.limits.velocity > 0 ? j.limits.velocity : 1.0;
+      // No acceleration limit known: assume one second to full speed.
+      g.amax[i] = j.limits.acceleration > 0 ? j.limits.acceleration : g.vmax[i];
+    }
+    if (!group->chains.empty()) {
+      g.chainBase = M.linkIndex(group->chains.front().first);
+      g.tip = M.linkIndex(group->chains.front().second);
+    } else {
+      g.chainBase = M.joints[g.joints.front()].parentLink;
+      g.tip = M.joints[g.joints.back()].childLink;
+    }
+    std::erase_if(groupCache, [](const GroupCacheEntry& c) { return c.checker.expired(); });
+    if (groupCache.size() >= 8) groupCache.erase(groupCache.begin());
+    e.checker = checker_;
+    e.sceneVersion = S.version();
+    e.group = req.group_name;
+    groupCache.push_back(std::move(e));
+    gp = &groupCache.back().info;
   }
+  const GroupInfo& g = *gp;
   const int n = static_cast<int>(g.joints.size());
-  g.lower.resize(n);
-  g.upper.resize(n);
-  g.vmax.resize(n);
-  g.amax.resize(n);
-  for (int i = 0; i < n; ++i) {
-    const Joint& j = M.joints[g.joints[i]];
-    g.qIndex.push_back(j.qIndex);
-    g.names.push_back(j.name);
-    g.lower[i] = j.limits.hasPosition ? j.limits.lower : -M_PI;
-    g.upper[i] = j.limits.hasPosition ? j.limits.upper : M_PI;
-    g.vmax[i] = j.limits.velocity > 0 ? j.limits.velocity : 1.0;
-    // No acceleration limit known: assume one second to full speed.
-    g.amax[i] = j.limits.acceleration > 0 ? j.limits.acceleration : g.vmax[i];
-  }
-  if (!group->chains.empty()) {
-    g.chainBase = M.linkIndex(group->chains.front().first);
-    g.tip = M.linkIndex(group->chains.front().second);
-  } else {
-    g.chainBase = M.joints[g.joints.front()].parentLink;
-    g.tip = M.joints[g.joints.back()].childLink;
-  }
 
   // --- request -----------------------------------------------------------------------------
   try {
@@ -413,13 +449,36 @@ MotionPlanResponse ArmPlanner::plan(const MotionPlanRequest& req, CollisionWorks
     return fail(PlanErrorCode::kInvalidMotionPlan,
                 "allowed_planning_time must be > 0 and num_planning_attempts >= 1", t0);
   }
-  AllowedCollisions allowed = req.allowed;
-  const AllowedCollisions ground = groundContacts(S);
-  for (const auto& e : ground.entries())
-    allowed.allow(e.first, e.second);
-  const AllowedMatrix acm(S, allowed);
+  // The compiled matrix (request pairs + ground contacts) is cached per thread by (checker,
+  // scene version, request pairs): compiling it walks links x objects, and reusing one matrix
+  // (one id) also keeps the workspace's base-pose cache valid across requests.
+  thread_local std::vector<AcmCacheEntry> acmCache;
+  const AllowedMatrix* acm = nullptr;
+  for (auto& e : acmCache) {
+    if (e.checker.lock().get() == checker_.get() && e.sceneVersion == S.version() &&
+        e.entries == req.allowed.entries() && e.prefixes == req.allowed.prefixEntries()) {
+      acm = e.matrix.get();
+      break;
+    }
+  }
+  if (!acm) {
+    AllowedCollisions allowed = req.allowed;
+    const AllowedCollisions ground = groundContacts(S);
+    for (const auto& e : ground.entries())
+      allowed.allow(e.first, e.second);
+    std::erase_if(acmCache, [](const AcmCacheEntry& c) { return c.checker.expired(); });
+    if (acmCache.size() >= 8) acmCache.erase(acmCache.begin());
+    AcmCacheEntry e;
+    e.checker = checker_;
+    e.sceneVersion = S.version();
+    e.entries = req.allowed.entries();
+    e.prefixes = req.allowed.prefixEntries();
+    e.matrix = std::make_shared<const AllowedMatrix>(S, allowed);
+    acm = e.matrix.get();
+    acmCache.push_back(std::move(e));
+  }
   QueryOptions qo;
-  qo.allowed = &acm;
+  qo.allowed = acm;
 
   Eigen::VectorXd start(n);
   for (int i = 0; i < n; ++i)

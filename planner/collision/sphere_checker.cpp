@@ -61,7 +61,9 @@ double rectDiskMaxDistance(double x0, double x1, double y0, double y1, double rh
   return best;
 }
 
-std::vector<Sphere> coverOnce(const Shape& s, double cell) {
+// Grid cover at target cell edge `cell`; column: 0 automatic (thin cylinders), 1 force one column
+// of spheres along a cylinder's axis, 2 force the grid.
+std::vector<Sphere> coverOnce(const Shape& s, double cell, int columnMode = 0) {
   std::vector<Sphere> out;
   Vec3 lo = Vec3::Zero(), hi = Vec3::Zero();
   bool column = false;
@@ -73,7 +75,7 @@ std::vector<Sphere> coverOnce(const Shape& s, double cell) {
     case ShapeType::kCylinder:
       lo = Vec3(-s.radius, -s.radius, -s.length / 2);
       hi = -lo;
-      column = 2 * s.radius <= 3 * cell;  // thin: one column of spheres beats a 2-D grid
+      column = columnMode == 1 || (columnMode == 0 && 2 * s.radius <= 3 * cell);
       break;
     case ShapeType::kMesh:
       lo = s.mesh->boundsMin();
@@ -127,6 +129,76 @@ std::vector<Sphere> coverOnce(const Shape& s, double cell) {
   return out;
 }
 
+// Is p (shape frame) inside the solid box / cylinder.
+bool insideSolid(const Shape& s, const Vec3& p) {
+  if (s.type == ShapeType::kBox) return (p.cwiseAbs().array() <= (s.size / 2).array()).all();
+  return std::abs(p.z()) <= s.length / 2 && p.x() * p.x() + p.y() * p.y() <= s.radius * s.radius;
+}
+
+// Volume of (union of spheres) minus the solid, Monte Carlo with a fixed seed (deterministic).
+double excessVolume(const Shape& s, const std::vector<Sphere>& cover) {
+  Vec3 lo = Vec3::Constant(1e30), hi = Vec3::Constant(-1e30);
+  for (const auto& sp : cover) {
+    lo = lo.cwiseMin(sp.center - Vec3::Constant(sp.radius));
+    hi = hi.cwiseMax(sp.center + Vec3::Constant(sp.radius));
+  }
+  std::uint64_t state = 0x9E3779B97F4A7C15ull;
+  auto uniform = [&state] {  // splitmix64 -> [0, 1)
+    std::uint64_t z = (state += 0x9E3779B97F4A7C15ull);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    return static_cast<double>((z ^ (z >> 31)) >> 11) * 0x1.0p-53;
+  };
+  constexpr int kSamples = 20000;
+  int excess = 0;
+  const Vec3 ext = hi - lo;
+  for (int k = 0; k < kSamples; ++k) {
+    const Vec3 p = lo + Vec3(uniform() * ext.x(), uniform() * ext.y(), uniform() * ext.z());
+    if (insideSolid(s, p)) continue;
+    for (const auto& sp : cover) {
+      if ((p - sp.center).squaredNorm() <= sp.radius * sp.radius) {
+        ++excess;
+        break;
+      }
+    }
+  }
+  return ext.prod() * excess / kSamples;
+}
+
+// Finer grids (and, for cylinders, both the column and the grid layout) within a sphere budget
+// of a few times the default cover: keeps the candidate with the least excess volume (outside
+// the solid) times sqrt(sphere count), so twice the spheres must cut the excess by ~30 %, and
+// never more excess than the default. Every candidate is a complete cover.
+std::vector<Sphere> tightestCover(const Shape& s, std::vector<Sphere> best, int cap, double growth,
+                                  double resolution) {
+  const int budget = std::min(cap, std::max(8, static_cast<int>(growth * best.size())));
+  const double baseExcess = excessVolume(s, best);
+  double bestScore = baseExcess * std::sqrt(static_cast<double>(best.size()));
+  const double start =
+      s.type == ShapeType::kBox ? s.size.maxCoeff() : std::max(2 * s.radius, s.length);
+  const Vec3 ext = s.type == ShapeType::kBox
+                       ? Vec3(s.size)
+                       : Vec3(2 * s.radius, 2 * s.radius, std::max(s.length, 1e-9));
+  for (double cell = start; cell >= 0.25 * resolution; cell *= 0.85) {
+    for (int mode = 1; mode <= (s.type == ShapeType::kCylinder ? 2 : 1); ++mode) {
+      // Upper bound of the candidate's size without building it.
+      double count = 1;
+      for (int i = (s.type == ShapeType::kCylinder && mode == 1) ? 2 : 0; i < 3; ++i)
+        count *= std::max(1.0, std::ceil(ext[i] / cell - 1e-9));
+      if (count > 2.0 * budget) continue;
+      std::vector<Sphere> c = coverOnce(s, cell, mode);
+      if (c.empty() || static_cast<int>(c.size()) > budget) continue;
+      const double excess = excessVolume(s, c);
+      const double e = excess * std::sqrt(static_cast<double>(c.size()));
+      if (excess <= baseExcess && e < bestScore) {
+        best = std::move(c);
+        bestScore = e;
+      }
+    }
+  }
+  return best;
+}
+
 }  // namespace
 
 std::vector<Sphere> enclosingSpheres(const Geometry& g, const SphereCheckerOptions& options) {
@@ -156,6 +228,8 @@ std::vector<Sphere> enclosingSpheres(const Geometry& g, const SphereCheckerOptio
       if (static_cast<int>(local.size()) <= cap) break;
       cell *= 1.2;
     }
+    if (options.tightCovers && (s.type == ShapeType::kBox || s.type == ShapeType::kCylinder))
+      local = tightestCover(s, local, cap, options.coverGrowth, cell);
   }
   for (auto& sp : local)
     sp.center = g.X_LinkGeom * sp.center;
@@ -660,7 +734,12 @@ class SphereWorkspace final : public CollisionWorkspace {
   // Fast path (inCollision): per-base-pose cache of the fixed links, field lookups per link
   // bounding sphere, then per sphere, exact primitive tests only where the fields are unsure.
   void refreshBase(const RobotState& state, const QueryOptions& o);
-  bool sphereHitsEnv(const float* m, float r, int l, const QueryOptions& o);
+  bool sphereHitsEnv(const float* m, float r, int l, const QueryOptions& o,
+                     std::vector<CollisionPair>* out = nullptr);
+  // A fixed link with a fine cover, base at X: a coarse sphere touching the world refined by
+  // the fine spheres meeting it (the same test on the fast and the general path).
+  bool fixedLinkHitsEnv(int l, const F34& X, const QueryOptions& o,
+                        std::vector<CollisionPair>* out = nullptr);
   void ensureSpheres(int l);
   void ensurePrims(int l);
   bool fastEnvLink(int l, const QueryOptions& o);
@@ -682,6 +761,7 @@ class SphereWorkspace final : public CollisionWorkspace {
   std::vector<std::uint32_t> sphereTick_, primTick_;
   std::uint32_t queryTick_ = 0;
   F34 X_MapBase_;
+  F34 updateBase_;  // X_MapBase of the last update()
   Eigen::Matrix4d baseKey_ = Eigen::Matrix4d::Zero();
   std::uint64_t baseAllowedId_ = 0;
   bool baseValid_ = false, baseEnvHit_ = false;
@@ -731,6 +811,11 @@ class SphereChecker final : public CollisionChecker,
   std::vector<Sphere4> boundC_;          // link bounding spheres, link frame
   std::vector<Sphere4> fixedRootBound_;  // fixed links' bounding spheres, base frame
   std::vector<std::vector<Sphere4>> fixedRootSpheres_;
+  // Fixed links: a fine cover (base frame) and, per sphere of fixedRootSpheres_, the fine
+  // spheres that meet it (they cover the link's geometry inside it): a coarse sphere touching
+  // the world is refined once per base pose before the base counts as colliding.
+  std::vector<std::vector<Sphere4>> fixedFineSpheres_;
+  std::vector<std::vector<std::vector<std::uint32_t>>> fixedChildren_;
   std::vector<std::vector<Prim>> fixedRootPrims_;  // exact shapes (or spheres), base frame
   std::vector<std::vector<int>> partners_;         // moving link -> fixed links it may hit
   std::vector<int> partnerField_;                  // moving link -> partnerFields_ index or -1
@@ -1016,6 +1101,8 @@ void SphereChecker::compileFast() {
   // Base-frame representation of the fixed links: exact primitives, else their spheres.
   fixedRootPrims_.assign(nl, {});
   fixedRootSpheres_.assign(nl, {});
+  fixedFineSpheres_.assign(nl, {});
+  fixedChildren_.assign(nl, {});
   fixedRootBound_.assign(nl, Sphere4{});
   for (int l : fixedLinks_) {
     const F34 X = toF34(X0[S.robotLinks()[l].link]);
@@ -1043,6 +1130,33 @@ void SphereChecker::compileFast() {
       apply(X, c, s.c);
       s.r = lr_[i];
       fixedRootSpheres_[l].push_back(s);
+    }
+    if (opt_.fixedFineResolution > 0) {
+      SphereCheckerOptions fine = opt_;
+      fine.resolution = opt_.fixedFineResolution;
+      fine.maxSpheresPerGeometry = 1 << 20;
+      fine.tightCovers = false;
+      std::vector<Sphere4>& fs = fixedFineSpheres_[l];
+      for (const auto& g : S.robotLinks()[l].geometries) {
+        for (const Sphere& sp : enclosingSpheres(g, fine)) {
+          const Vec3 c = X0[S.robotLinks()[l].link] * sp.center;
+          Sphere4 f;
+          for (int k = 0; k < 3; ++k)
+            f.c[k] = static_cast<float>(c[k]);
+          f.r = static_cast<float>(sp.radius + opt_.padding + kSlack);
+          fs.push_back(f);
+        }
+      }
+      auto& ch = fixedChildren_[l];
+      ch.resize(fixedRootSpheres_[l].size());
+      for (std::size_t i = 0; i < ch.size(); ++i) {
+        const Sphere4& P = fixedRootSpheres_[l][i];
+        for (std::uint32_t j = 0; j < fs.size(); ++j) {
+          const float dx = fs[j].c[0] - P.c[0], dy = fs[j].c[1] - P.c[1], dz = fs[j].c[2] - P.c[2],
+                      rr = fs[j].r + P.r + 1e-5f;
+          if (dx * dx + dy * dy + dz * dz <= rr * rr) ch[i].push_back(j);
+        }
+      }
     }
     Sphere4 b;
     const float bc[3] = {static_cast<float>(boundCenter_[l].x()),
@@ -1134,6 +1248,7 @@ SphereWorkspace::SphereWorkspace(std::shared_ptr<const SphereChecker> keep)
 }
 
 void SphereWorkspace::update(const RobotState& state) {
+  updateBase_ = toF34(state.X_MapBase);
   ck_.scene().kinematics().linkPoses(state, linkPoses_.data());
   const int nl = static_cast<int>(ck_.boundRadius_.size());
   for (int l = 0; l < nl; ++l) {
@@ -1187,6 +1302,8 @@ void SphereWorkspace::update(const RobotState& state) {
 
 bool SphereWorkspace::envLink(int l, const QueryOptions& o, std::vector<CollisionPair>* out) {
   if (ck_.prims_.empty() || ck_.begin_[l] == ck_.begin_[l + 1]) return false;
+  if (static_cast<std::size_t>(l) < ck_.fixedChildren_.size() && !ck_.fixedChildren_[l].empty())
+    return fixedLinkHitsEnv(l, updateBase_, o, out);
   const float br = ck_.boundRadius_[l];
   const float bc[3] = {bx_[l], by_[l], bz_[l]};
   int i0[3], i1[3];
@@ -1302,18 +1419,47 @@ void SphereWorkspace::refreshBase(const RobotState& state, const QueryOptions& o
     const Sphere4& b = ck_.fixedRootBound_[l];
     apply(X_MapBase_, b.c, m);
     if (ck_.envField_.empty() || ck_.envCoarse_.lowerBound(m) >= b.r) continue;
-    for (const Sphere4& s : ck_.fixedRootSpheres_[l]) {
-      apply(X_MapBase_, s.c, m);
-      if (ck_.envField_.lowerBound(m) >= s.r) continue;
-      if (sphereHitsEnv(m, s.r, l, o)) {
-        baseEnvHit_ = true;
-        return;
-      }
+    if (fixedLinkHitsEnv(l, X_MapBase_, o)) {
+      baseEnvHit_ = true;
+      return;
     }
   }
 }
 
-bool SphereWorkspace::sphereHitsEnv(const float* m, float r, int l, const QueryOptions& o) {
+bool SphereWorkspace::fixedLinkHitsEnv(int l, const F34& X, const QueryOptions& o,
+                                       std::vector<CollisionPair>* out) {
+  const auto& coarse = ck_.fixedRootSpheres_[l];
+  const auto& children = ck_.fixedChildren_[l];
+  bool any = false;
+  float m[3];
+  for (std::size_t i = 0; i < coarse.size(); ++i) {
+    const Sphere4& s = coarse[i];
+    apply(X, s.c, m);
+    if (ck_.envField_.lowerBound(m) >= s.r) continue;
+    if (children.empty()) {
+      if (sphereHitsEnv(m, s.r, l, o, out)) {
+        if (!out) return true;
+        any = true;
+      }
+      continue;
+    }
+    if (!sphereHitsEnv(m, s.r, l, o)) continue;
+    // The fine spheres meeting s cover the geometry inside s: refine before reporting.
+    for (std::uint32_t j : children[i]) {
+      const Sphere4& f = ck_.fixedFineSpheres_[l][j];
+      apply(X, f.c, m);
+      if (ck_.envField_.lowerBound(m) >= f.r) continue;
+      if (sphereHitsEnv(m, f.r, l, o, out)) {
+        if (!out) return true;
+        any = true;
+      }
+    }
+  }
+  return any;
+}
+
+bool SphereWorkspace::sphereHitsEnv(const float* m, float r, int l, const QueryOptions& o,
+                                    std::vector<CollisionPair>* out) {
   int i0[3], i1[3];
   for (int i = 0; i < 3; ++i) {
     const double lo = (m[i] - r - ck_.gridLo_[i]) / ck_.cell_;
@@ -1327,6 +1473,7 @@ bool SphereWorkspace::sphereHitsEnv(const float* m, float r, int l, const QueryO
     tick_ = 1;
   }
   const float r2 = r * r;
+  bool hit = false;
   for (int ix = i0[0]; ix <= i1[0]; ++ix) {
     for (int iy = i0[1]; iy <= i1[1]; ++iy) {
       const std::size_t row = (static_cast<std::size_t>(ix) * ck_.dims_[1] + iy) * ck_.dims_[2];
@@ -1340,11 +1487,15 @@ bool SphereWorkspace::sphereHitsEnv(const float* m, float r, int l, const QueryO
         const float rr = r + p.br;
         if (dx * dx + dy * dy + dz * dz > rr * rr) continue;
         if (o.allowed && o.allowed->robotObject(l, p.object)) continue;
-        if (primDist2(p, m[0], m[1], m[2]) <= r2) return true;
+        if (primDist2(p, m[0], m[1], m[2]) > r2) continue;
+        if (!out) return true;
+        const CollisionPair cp{l, -1, p.object};
+        if (std::find(out->begin(), out->end(), cp) == out->end()) out->push_back(cp);
+        hit = true;
       }
     }
   }
-  return false;
+  return hit;
 }
 
 void SphereWorkspace::ensureSpheres(int l) {

@@ -21,6 +21,13 @@ struct SphereCheckerOptions {
   double gridCell = 0.10;          // m, environment grid cell edge (exact primitive lists)
   double fieldCell = 0.03;         // m, cell of the world distance field (one byte per cell)
   double selfFieldCell = 0.02;     // m, cell of the base-frame fields of the base-fixed links
+  // Boxes and cylinders: among finer grids (and the column layout for cylinders) within a few
+  // times the default sphere count, keep the cover with the least volume outside the solid.
+  bool tightCovers = true;
+  // m, cell of the fine covers of the base-fixed links, refined once per base pose where their
+  // regular spheres touch the world (0: off).
+  double fixedFineResolution = 0.02;
+  double coverGrowth = 3.0;  // tight covers: at most this many times the default count (>= 8)
 };
 
 // A sphere in some frame: centre (x, y, z) and radius.
