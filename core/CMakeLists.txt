@@ -8,6 +8,7 @@ add_library(fiore_core
   model.cpp
   srdf.cpp
   text_util.cpp
+  xml_util.cpp
 )
 add_library(fiore::core ALIAS fiore_core)
 target_link_libraries(fiore_core

@@ -16,6 +16,7 @@
 #include "core/error.hpp"
 #include "core/log.hpp"
 #include "core/text_util.hpp"
+#include "core/xml_util.hpp"
 
 namespace fiore {
 namespace fs = std::filesystem;
@@ -279,10 +280,7 @@ struct Ctx {
 
   [[noreturn]] void fail(ErrorCode code, const std::string& element, const std::string& reason,
                          const XMLElement* at = nullptr) const {
-    std::string r = reason;
-    if (at != nullptr && at->GetLineNum() > 0)
-      r += " (line " + std::to_string(at->GetLineNum()) + ")";
-    throw Error(code, source, element, r);
+    detail::failAt(code, source, element, reason, at);
   }
 };
 
@@ -624,17 +622,7 @@ urdf::ModelInterfaceSharedPtr parseWithUrdfdom(const Ctx& ctx, const std::string
 
 Model loadFromDocument(const Ctx& ctx, const std::string& xml) {
   tinyxml2::XMLDocument doc;
-  if (doc.Parse(xml.c_str(), xml.size()) != tinyxml2::XML_SUCCESS) {
-    throw Error(ErrorCode::kParseError, ctx.source, "line " + std::to_string(doc.ErrorLineNum()),
-                std::string("malformed XML: ") + doc.ErrorStr());
-  }
-  const XMLElement* robot = doc.RootElement();
-  if (robot == nullptr || std::string(robot->Name()) != "robot") {
-    ctx.fail(
-        ErrorCode::kInvalidModel, "robot",
-        std::string("the root element is <") + (robot ? robot->Name() : "") + ">, expected <robot>",
-        robot);
-  }
+  const XMLElement* robot = detail::parseRobotDocument(doc, xml, ctx.source);
   const std::string robotName = attr(robot, "name");
   if (robotName.empty()) ctx.fail(ErrorCode::kInvalidModel, "robot", "<robot> has no name", robot);
 

@@ -9,6 +9,7 @@
 
 #include "core/error.hpp"
 #include "core/text_util.hpp"
+#include "core/xml_util.hpp"
 
 namespace fiore {
 using tinyxml2::XMLElement;
@@ -37,10 +38,7 @@ struct Ctx {
   std::string source;
   [[noreturn]] void fail(ErrorCode code, const std::string& element, const std::string& reason,
                          const XMLElement* at) const {
-    std::string r = reason;
-    if (at != nullptr && at->GetLineNum() > 0)
-      r += " (line " + std::to_string(at->GetLineNum()) + ")";
-    throw Error(code, source, element, r);
+    detail::failAt(code, source, element, reason, at);
   }
   // Required, non-empty attribute.
   std::string need(const XMLElement* e, const char* name, const std::string& element) const {
@@ -206,17 +204,7 @@ void validate(const Ctx& ctx, const Srdf& srdf, const Model* model,
 Srdf loadSrdfString(const std::string& xml, const std::string& sourceName, const Model* model) {
   const Ctx ctx{sourceName.empty() ? std::string("<srdf string>") : sourceName};
   tinyxml2::XMLDocument doc;
-  if (doc.Parse(xml.c_str(), xml.size()) != tinyxml2::XML_SUCCESS) {
-    throw Error(ErrorCode::kParseError, ctx.source, "line " + std::to_string(doc.ErrorLineNum()),
-                std::string("malformed XML: ") + doc.ErrorStr());
-  }
-  const XMLElement* robot = doc.RootElement();
-  if (robot == nullptr || std::string(robot->Name()) != "robot") {
-    ctx.fail(
-        ErrorCode::kInvalidModel, "robot",
-        std::string("the root element is <") + (robot ? robot->Name() : "") + ">, expected <robot>",
-        robot);
-  }
+  const XMLElement* robot = detail::parseRobotDocument(doc, xml, ctx.source);
   Srdf srdf;
   const char* rn = robot->Attribute("name");
   srdf.robotName = rn ? rn : "";
