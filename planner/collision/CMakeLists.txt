@@ -8,6 +8,7 @@ find_package(Bullet REQUIRED)
 add_library(fiore_planner_collision
   scene.cpp
   fcl_checker.cpp
+  fcl_geometry.cpp
   bullet_checker.cpp
   sphere_checker.cpp
 )

@@ -9,6 +9,7 @@
 
 #include "core/error.hpp"
 #include "planner/collision/checker.hpp"
+#include "planner/collision/fcl_geometry.hpp"
 
 #include <fcl/broadphase/broadphase_dynamic_AABB_tree.h>
 #include <fcl/geometry/bvh/BVH_model.h>
@@ -23,40 +24,12 @@ namespace fiore::planner {
 
 namespace {
 
-using GeomPtr = std::shared_ptr<fcl::CollisionGeometryd>;
+using GeomPtr = FclGeometryPtr;
 
 struct Tag {
   int link = -1;    // robot link index
   int object = -1;  // environment object index
 };
-
-GeomPtr makeGeometry(const Shape& s, std::map<const TriangleMesh*, GeomPtr>& meshCache) {
-  switch (s.type) {
-    case ShapeType::kBox: return std::make_shared<fcl::Boxd>(s.size.x(), s.size.y(), s.size.z());
-    case ShapeType::kCylinder: return std::make_shared<fcl::Cylinderd>(s.radius, s.length);
-    case ShapeType::kSphere: return std::make_shared<fcl::Sphered>(s.radius);
-    case ShapeType::kCapsule: return std::make_shared<fcl::Capsuled>(s.radius, s.length);
-    case ShapeType::kMesh: {
-      if (!s.mesh) {
-        throw Error(ErrorCode::kUnsupported, "fcl checker", "mesh '" + s.meshPath + "'",
-                    "mesh not loaded (load models with loadMeshes = true)");
-      }
-      auto it = meshCache.find(s.mesh.get());
-      if (it != meshCache.end()) return it->second;
-      auto bvh = std::make_shared<fcl::BVHModel<fcl::OBBRSSd>>();
-      bvh->beginModel(static_cast<int>(s.mesh->triangles.size()),
-                      static_cast<int>(s.mesh->vertices.size()));
-      for (const auto& t : s.mesh->triangles) {
-        bvh->addTriangle(s.mesh->vertices[t[0]], s.mesh->vertices[t[1]], s.mesh->vertices[t[2]]);
-      }
-      bvh->endModel();
-      bvh->computeLocalAABB();
-      meshCache[s.mesh.get()] = bvh;
-      return bvh;
-    }
-  }
-  throw Error(ErrorCode::kInternal, "fcl checker", "shape", "unknown shape type");
-}
 
 class FclChecker;
 
@@ -108,7 +81,7 @@ class FclChecker final : public CollisionChecker, public std::enable_shared_from
     for (std::size_t l = 0; l < S.robotLinks().size(); ++l) {
       std::vector<GeomPtr> g;
       for (const auto& geom : S.robotLinks()[l].geometries) {
-        g.push_back(makeGeometry(geom.shape, meshCache_));
+        g.push_back(makeFclGeometry(geom.shape, meshCache_));
       }
       robotGeoms_.push_back(std::move(g));
     }
@@ -118,7 +91,7 @@ class FclChecker final : public CollisionChecker, public std::enable_shared_from
       envTags_[o].object = o;
       for (const auto& geom : S.objects()[o].geometries) {
         auto obj = std::make_unique<fcl::CollisionObjectd>(
-            makeGeometry(geom.shape, meshCache_), S.objects()[o].X_MapObject * geom.X_LinkGeom);
+            makeFclGeometry(geom.shape, meshCache_), S.objects()[o].X_MapObject * geom.X_LinkGeom);
         obj->setUserData(&envTags_[o]);
         obj->computeAABB();
         envObjects_.push_back(std::move(obj));
@@ -142,7 +115,7 @@ class FclChecker final : public CollisionChecker, public std::enable_shared_from
   }
 
   ScenePtr scene_;
-  std::map<const TriangleMesh*, GeomPtr> meshCache_;
+  FclMeshCache meshCache_;
   std::vector<std::vector<GeomPtr>> robotGeoms_;
   std::vector<Tag> envTags_;
   std::vector<std::unique_ptr<fcl::CollisionObjectd>> envObjects_;

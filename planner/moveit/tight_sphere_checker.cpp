@@ -6,6 +6,7 @@
 #include <tuple>
 
 #include "core/error.hpp"
+#include "planner/collision/fcl_geometry.hpp"
 #include "planner/collision/sphere_checker.hpp"
 #include "planner/moveit/sphere_model.hpp"
 
@@ -22,33 +23,7 @@ namespace {
 
 enum PrimKind { kBoxP, kCylinderP, kSphereP, kCapsuleP };
 
-using FclGeom = std::shared_ptr<fcl::CollisionGeometryd>;
-
-// The exact geometry for the narrow phase (as planner/collision/fcl_checker.cpp builds it).
-FclGeom fclGeometry(const Shape& s) {
-  switch (s.type) {
-    case ShapeType::kBox: return std::make_shared<fcl::Boxd>(s.size.x(), s.size.y(), s.size.z());
-    case ShapeType::kCylinder: return std::make_shared<fcl::Cylinderd>(s.radius, s.length);
-    case ShapeType::kSphere: return std::make_shared<fcl::Sphered>(s.radius);
-    case ShapeType::kCapsule: return std::make_shared<fcl::Capsuled>(s.radius, s.length);
-    case ShapeType::kMesh: {
-      if (!s.mesh) {
-        throw Error(ErrorCode::kUnsupported, "tight sphere checker", "mesh '" + s.meshPath + "'",
-                    "mesh not loaded");
-      }
-      auto m = std::make_shared<fcl::BVHModel<fcl::OBBRSSd>>();
-      std::vector<fcl::Triangle> tris;
-      tris.reserve(s.mesh->triangles.size());
-      for (const auto& t : s.mesh->triangles)
-        tris.emplace_back(t[0], t[1], t[2]);
-      m->beginModel();
-      m->addSubModel(s.mesh->vertices, tris);
-      m->endModel();
-      return m;
-    }
-  }
-  return nullptr;
-}
+using FclGeom = FclGeometryPtr;
 
 struct ExactPart {
   FclGeom geom;
@@ -149,6 +124,7 @@ class TightChecker final : public CollisionChecker,
  public:
   TightChecker(ScenePtr scene, const TightSphereOptions& opt)
       : scene_(std::move(scene)), exact_(opt.exactConfirm) {
+    FclMeshCache fclMeshes;  // one BVH per mesh, shared by every link that uses it
     const auto& links = scene_->robotLinks();
     links_.resize(links.size());
     for (std::size_t l = 0; l < links.size(); ++l) {
@@ -166,7 +142,8 @@ class TightChecker final : public CollisionChecker,
           s = enclosingSpheres(g, so);
         }
         all.insert(all.end(), s.begin(), s.end());
-        if (opt.exactConfirm) L.exact.push_back({fclGeometry(g.shape), g.X_LinkGeom});
+        if (opt.exactConfirm)
+          L.exact.push_back({makeFclGeometry(g.shape, fclMeshes), g.X_LinkGeom});
       }
       if (all.empty()) continue;
       std::map<std::tuple<int, int, int>, std::vector<Sphere>> groups;
@@ -218,7 +195,7 @@ class TightChecker final : public CollisionChecker,
                         "object '" + objs[o].name + "'",
                         "environment meshes are not supported (use FCL or the sphere checker)");
         }
-        if (opt.exactConfirm) p.exact = {fclGeometry(g.shape), X};
+        if (opt.exactConfirm) p.exact = {makeFclGeometry(g.shape, fclMeshes), X};
         prims_.push_back(p);
       }
     }
