@@ -16,6 +16,7 @@ PACKAGES=(
   libbullet-dev libosmesa6-dev
   libfcl-dev libccd-dev libompl-dev libyaml-cpp-dev
   libboost-serialization-dev libboost-filesystem-dev libboost-system-dev
+  libsqlite3-dev
 )
 
 missing=()

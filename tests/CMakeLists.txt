@@ -6,6 +6,8 @@ add_subdirectory(worlds)
 add_subdirectory(perception)
 add_subdirectory(twin)
 add_subdirectory(planner)
+add_subdirectory(coordinator)
+add_subdirectory(hardware)
 add_subdirectory(server)
 
 # Repository hygiene: module dependency rules (docs/ARCHITECTURE.md) and formatting.

@@ -1,0 +1,1 @@
+# coordinator/harvest (being written)

@@ -1,0 +1,1 @@
+# coordinator/journal (being written)

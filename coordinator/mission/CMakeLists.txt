@@ -1,0 +1,1 @@
+# coordinator/mission (being written)

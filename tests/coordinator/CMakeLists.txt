@@ -1,0 +1,4 @@
+add_subdirectory(localization)
+add_subdirectory(journal)
+add_subdirectory(harvest)
+add_subdirectory(mission)

@@ -1,0 +1,1 @@
+# tests/coordinator/harvest (being written)

@@ -1,0 +1,1 @@
+# tests/coordinator/journal (being written)

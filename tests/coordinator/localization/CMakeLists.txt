@@ -1,0 +1,1 @@
+# tests/coordinator/localization (being written)

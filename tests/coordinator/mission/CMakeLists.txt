@@ -1,0 +1,1 @@
+# tests/coordinator/mission (being written)

@@ -1,0 +1,1 @@
+# tests/hardware (being written)
