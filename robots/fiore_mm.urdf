@@ -153,6 +153,13 @@
       <geometry><box size="0.26 0.01 0.25"/></geometry>
     </collision>
   </link>
+  <link name="laser_link">
+    <inertial>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
+      <mass value="0.001"/>
+      <inertia ixx="1e-08" ixy="0" ixz="0" iyy="1e-08" iyz="0" izz="1e-08"/>
+    </inertial>
+  </link>
   <link name="arm_base_link">
     <inertial>
       <origin xyz="0.0 0.0 -0.215" rpy="0.0 0.0 0.0"/>
@@ -443,6 +450,12 @@
     <parent link="base_link"/>
     <child link="collection_box"/>
     <origin xyz="-0.24 0.0 0.4" rpy="0.0 0.0 0.0"/>
+  </joint>
+  <!-- front laser scanner, x forward, scan plane z = 0.30 m -->
+  <joint name="laser_joint" type="fixed">
+    <parent link="base_link"/>
+    <child link="laser_link"/>
+    <origin xyz="0.42 0.0 0.3" rpy="0.0 0.0 0.0"/>
   </joint>
   <!-- shoulder on a pedestal, forward of the platform centre -->
   <joint name="arm_mount_joint" type="fixed">

@@ -21,17 +21,24 @@ struct TwinCamera::Impl {
   std::map<std::string, std::uint32_t> ids;
   render::Frame colorFrame, depthFrame;
   std::int64_t posedAt = -1;
+  std::uint64_t revision = 0;  // twin.visualsRevision() uploaded
+  std::vector<char> shown;     // visibility last set per visual item
+  std::map<const TriangleMesh*, int> meshCache;
+  std::map<std::tuple<int, double, double, double, double, double>, int> primCache;
 
   Impl(Twin& t, std::unique_ptr<render::Renderer> rr, const CameraOptions& o)
       : twin(t), r(std::move(rr)), opt(o), noise(o.seed) {}
 
+  // Uploads the visual items not uploaded yet and applies visibility changes (runtime
+  // obstacles, split peduncles): the twin's item list only grows.
   void upload() {
-    std::map<const TriangleMesh*, int> meshCache;
-    std::map<std::tuple<int, double, double, double, double, double>, int> primCache;
+    const auto& items = twin.visualItems();
     const int staticAnchor = static_cast<int>(twin.robot().model.links.size());
-    for (const VisualItem& v : twin.visualItems()) {
+    for (std::size_t i = objectOfVisual.size(); i < items.size(); ++i) {
+      const VisualItem& v = items[i];
       const Shape& s = v.geometry->shape;
       int mesh = -1;
+      shown.push_back(1);
       if (s.type == ShapeType::kMesh) {
         if (!s.mesh) {
           objectOfVisual.push_back(-1);
@@ -76,9 +83,19 @@ struct TwinCamera::Impl {
       objectOfVisual.push_back(obj);
       dynamic.push_back(v.anchor != staticAnchor);
     }
+    for (std::size_t i = 0; i < items.size(); ++i)
+      if (objectOfVisual[i] >= 0 && shown[i] != static_cast<char>(items[i].visible)) {
+        shown[i] = items[i].visible;
+        r->setVisible(objectOfVisual[i], items[i].visible);
+      }
+    revision = twin.visualsRevision();
   }
 
   void updatePoses() {
+    if (revision != twin.visualsRevision()) {
+      upload();
+      posedAt = -1;
+    }
     if (posedAt == twin.stepCount()) return;
     const auto& items = twin.visualItems();
     for (std::size_t i = 0; i < items.size(); ++i)

@@ -4,6 +4,7 @@
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
+#include <deque>
 #include <limits>
 #include <map>
 #include <set>
@@ -38,6 +39,8 @@ struct ObjInfo {
   std::string name;
   int robotLink = -1;  // URDF link index (robot)
   int flower = -1;
+  bool ground = false;    // the floor the wheels roll on (never a bumper contact)
+  bool flexible = false;  // the platform brushes it (leaves, hanging flowers, stubs)
 };
 
 // Rotation of a principal inertia frame with the moments; rejects non-physical inertia.
@@ -124,6 +127,19 @@ struct Flower {
   double restTime = 0;
   bool touchLeft = false, touchRight = false;
   int obj = -1;
+  double slipDelay = -1;        // fault: s after the carry starts it slips out (< 0: never)
+  double carryStart = -1;       // time the held flower was cut (or grasped free)
+  bool slipping = false;        // slipped: passes through the jaws until clear of them
+  std::vector<int> pedVisuals;  // visual items of the whole peduncle
+  btCompoundShape* shape = nullptr;
+  bool splittable = false;  // one cylinder along z over [0, L], visual and collision
+};
+
+struct Obstacle {
+  std::string name;
+  std::unique_ptr<btBoxShape> shape;
+  std::unique_ptr<btCollisionObject> object;
+  int visual = -1;
 };
 
 }  // namespace
@@ -202,6 +218,16 @@ struct Twin::Impl {
   int inBox = 0;
 
   std::vector<VisualItem> visuals;
+  std::uint64_t visualsRev = 0;
+  std::deque<Geometry> extraGeometry;  // runtime visuals (obstacles, split peduncles)
+  std::vector<std::unique_ptr<btCollisionObject>> stubs;  // peduncle stubs on the stems
+
+  TwinFaults faults;
+  bool cutFault = false;  // the current cut attempt is to fail
+  std::vector<Obstacle> obstacles;
+  Vec4 obstacleRgba = Vec4(0.80, 0.45, 0.15, 1.0);
+  bool bumped = false;
+  double baseDepth = 0;  // rigid penetration of the platform at its current pose
   bool refreshed = false;
   double t = 0;
   std::int64_t steps = 0;
@@ -221,6 +247,10 @@ struct Twin::Impl {
       dw->removeRigidBody(b.get());
     for (auto& s : statics)
       dw->removeCollisionObject(s.get());
+    for (auto& s : stubs)
+      dw->removeCollisionObject(s.get());
+    for (auto& o : obstacles)
+      dw->removeCollisionObject(o.object.get());
     if (mb) dw->removeMultiBody(mb.get());
     for (auto& c : colliders)
       dw->removeCollisionObject(c.get());
@@ -297,10 +327,11 @@ struct Twin::Impl {
         !(opt.collisionMargin >= 0 && opt.collisionMargin < 0.05) ||
         !(opt.base.wheelSlip >= 0 && opt.base.wheelSlip <= 0.5) || opt.base.wheelNoise < 0 ||
         opt.base.encoderNoise < 0 || opt.laser.beams < 1 || opt.laser.beams > 10000 ||
-        !(opt.battery.capacityWh > 0))
+        !(opt.battery.capacityWh > 0) || !(opt.contactErp > 0 && opt.contactErp <= 1))
       throw Error(ErrorCode::kInvalidArgument, "twin options", "",
                   "time step in (0, 0.02], >= 1 solver iteration, margin in [0, 0.05), slip in "
-                  "[0, 0.5], non-negative noise, 1-10000 laser beams, positive capacity");
+                  "[0, 0.5], non-negative noise, 1-10000 laser beams, positive capacity, contact "
+                  "ERP in (0, 1]");
     soc = std::clamp(opt.battery.initialStateOfCharge, 0.0, 1.0);
     config = std::make_unique<btDefaultCollisionConfiguration>();
     dispatcher = std::make_unique<btCollisionDispatcher>(config.get());
@@ -312,12 +343,16 @@ struct Twin::Impl {
     dw->getSolverInfo().m_numIterations = opt.solverIterations;
     // Stop iterating once converged (most steps): 50 is the budget, not the rule.
     dw->getSolverInfo().m_leastSquaresResidualThreshold = 1e-7f;
+    // Contact position correction (Baumgarte, split impulse off): Bullet's 0.2 left the jaws
+    // 1.5-2 mm inside a held peduncle at 15 N; 0.5 leaves about 0.4 mm.
+    dw->getSolverInfo().m_erp2 = btScalar(opt.contactErp);
     // Sleeping and static objects keep their AABBs.
     dw->setForceUpdateAllAabbs(false);
     // One penetration-recovery scheme (Baumgarte) for rigid and multibody contacts alike.
     dw->getSolverInfo().m_splitImpulse = false;
     dw->getPairCache()->setOverlapFilterCallback(&filter);
     buildRobot();
+    laserFromModel();
     buildWorld();
     placeBase();
     refreshFlowerStates();
@@ -551,6 +586,22 @@ struct Twin::Impl {
             {&v, colourOf(M, v), "fiore_mm/" + M.links[l].name, static_cast<int>(l), v.X_LinkGeom});
   }
 
+  // The scanner's mounting: the model's laser_link (relative to the root link) unless the
+  // options name a pose other than LaserOptions' default.
+  void laserFromModel() {
+    const Model& M = robot.model;
+    const auto l = M.findLink("laser_link");
+    const bool isDefault =
+        (opt.laser.X_Base_Laser.matrix() - LaserOptions{}.X_Base_Laser.matrix()).norm() == 0.0;
+    if (l && isDefault) {
+      const auto X = linkPoses(M, Eigen::VectorXd::Zero(M.nq()), Pose::Identity());
+      opt.laser.X_Base_Laser = X[static_cast<std::size_t>(M.rootLink)].inverse() * X[*l];
+    }
+    if (!opt.laser.X_Base_Laser.matrix().allFinite())
+      throw Error(ErrorCode::kInvalidArgument, "twin options", "laser.X_Base_Laser",
+                  "must be finite");
+  }
+
   // Motor effort of the last step (0 before the first: Bullet sizes its arrays on first use).
   double effort(const JointCtl& c) const {
     return steps > 0 ? c.motor->getAppliedImpulse(0) / opt.timeStep : 0.0;
@@ -586,6 +637,10 @@ struct Twin::Impl {
       const worlds::ModelEntry& E = world.data.models[mi];
       const std::string src = world.directory + "/" + E.urdf;
       const bool isGreenhouse = E.name == "greenhouse";
+      if (isGreenhouse) {
+        auto it = M.materials.find("obstacle");
+        if (it != M.materials.end()) obstacleRgba = it->second.rgba;
+      }
       const std::vector<Pose> X = linkPoses(M, Eigen::VectorXd::Zero(M.nq()), E.X_MapModel);
       modelStatics.clear();
       for (std::size_t l = 0; l < M.links.size(); ++l) {
@@ -605,7 +660,10 @@ struct Twin::Impl {
         obj->setWorldTransform(toBt(X[l]));
         obj->setFriction(0.8);
         const bool leaf = L.name.size() > 7 && L.name.compare(L.name.size() - 7, 7, "_leaves") == 0;
-        obj->setUserIndex(addObj(leaf ? ObjKind::kLeaf : ObjKind::kStatic, inst));
+        const int oi = addObj(leaf ? ObjKind::kLeaf : ObjKind::kStatic, inst);
+        objects[oi].ground = isGreenhouse && L.name == "floor";
+        objects[oi].flexible = leaf;
+        obj->setUserIndex(oi);
         if (leaf)
           obj->setCollisionFlags(obj->getCollisionFlags() |
                                  btCollisionObject::CF_NO_CONTACT_RESPONSE);
@@ -660,6 +718,10 @@ struct Twin::Impl {
     ci.m_friction = 0.9;
     ci.m_linearDamping = 0.0;   // free fall stays ballistic (drop test)
     ci.m_angularDamping = 0.3;  // air drag on petals
+    // Soft petals and a ribbed fruit do not roll like a rigid cylinder: without rolling
+    // resistance a flower lying in the box rocks on its convex hull for seconds.
+    ci.m_rollingFriction = 0.01;
+    ci.m_spinningFriction = 0.01;
     auto body = std::make_unique<btRigidBody>(ci);
     const int fi = static_cast<int>(flowers.size());
     Flower f;
@@ -670,16 +732,28 @@ struct Twin::Impl {
     f.mass = mp.mass;
     f.moments = moments;
     f.obj = addObj(ObjKind::kFlower, ft.id, -1, fi);
+    objects[f.obj].flexible = true;
+    f.shape = static_cast<btCompoundShape*>(shape);
     body->setUserIndex(f.obj);
     // A freed flower slides off its own stem without a start-up kick from the stem it grew on.
     for (btCollisionObject* o : modelStatics)
       body->setIgnoreCollisionCheck(o, true);
     dw->addRigidBody(body.get(), kGroupFlowerAttached, kGroupArm);
     const int anchor = static_cast<int>(robot.model.links.size()) + 1 + fi;
-    for (const auto& v : P.visuals)
+    for (const auto& v : P.visuals) {
+      f.pedVisuals.push_back(static_cast<int>(visuals.size()));
       visuals.push_back({&v, colourOf(M, v), ft.peduncleLink, anchor, v.X_LinkGeom});
+    }
     for (const auto& v : F.visuals)
       visuals.push_back({&v, colourOf(M, v), ft.id, anchor, X_Ped_Fl * v.X_LinkGeom});
+    auto isPedCylinder = [&](const Geometry& geo) {
+      return geo.shape.type == ShapeType::kCylinder &&
+             (geo.X_LinkGeom.linear() - Mat3::Identity()).norm() < 1e-9 &&
+             (geo.X_LinkGeom.translation() - Vec3(0, 0, 0.5 * geo.shape.length)).norm() < 1e-6 &&
+             std::abs(geo.shape.length - ft.peduncleLength) < 1e-5;
+    };
+    f.splittable = P.visuals.size() == 1 && P.collisions.size() == 1 &&
+                   isPedCylinder(P.visuals[0]) && isPedCylinder(P.collisions[0]);
     FlowerState st;
     st.id = ft.id;
     st.peduncleLength = ft.peduncleLength;
@@ -773,15 +847,127 @@ struct Twin::Impl {
       if (opt.base.wheelNoise > 0) ground[k] += opt.base.wheelNoise * noise.gaussian();
       measured[k] = w[k];
       if (opt.base.encoderNoise > 0) measured[k] += opt.base.encoderNoise * noise.gaussian();
+    }
+    const robots::BaseTwist moved = robots::mecanumForward(mp, ground);
+    Pose2D next = pose;
+    integrate(next, moved, dt);
+    const bool moving = next.x != pose.x || next.y != pose.y || next.yaw != pose.yaw;
+    if (moving && bumperBlocks(next, std::hypot(moved.vx, moved.vy))) {
+      // Bumper: the drives stop where the platform touches rigid geometry.
+      bumped = true;
+      twistRef = {};
+      twistTrue = {};
+      odomTwist = {};
+      encVel = {0, 0, 0, 0};
+      placeBaseFast();
+      return;
+    }
+    if (moving) bumped = false;
+    for (int k = 0; k < 4; ++k) {
       encVel[k] = measured[k];
       encPos[k] += measured[k] * dt;
     }
-    twistTrue = robots::mecanumForward(mp, ground);
+    twistTrue = moved;
     const robots::BaseTwist odo = robots::mecanumForward(mp, measured);
     odomTwist = {odo.vx, odo.vy, odo.wz};
-    integrate(pose, twistTrue, dt);
+    pose = next;
     integrate(odomPose, odo, dt);
     placeBaseFast();
+  }
+
+  static Pose baseTransform(const Pose2D& p) {
+    Pose X = Pose::Identity();
+    X.translation() = Vec3(p.x, p.y, 0.0);
+    X.linear() = Eigen::AngleAxisd(p.yaw, Vec3::UnitZ()).toRotationMatrix();
+    return X;
+  }
+
+  // Penetrations of the platform's collider placed at X_Map_Base with the world: per object,
+  // the deepest point. Rigid objects block, flexible ones (leaves, hanging flowers) are
+  // brushed; the floor never counts.
+  struct BaseHit {
+    int obj;
+    double depth;
+  };
+  std::vector<BaseHit> baseHits;
+
+  double platformOverlap(const Pose& X_Map_Base_) {
+    baseHits.clear();
+    btMultiBodyLinkCollider* col = mb->getBaseCollider();
+    if (!col) return 0.0;
+    const btTransform saved = col->getWorldTransform();
+    col->setWorldTransform(toBt(X_Map_Base_ * X_RootLink_BaseCom));
+    struct Cb : btCollisionWorld::ContactResultCallback {
+      const Impl* impl = nullptr;
+      const btCollisionObject* self = nullptr;
+      std::vector<BaseHit>* hits = nullptr;
+      bool needsCollision(btBroadphaseProxy* p) const override {
+        if (!(p->m_collisionFilterGroup & (kGroupStatic | kGroupLeaf | kGroupFlowerAttached)))
+          return false;
+        const int u = static_cast<const btCollisionObject*>(p->m_clientObject)->getUserIndex();
+        return u >= 0 && !impl->objects[u].ground;
+      }
+      btScalar addSingleResult(btManifoldPoint& cp, const btCollisionObjectWrapper* a, int, int,
+                               const btCollisionObjectWrapper* b, int, int) override {
+        const double depth = -cp.getDistance();
+        if (depth <= 0) return 0;
+        const btCollisionObject* o =
+            a->getCollisionObject() == self ? b->getCollisionObject() : a->getCollisionObject();
+        const int u = o->getUserIndex();
+        for (auto& h : *hits)
+          if (h.obj == u) {
+            h.depth = std::max(h.depth, depth);
+            return 0;
+          }
+        hits->push_back({u, depth});
+        return 0;
+      }
+    } cb;
+    cb.impl = this;
+    cb.self = col;
+    cb.hits = &baseHits;
+    dw->contactTest(col, cb);
+    col->setWorldTransform(saved);
+    double rigid = 0;
+    for (const auto& h : baseHits)
+      if (!objects[h.obj].flexible) rigid = std::max(rigid, h.depth);
+    return rigid;
+  }
+
+  // True when moving to `next` pushes the platform deeper into rigid geometry than it is now
+  // (a teleport into a wall may still back out). Records the platform's contacts.
+  bool bumperBlocks(const Pose2D& next, double speed) {
+    const double depth = platformOverlap(baseTransform(next));
+    const bool block = depth > baseDepth + 1e-7;
+    const double bumperForce = mb->getBaseMass() * speed / 0.1;  // stops within 0.1 s
+    const int baseObj = mb->getBaseCollider()->getUserIndex();
+    for (const auto& h : baseHits) {
+      const ObjInfo& o = objects[h.obj];
+      if (!o.flexible && !block) continue;  // grazing contact it may slide along: none yet
+      const double force = o.kind == ObjKind::kLeaf ? opt.leafStiffness * h.depth
+                           : o.flexible             ? 0.0
+                                                    : bumperForce;
+      noteContact(baseObj, h.obj, force, h.depth);
+    }
+    if (!block) baseDepth = depth;
+    return block;
+  }
+
+  void noteContact(int a, int b, double force, double depth) {
+    std::size_t r = 0;
+    while (r < contactKeys.size() && contactKeys[r] != std::make_pair(a, b))
+      ++r;
+    if (r == contactKeys.size()) {
+      contactKeys.emplace_back(a, b);
+      const bool self = objects[b].kind == ObjKind::kRobotLink;
+      contacts.push_back({objects[a].name, self ? "fiore_mm/" + objects[b].name : objects[b].name,
+                          t, t, 0.0, 0.0, 0});
+    }
+    ContactRecord& rec = contacts[r];
+    rec.lastTime = t;
+    rec.maxForce = std::max(rec.maxForce, force);
+    rec.maxPenetration = std::max(rec.maxPenetration, depth);
+    ++rec.steps;
   }
 
   // Exact SE(2) motion under a constant body twist for dt.
@@ -884,7 +1070,13 @@ struct Twin::Impl {
     const double qT = std::clamp(gripTarget / 2.0, 0.0, 0.02);
     const double fmax = std::min(gripForce, fingerL.effort);
     const double qL = mb->getJointPos(fingerL.bt), qR = mb->getJointPos(fingerR.bt);
-    const double vClose = approachVelocity(qT - 0.5 * (qL + qR), 20.0, fingerL.vmax, fingerL.amax);
+    // Holding a flower, the drive stops closing and holds (still up to its force): the contacts'
+    // position correction then lifts the jaws back to the peduncle's surface instead of
+    // fighting a motor that keeps squeezing into it (which left 1.5-2 mm penetration a side).
+    const double vClose =
+        held >= 0 && holding && gripTarget < qL + qR
+            ? 0.0
+            : approachVelocity(qT - 0.5 * (qL + qR), 20.0, fingerL.vmax, fingerL.amax);
     const double centre = 40.0 * 0.5 * (qR - qL);
     drive(fingerL, vClose + centre, fmax);
     drive(fingerR, vClose - centre, fmax);
@@ -917,6 +1109,10 @@ struct Twin::Impl {
       }
     }
     if (held >= 0 && !closing && gripTarget > opening + 0.001) release();
+    if (held >= 0 && flowers[held].slipDelay >= 0 && flowers[held].carryStart >= 0 &&
+        flowerStates[held].status == FlowerStatus::kHeld &&
+        t >= flowers[held].carryStart + flowers[held].slipDelay)
+      slip();
     if (held >= 0 && flowers[held].grasp)
       flowers[held].grasp->setMaxAppliedImpulse(
           btScalar(2.0 * kGripFriction * std::min(gripForce, fingerL.effort) * dt));
@@ -935,7 +1131,28 @@ struct Twin::Impl {
     dw->addMultiBodyConstraint(f.grasp);
     f.body->activate(true);
     held = i;
-    if (flowerStates[i].status == FlowerStatus::kFree) flowerStates[i].status = FlowerStatus::kHeld;
+    f.carryStart = -1;
+    if (flowerStates[i].status == FlowerStatus::kFree) {
+      flowerStates[i].status = FlowerStatus::kHeld;
+      f.carryStart = t;
+    }
+    f.slipDelay = -1;
+    if (faults.graspSlipProbability > 0 && noise.uniform01() < faults.graspSlipProbability)
+      f.slipDelay = 0.2 + 1.3 * noise.uniform01();
+  }
+
+  // Fault: the held flower slips out of the jaws. It passes through them (no contacts with
+  // the arm) until it is clear, then collides with everything again.
+  void slip() {
+    const int i = held;
+    release();
+    Flower& f = flowers[i];
+    f.slipping = true;
+    f.slipDelay = -1;
+    dw->removeRigidBody(f.body);
+    dw->addRigidBody(f.body, kGroupFlowerFree, kGroupStatic | kGroupBase | kGroupFlowerFree);
+    f.body->activate(true);
+    log::debug("twin: flower slipped out of the gripper " + flowerStates[i].id);
   }
 
   void release() {
@@ -949,6 +1166,96 @@ struct Twin::Impl {
       flowerStates[held].status = FlowerStatus::kFree;
     f.body->activate(true);
     held = -1;
+  }
+
+  static Pose alongZ(double z) {
+    Pose X = Pose::Identity();
+    X.translation() = Vec3(0, 0, z);
+    return X;
+  }
+
+  // The cut splits the peduncle at cutAt (m from its origin): the stub stays on the stem (a
+  // static body the arm can touch, drawn), the part above rides with the flower.
+  void splitPeduncle(int i, double cutAt) {
+    Flower& f = flowers[i];
+    FlowerState& st = flowerStates[i];
+    const double L = st.peduncleLength, r = st.peduncleRadius;
+    if (!f.splittable || st.cutAt > 0 || !(cutAt > 0.002 && cutAt < L - 0.002)) return;
+    st.cutAt = cutAt;
+    const Pose X_Map_Ped = st.X_Map_Peduncle;
+    const int staticAnchor = static_cast<int>(robot.model.links.size());
+    const int anchor = staticAnchor + 1 + i;
+    const VisualItem whole = visuals[static_cast<std::size_t>(f.pedVisuals.front())];
+    for (int v : f.pedVisuals)
+      visuals[static_cast<std::size_t>(v)].visible = false;
+    auto cylinder = [&](double len) -> const Geometry* {
+      Geometry g;
+      g.name = st.id + (len < cutAt + 1e-12 ? "_stub" : "_peduncle_cut");
+      g.shape.type = ShapeType::kCylinder;
+      g.shape.radius = r;
+      g.shape.length = len;
+      extraGeometry.push_back(g);
+      return &extraGeometry.back();
+    };
+    visuals.push_back(
+        {cylinder(cutAt), whole.rgba, whole.instance, staticAnchor, X_Map_Ped * alongZ(cutAt / 2)});
+    visuals.push_back(
+        {cylinder(L - cutAt), whole.rgba, whole.instance, anchor, alongZ(0.5 * (cutAt + L))});
+    ++visualsRev;
+    // Physics: child 0 of the body's compound is the peduncle (added first in buildFlower).
+    f.shape->removeChildShapeByIndex(0);
+    f.shape->addChildShape(
+        toBt(f.X_Body_Ped * alongZ(0.5 * (cutAt + L))),
+        own(new btCylinderShapeZ(btVector3(btScalar(r), btScalar(r), btScalar((L - cutAt) / 2)))));
+    auto stub = std::make_unique<btCollisionObject>();
+    stub->setCollisionShape(
+        own(new btCylinderShapeZ(btVector3(btScalar(r), btScalar(r), btScalar(cutAt / 2)))));
+    stub->setWorldTransform(toBt(X_Map_Ped * alongZ(cutAt / 2)));
+    stub->setCollisionFlags(stub->getCollisionFlags() | btCollisionObject::CF_STATIC_OBJECT);
+    const int oi = addObj(ObjKind::kStatic, st.id + "_stub");
+    objects[oi].flexible = true;
+    stub->setUserIndex(oi);
+    dw->addCollisionObject(stub.get(), kGroupFlowerAttached, kGroupArm);
+    stubs.push_back(std::move(stub));
+  }
+
+  // Into the box as if harvested before: cut at the ground-truth cut point, laid in the next
+  // free slot (lanes across the box, layers upwards), riding with the platform.
+  void restoreInBox(int i) {
+    FlowerState& st = flowerStates[i];
+    if (st.status == FlowerStatus::kInBox) return;
+    if (held == i) release();
+    Flower& f = flowers[i];
+    if (st.status == FlowerStatus::kAttached) {
+      const auto& T = *f.truth;
+      splitPeduncle(i, (T.cutPoint - T.peduncleStart).dot(T.peduncleAxis));
+    }
+    st.cut = true;
+    if (f.hinge && f.hinge->isEnabled()) f.hinge->setEnabled(false);
+    dw->removeRigidBody(f.body);
+    f.dormant = false;
+    f.slipping = false;
+    const Vec3 lo = robot.collectionBoxInsideMin, hi = robot.collectionBoxInsideMax;
+    const Vec3 size = hi - lo;
+    const int lengthAxis = size.x() >= size.y() ? 0 : 1, across = 1 - lengthAxis;
+    constexpr int kLanes = 4;
+    const int lane = inBox % kLanes, layer = inBox / kLanes;
+    Vec3 slot = 0.5 * (lo + hi);
+    slot[across] = lo[across] + (lane + 0.5) * size[across] / kLanes;
+    slot.z() = std::min(hi.z() - 0.01, lo.z() + 0.02 + 0.03 * layer);
+    Mat3 R = Mat3::Identity();  // peduncle z along the box's length, lying flat
+    R.col(2) = Vec3::Unit(lengthAxis);
+    R.col(0) = Vec3::UnitZ();
+    R.col(1) = R.col(2).cross(R.col(0));
+    Pose X_Base_Ped = Pose::Identity();
+    X_Base_Ped.linear() = R;
+    f.X_Base_Body = X_Base_Ped * f.X_Body_Ped.inverse();
+    f.X_Base_Body.translation() = slot;
+    st.status = FlowerStatus::kInBox;
+    ++inBox;
+    const Pose X_Map_Ped = X_Map_Base * f.X_Base_Body * f.X_Body_Ped;
+    st.X_Map_Peduncle = X_Map_Ped;
+    st.X_Map_Flower = X_Map_Ped * f.X_Ped_Flower;
   }
 
   void freeFlower(int i, FlowerStatus status) {
@@ -971,6 +1278,8 @@ struct Twin::Impl {
       attempt = CutEvent{};
       attempt.time = t;
       attempt.clearance = 1e9;
+      cutFault =
+          faults.cutFailureProbability > 0 && noise.uniform01() < faults.cutFailureProbability;
     }
     if (!cutAttempt) return;
     if (bv > 0.05) {
@@ -989,13 +1298,21 @@ struct Twin::Impl {
         attempt.clearance = std::min(attempt.clearance, std::max(d, 0.0));
         // The edge sweeps at most ~2 mm per step (6 rad/s x 0.086 m / 240), less than the
         // peduncle diameter, so a crossing cannot be stepped over.
-        if (d <= 0.0) {
+        if (d <= 0.0 && cutFault) {
+          // Injected fault: the edge crosses the peduncle and does not sever it.
+          if (attempt.reason.empty()) attempt.point = e0 + s * (e1 - e0);
+          attempt.reason = "fault";
+        } else if (d <= 0.0) {
+          const Vec3 at = e0 + s * (e1 - e0);
           flowerStates[i].cut = true;
+          splitPeduncle(static_cast<int>(i), (at - p0).dot(Pd.linear().col(2)));
           freeFlower(static_cast<int>(i), FlowerStatus::kFree);
+          if (held == static_cast<int>(i)) flowers[i].carryStart = t;
           if (!attempt.success) {
             attempt.success = true;
             attempt.flowerId = flowerStates[i].id;
-            attempt.point = e0 + s * (e1 - e0);
+            attempt.point = at;
+            attempt.reason.clear();
           }
         }
       }
@@ -1003,6 +1320,7 @@ struct Twin::Impl {
     if (bq >= kBladeClosed - 0.02 || !bladeCmdClosed) {
       cutAttempt = false;
       if (attempt.clearance > 1e8) attempt.clearance = std::numeric_limits<double>::infinity();
+      if (!attempt.success && attempt.reason.empty()) attempt.reason = "missed";
       cuts.push_back(attempt);
       if (attempt.success) log::debug("twin: cut " + attempt.flowerId);
     }
@@ -1020,6 +1338,15 @@ struct Twin::Impl {
         log::debug("twin: flower torn off " + flowerStates[i].id);
       }
       if (st != FlowerStatus::kFree && st != FlowerStatus::kTorn) continue;
+      if (f.slipping &&
+          (fromBt(f.body->getCenterOfMassPosition()) - linkPose(linkTool0).translation()).norm() >
+              0.15) {
+        f.slipping = false;
+        dw->removeRigidBody(f.body);
+        dw->addRigidBody(f.body, kGroupFlowerFree,
+                         kGroupStatic | kGroupArm | kGroupBase | kGroupFlowerFree);
+        f.body->activate(true);
+      }
       const Vec3 c = X_Base_Map * fromBt(f.body->getCenterOfMassPosition());
       const bool inside = (c.array() >= bmin.array()).all() && (c.array() <= bmax.array()).all();
       const bool slow = f.body->getLinearVelocity().length() < 0.05;
@@ -1063,20 +1390,7 @@ struct Twin::Impl {
       }
       const double force = other.kind == ObjKind::kLeaf ? opt.leafStiffness * depth : impulse / dt;
       if (other.kind == ObjKind::kLeaf && depth <= 0) continue;
-      std::size_t r = 0;
-      while (r < contactKeys.size() && contactKeys[r] != std::make_pair(a, b))
-        ++r;
-      if (r == contactKeys.size()) {
-        contactKeys.emplace_back(a, b);
-        const bool self = other.kind == ObjKind::kRobotLink;
-        contacts.push_back(
-            {objects[a].name, self ? "fiore_mm/" + other.name : other.name, t, t, 0.0, 0.0, 0});
-      }
-      ContactRecord& rec = contacts[r];
-      rec.lastTime = t;
-      rec.maxForce = std::max(rec.maxForce, force);
-      rec.maxPenetration = std::max(rec.maxPenetration, depth);
-      ++rec.steps;
+      noteContact(a, b, force, depth);
     }
   }
 
@@ -1161,6 +1475,8 @@ void Twin::setBasePose(const Pose2D& p) {
   impl_->twistRef = {};
   impl_->twistTrue = {};
   impl_->placeBase();
+  impl_->bumped = false;
+  impl_->baseDepth = impl_->platformOverlap(impl_->X_Map_Base);
   // Flowers already in the box ride along.
   impl_->refreshFlowerStates();
 }
@@ -1378,6 +1694,89 @@ void Twin::releaseFlower(const std::string& id) {
 int Twin::flowersInBox() const {
   return impl_->inBox;
 }
+void Twin::restoreFlowerInBox(const std::string& id) {
+  const int i = flowerIndex(id);
+  if (i < 0)
+    throw Error(ErrorCode::kInvalidArgument, "twin", "flower '" + id + "'",
+                "unknown flower: cannot restore it into the box");
+  impl_->restoreInBox(i);
+}
+
+void Twin::setFaults(const TwinFaults& f) {
+  auto ok = [](double p) { return p >= 0.0 && p <= 1.0; };  // false for NaN
+  if (!ok(f.graspSlipProbability) || !ok(f.cutFailureProbability))
+    throw Error(ErrorCode::kInvalidArgument, "twin", "faults",
+                "probabilities must lie in [0, 1], got grasp slip " +
+                    std::to_string(f.graspSlipProbability) + ", cut failure " +
+                    std::to_string(f.cutFailureProbability));
+  impl_->faults = f;
+}
+const TwinFaults& Twin::faults() const {
+  return impl_->faults;
+}
+
+void Twin::addObstacle(const std::string& name, const Pose& X, const Vec3& h) {
+  auto& I = *impl_;
+  const std::string where = "obstacle '" + name + "'";
+  if (name.empty())
+    throw Error(ErrorCode::kInvalidArgument, "twin", "obstacle", "needs a non-empty name");
+  if (!X.matrix().allFinite() ||
+      (X.linear() * X.linear().transpose() - Mat3::Identity()).norm() > 1e-6 ||
+      X.linear().determinant() < 0)
+    throw Error(ErrorCode::kInvalidArgument, "twin", where,
+                "pose must be finite with a proper rotation");
+  if (!h.allFinite() || !(h.minCoeff() > 0))
+    throw Error(ErrorCode::kInvalidArgument, "twin", where,
+                "half extents must be positive and finite");
+  for (const auto& o : I.obstacles)
+    if (o.name == name) throw Error(ErrorCode::kDuplicateName, "twin", where, "already present");
+  Obstacle o;
+  o.name = name;
+  o.shape = std::make_unique<btBoxShape>(toBt(h));
+  o.shape->setMargin(btScalar(I.opt.collisionMargin));
+  o.object = std::make_unique<btCollisionObject>();
+  o.object->setCollisionShape(o.shape.get());
+  o.object->setWorldTransform(toBt(X));
+  o.object->setFriction(0.8);
+  o.object->setCollisionFlags(o.object->getCollisionFlags() | btCollisionObject::CF_STATIC_OBJECT);
+  o.object->setUserIndex(I.addObj(ObjKind::kStatic, "obstacle/" + name));
+  I.dw->addCollisionObject(o.object.get(), kGroupStatic,
+                           kGroupArm | kGroupBlade | kGroupFlowerFree);
+  Geometry g;
+  g.name = name;
+  g.shape.type = ShapeType::kBox;
+  g.shape.size = 2.0 * h;
+  I.extraGeometry.push_back(g);
+  o.visual = static_cast<int>(I.visuals.size());
+  I.visuals.push_back({&I.extraGeometry.back(), I.obstacleRgba, "obstacle/" + name,
+                       static_cast<int>(I.robot.model.links.size()), X});
+  ++I.visualsRev;
+  I.obstacles.push_back(std::move(o));
+  I.baseDepth = I.platformOverlap(I.X_Map_Base);  // dropped onto the platform: it may back out
+}
+void Twin::removeObstacle(const std::string& name) {
+  auto& I = *impl_;
+  auto it = std::find_if(I.obstacles.begin(), I.obstacles.end(),
+                         [&](const Obstacle& o) { return o.name == name; });
+  if (it == I.obstacles.end())
+    throw Error(ErrorCode::kInvalidArgument, "twin", "obstacle '" + name + "'",
+                "unknown obstacle: cannot remove it");
+  I.dw->removeCollisionObject(it->object.get());
+  I.visuals[static_cast<std::size_t>(it->visual)].visible = false;
+  ++I.visualsRev;
+  I.obstacles.erase(it);
+  // The platform may now stand free of what it was pushing into.
+  I.baseDepth = I.platformOverlap(I.X_Map_Base);
+}
+std::vector<std::string> Twin::obstacleNames() const {
+  std::vector<std::string> n;
+  for (const auto& o : impl_->obstacles)
+    n.push_back(o.name);
+  return n;
+}
+bool Twin::baseBumped() const {
+  return impl_->bumped;
+}
 const std::vector<ContactRecord>& Twin::contacts() const {
   return impl_->contacts;
 }
@@ -1444,6 +1843,9 @@ LaserScan Twin::laserScan() {
 
 const std::vector<VisualItem>& Twin::visualItems() const {
   return impl_->visuals;
+}
+std::uint64_t Twin::visualsRevision() const {
+  return impl_->visualsRev;
 }
 Pose Twin::anchorPose(int anchor) const {
   const int nr = static_cast<int>(impl_->robot.model.links.size());

@@ -32,8 +32,10 @@ struct BaseOptions {
 };
 
 struct LaserOptions {
-  Pose X_Base_Laser = Pose(Eigen::Translation3d(0.42, 0.0, 0.30));  // front bumper, 0.30 m up
-  double angleMin = -2.35619449, angleMax = 2.35619449;             // 270 degrees
+  // Front bumper, 0.30 m up. Left at this default, the twin takes the pose of the robot model's
+  // laser_link (when it has one); any other value overrides the model.
+  Pose X_Base_Laser = Pose(Eigen::Translation3d(0.42, 0.0, 0.30));
+  double angleMin = -2.35619449, angleMax = 2.35619449;  // 270 degrees
   int beams = 541;
   double rangeMin = 0.05, rangeMax = 10.0;
   double rangeNoise = 0.01;  // m, sigma
@@ -54,6 +56,7 @@ struct TwinOptions {
   double timeStep = 1.0 / 240.0;  // fixed, one substep (TOOLCHAIN: Bullet facts)
   int solverIterations = 50;
   double collisionMargin = 0.001;  // m
+  double contactErp = 0.5;         // contact position correction per step, (0, 1]
   double gravity = 9.81;
   std::uint64_t seed = 1;
   BaseOptions base;
@@ -75,6 +78,19 @@ struct FlowerState {
   Pose X_Map_Peduncle = Pose::Identity();  // peduncle frame: origin at the stem, z to the bloom
   Pose X_Map_Flower = Pose::Identity();    // flower link frame (ground truth centre = origin)
   double peduncleLength = 0, peduncleRadius = 0;
+  // Where the blade severed the peduncle, m from its origin along z (0 when not cut by the
+  // blade): the part above rides with the flower, the stub [0, cutAt] stays on the stem.
+  double cutAt = 0;
+};
+
+// Injected faults (mission robustness tests). Each draw comes from the twin's seeded noise
+// stream, so a seed still gives one trajectory; with both at 0 nothing is drawn.
+struct TwinFaults {
+  // Per grasp of a flower: the cut flower slips out of the jaws during the carry (physically
+  // released at a random time 0.2-1.5 s after the cut, it falls wherever it is).
+  double graspSlipProbability = 0;
+  // Per cut attempt: the blade closes but does not sever the peduncle (CutEvent::reason).
+  double cutFailureProbability = 0;
 };
 
 // One cut attempt: the blade closed; success iff its edge crossed a peduncle.
@@ -84,6 +100,9 @@ struct CutEvent {
   std::string flowerId;  // the flower freed ("" when none)
   double clearance = 0;  // m, closest blade edge to any peduncle surface (inf: none within 0.35 m)
   Vec3 point = Vec3::Zero();  // map, where the blade crossed
+  // Why it failed ("" on success): "missed" (no peduncle crossed), "fault" (injected cut
+  // failure: the blade crossed a peduncle and did not sever it).
+  std::string reason;
 };
 
 // Contact of a robot link with a plant part (or the greenhouse), merged over time per pair.
@@ -106,6 +125,7 @@ struct VisualItem {
   std::string instance;  // e.g. "fiore_mm/arm_link_2", "b0_p03_f1"
   int anchor = 0;        // for anchorPose()
   Pose X_Anchor_Geom = Pose::Identity();
+  bool visible = true;  // false: removed (obstacles, the whole peduncle of a cut flower)
 };
 
 class Twin {
@@ -169,7 +189,33 @@ class Twin {
   // Throws kInvalidArgument for an unknown id.
   void releaseFlower(const std::string& id);
   int flowersInBox() const;
+  // Puts a flower into the collection box as if harvested before (resuming a mission after a
+  // crash): cut, in the box, riding with the platform, counted. No-op when already in the box.
+  // Throws kInvalidArgument for an unknown id.
+  void restoreFlowerInBox(const std::string& id);
   const std::vector<ContactRecord>& contacts() const;
+
+  // ----------------------------------------------------------------- faults
+  // Throws kInvalidArgument for probabilities outside [0, 1] (or NaN).
+  void setFaults(const TwinFaults& faults);
+  const TwinFaults& faults() const;
+
+  // ----------------------------------------------------------------- runtime obstacles
+  // A static box in the map: seen by the laser, rendered by the camera (visual items, colour
+  // of the world's obstacles), rigid for the arm and the platform (contacts as
+  // "obstacle/<name>"). addObstacle throws kDuplicateName (name in use) and kInvalidArgument
+  // (empty name, non-finite pose, half extents not positive and finite); removeObstacle
+  // throws kInvalidArgument for an unknown name.
+  void addObstacle(const std::string& name, const Pose& X_Map_Box, const Vec3& halfExtents);
+  void removeObstacle(const std::string& name);
+  std::vector<std::string> obstacleNames() const;
+
+  // ----------------------------------------------------------------- bumper
+  // True while the platform (base_link, wheels, the box and the arm pedestal on it) is blocked
+  // by rigid geometry: the last step's base motion would have pushed it into a wall, tub,
+  // stem, the dock station or an obstacle, so the base stopped (twist zeroed) and a contact
+  // was recorded. Leaves only brush it (recorded, not blocking).
+  bool baseBumped() const;
 
   // ----------------------------------------------------------------- poses
   Pose robotLinkPose(const std::string& link) const;  // map; throws kUnknownLink
@@ -183,6 +229,8 @@ class Twin {
 
   // ----------------------------------------------------------------- rendering support
   const std::vector<VisualItem>& visualItems() const;
+  // Changes whenever items are appended or their visibility changes (renderers resync).
+  std::uint64_t visualsRevision() const;
   Pose anchorPose(int anchor) const;
   // Rendering lighting level from the world spec: ambient, flash, dim.
   const worlds::GreenhouseSpec::Lighting& lighting() const;

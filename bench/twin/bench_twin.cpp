@@ -2,6 +2,7 @@
 // moving; without rendering and with one RGB-D pair every 0.2 s of simulated time), the cost
 // per physics step, and the renderer's frame rates at the colour and depth resolutions.
 // Goals (issue): physics >= 100x real time; with the camera at 5 Hz >= 10x.
+#include <time.h>
 #include <unistd.h>
 #include <chrono>
 #include <cmath>
@@ -21,6 +22,14 @@ double secondsSince(Clock::time_point t0) {
   return std::chrono::duration<double>(Clock::now() - t0).count();
 }
 
+// CPU seconds of this thread / of the whole process (llvmpipe's render threads included):
+// on a shared, loaded machine these stay comparable where wall-clock figures do not.
+double cpuSeconds(clockid_t clock) {
+  timespec ts{};
+  clock_gettime(clock, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
 // A mission-like load: the base drives back and forth along the dock aisle (staying on its
 // centreline, clear of walls and plants), the arm sweeps every joint around "home".
 void command(fiore::twin::Twin& twin, const fiore::robots::Joints6& home, double t) {
@@ -33,6 +42,7 @@ void command(fiore::twin::Twin& twin, const fiore::robots::Joints6& home, double
 
 struct Run {
   double wall = 0, sim = 0;
+  double threadCpu = 0, processCpu = 0;
   int frames = 0;
 };
 
@@ -43,6 +53,7 @@ Run simulate(fiore::twin::Twin& twin, fiore::twin::TwinCamera* cam, double simSe
   Run r;
   fiore::RgbdImage image;
   const auto t0 = Clock::now();
+  const double c0 = cpuSeconds(CLOCK_THREAD_CPUTIME_ID), p0 = cpuSeconds(CLOCK_PROCESS_CPUTIME_ID);
   for (int n = 0; n < steps; ++n) {
     if (n % 24 == 0) command(twin, home, twin.time());  // 10 Hz command rate
     twin.step();
@@ -52,6 +63,8 @@ Run simulate(fiore::twin::Twin& twin, fiore::twin::TwinCamera* cam, double simSe
     }
   }
   r.wall = secondsSince(t0);
+  r.threadCpu = cpuSeconds(CLOCK_THREAD_CPUTIME_ID) - c0;
+  r.processCpu = cpuSeconds(CLOCK_PROCESS_CPUTIME_ID) - p0;
   r.sim = steps * twin.options().timeStep;
   return r;
 }
@@ -82,6 +95,8 @@ int main() {
   const Run phys = simulate(twin, nullptr, 20.0);
   std::printf("  physics only                %8.1f x real time  (%.1f us per 1/240 s step)\n",
               phys.sim / phys.wall, 1e6 * phys.wall / (phys.sim * 240.0));
+  std::printf("    CPU time                  %8.1f x real time  (%.1f us CPU per step)\n",
+              phys.sim / phys.threadCpu, 1e6 * phys.threadCpu / (phys.sim * 240.0));
 
   t0 = Clock::now();
   twin::CameraOptions co;
@@ -98,6 +113,11 @@ int main() {
   const Run withCam = simulate(twin, &cam, 10.0);
   std::printf("  physics + RGB-D at 5 Hz     %8.1f x real time  (%d frame pairs)\n",
               withCam.sim / withCam.wall, withCam.frames);
+  std::printf(
+      "    CPU time                  %8.1f x real time on one core (main thread %.1f x; "
+      "%.1f ms process CPU per frame pair incl. physics)\n",
+      withCam.sim / withCam.processCpu, withCam.sim / withCam.threadCpu,
+      1e3 * withCam.processCpu / withCam.frames);
 
   // Renderer alone, from the robot's camera, at each stream's resolution.
   twin::render::Frame f;
@@ -119,9 +139,11 @@ int main() {
   RgbdImage image;
   cam.capture(image);
   t0 = Clock::now();
+  const double pc0 = cpuSeconds(CLOCK_PROCESS_CPUTIME_ID);
   for (int i = 0; i < 20; ++i)
     cam.capture(image);
-  std::printf("  capture() colour+depth pair  %8.1f ms\n", 1e3 * secondsSince(t0) / 20);
+  std::printf("  capture() colour+depth pair  %8.1f ms  (%.1f ms process CPU)\n",
+              1e3 * secondsSince(t0) / 20, 1e3 * (cpuSeconds(CLOCK_PROCESS_CPUTIME_ID) - pc0) / 20);
   const double rtfGoal = 100.0, camGoal = 10.0;
   std::printf("  robot contacts recorded: %zu pairs\n", twin.contacts().size());
   std::printf("  goals: physics >= %.0fx: %s; with camera >= %.0fx: %s\n", rtfGoal,

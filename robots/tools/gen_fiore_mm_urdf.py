@@ -171,6 +171,13 @@ joints.append(joint("collection_box_joint", "fixed", "base_link", "collection_bo
                     comment="open-topped collection box on the rear deck; inside volume in "
                             "base_link x -0.37..-0.11, y -0.19..0.19, z 0.41..0.65 (opening)"))
 
+# 2-D safety laser scanner (MPO-500 class) in the front bumper, scan plane 0.30 m above the floor
+# (twin::LaserOptions' default X_Base_Laser; the twin reads it from here). A pure frame without
+# geometry: footprints and collision models stay as they were.
+links.append(frame("laser_link"))
+joints.append(joint("laser_joint", "fixed", "base_link", "laser_link", (0.42, 0, 0.30),
+                    comment="front laser scanner, x forward, scan plane z = 0.30 m"))
+
 # --- arm ----------------------------------------------------------------------------------
 # arm_base_link = DH frame 0 at the shoulder (joint 1 and 2 axes meet here); it carries the
 # pedestal column down to the deck (0.35 m below).

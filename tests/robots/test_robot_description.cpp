@@ -118,7 +118,7 @@ TEST(RobotDescription, EveryBodyHasValidInertial) {
   // Pure frames carry no geometry and a negligible 1 g inertia (core requires mass on every
   // moving link).
   const std::set<std::string> frames{"tool0", "camera_color_optical_frame",
-                                     "camera_depth_optical_frame", "blade_edge"};
+                                     "camera_depth_optical_frame", "blade_edge", "laser_link"};
   for (const auto& l : d.model.links) {
     if (frames.count(l.name)) {
       EXPECT_TRUE(l.collisions.empty()) << l.name;

@@ -108,13 +108,15 @@ TEST(TwinBase, StrafeAndRotationMatchCommandsWithinSlip) {
   EXPECT_NEAR(twin.odometry().pose.y, 0.3 * (3.0 - 0.3), 3e-3);
   twin.commandTwist({0, 0, 0});
   twin.advance(1.0);
-  twin.setBasePose({0, 0, 0});
-  // Rotate at 0.5 rad/s for 2 s: ramp 0.5 s at 1 rad/s^2.
+  // Rotate at 0.5 rad/s for 2 s: ramp 0.5 s at 1 rad/s^2 (clear of the dock station: the
+  // platform's corners would sweep into it at the dock).
+  twin.setBasePose({1.0, 0, 0});
   twin.commandTwist({0.0, 0.0, 0.5});
   twin.advance(2.0);
   EXPECT_NEAR(twin.basePose().yaw, (1 - s) * 0.5 * (2.0 - 0.25), 3e-3);
-  EXPECT_NEAR(twin.basePose().x, 0.0, 1e-9);
-  // Speed limit: 2 m/s asked, 0.8 m/s allowed.
+  EXPECT_NEAR(twin.basePose().x, 1.0, 1e-9);
+  // Speed limit: 2 m/s asked, 0.8 m/s allowed (along the aisle).
+  twin.setBasePose({0, 0, 0});
   twin.commandTwist({2.0, 0.0, 0.0});
   twin.advance(3.0);
   EXPECT_NEAR(std::hypot(twin.baseTwist().vx, twin.baseTwist().vy),

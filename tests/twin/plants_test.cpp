@@ -62,9 +62,11 @@ TEST(TwinGripper, HoldsOnlyWhenTheJawsCloseOnThePeduncle) {
   twin.advance(0.8);
   EXPECT_TRUE(twin.gripperHolding());
   EXPECT_EQ(twin.heldFlower(), f->id);
-  // Stalled on the 8 mm peduncle. Known limitation: the jaws end up ~1.5-2 mm a side inside
-  // the light, springy peduncle body (contact penetration the solver leaves at 15 N).
-  EXPECT_GT(twin.gripperOpening(), 0.003);
+  twin.advance(0.4);
+  EXPECT_TRUE(twin.gripperHolding());
+  // Stalled on the 8 mm peduncle, at most 0.6 mm a side inside it (contact position
+  // correction with the drive holding once the grasp is made).
+  EXPECT_GT(twin.gripperOpening(), 2 * f->peduncleRadius - 1.2e-3);
   EXPECT_LT(twin.gripperOpening(), 2 * f->peduncleRadius + 5e-4);
   twin.commandCutter(true);
   twin.advance(0.5);

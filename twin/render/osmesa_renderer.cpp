@@ -310,14 +310,21 @@ class OsmesaRenderer final : public Renderer {
     const std::size_t np = static_cast<std::size_t>(W) * H;
     glPixelStorei(GL_PACK_ALIGNMENT, 1);
     if (color) {
-      scratch8_.resize(np * 3);
+      // RGBA is the renderbuffer's own layout: Mesa copies it without its generic conversion
+      // path (which allocates a temporary image per call); RGB packing happens here.
+      scratch8_.resize(np * 4);
       glReadBuffer(GL_COLOR_ATTACHMENT0);
-      glReadPixels(0, 0, W, H, GL_RGB, GL_UNSIGNED_BYTE, scratch8_.data());
+      glReadPixels(0, 0, W, H, GL_RGBA, GL_UNSIGNED_BYTE, scratch8_.data());
       frame.rgb.resize(np * 3);
-      for (int r = 0; r < H; ++r)  // glReadPixels rows are bottom-up
-        std::memcpy(&frame.rgb[static_cast<std::size_t>(r) * W * 3],
-                    &scratch8_[static_cast<std::size_t>(H - 1 - r) * W * 3],
-                    static_cast<std::size_t>(W) * 3);
+      for (int r = 0; r < H; ++r) {  // glReadPixels rows are bottom-up
+        const std::uint8_t* src = &scratch8_[static_cast<std::size_t>(H - 1 - r) * W * 4];
+        std::uint8_t* dst = &frame.rgb[static_cast<std::size_t>(r) * W * 3];
+        for (int x = 0; x < W; ++x) {
+          dst[3 * x] = src[4 * x];
+          dst[3 * x + 1] = src[4 * x + 1];
+          dst[3 * x + 2] = src[4 * x + 2];
+        }
+      }
     }
     if (ids) {
       scratch32_.resize(np);
