@@ -1,0 +1,1083 @@
+#include "coordinator/harvest/harvester.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <limits>
+#include <map>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <optional>
+#include <regex>
+
+#include "coordinator/harvest/harvest_geometry.hpp"
+#include "core/error.hpp"
+#include "core/log.hpp"
+#include "perception/peduncle.hpp"
+#include "perception/pipeline.hpp"
+#include "perception/refine.hpp"
+#include "planner/arm/arm_planner.hpp"
+#include "planner/arm/cartesian_approach.hpp"
+#include "planner/arm/closed_form_ik.hpp"
+#include "planner/collision/checker.hpp"
+#include "planner/collision/scene.hpp"
+#include "robots/robot_description.hpp"
+#include "worlds/world.hpp"
+
+namespace fiore::coordinator {
+namespace {
+
+using WallClock = std::chrono::steady_clock;
+double msSince(WallClock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(WallClock::now() - t0).count();
+}
+
+const char* kSrc = "coordinator/harvest";
+
+// A flower link or its peduncle: "<plant>_f<n>" / "<plant>_f<n>_peduncle" (worlds' naming).
+// They are removed from the planner's scene: flowers come from perception only.
+bool isFlowerLink(const std::string& objectName) {
+  static const std::regex re(R"(^[^/]+/.+_f[0-9]+(_peduncle)?$)");
+  return std::regex_match(objectName, re);
+}
+
+Pose poseFrom2D(const Pose2D& p) {
+  Pose X = Pose::Identity();
+  X.linear() = Eigen::AngleAxisd(p.yaw, Vec3::UnitZ()).toRotationMatrix();
+  X.translation() = Vec3(p.x, p.y, 0.0);
+  return X;
+}
+
+perception::CameraIntrinsics toPerception(const CameraIntrinsics& k) {
+  perception::CameraIntrinsics o;
+  o.width = k.width;
+  o.height = k.height;
+  o.fx = k.fx;
+  o.fy = k.fy;
+  o.cx = k.cx;
+  o.cy = k.cy;
+  return o;
+}
+
+// One captured view, with the camera pose computed from the base estimate and joint states.
+struct View {
+  perception::RgbdFrame frame;
+  Pose X_Map_Color = Pose::Identity();
+  std::vector<perception::LocatedDetection> detections;
+  std::vector<Vec3> p_Map;  // per detection (NaN when no depth)
+};
+
+// A flower the harvester will try: from the survey or from views at the approach pose.
+struct Target {
+  std::string object;  // its sphere in the planner's scene ("perceived/<n>")
+  Vec3 p_Map = Vec3::Zero();
+  int views = 0;
+  double confidence = 0;
+  bool done = false;
+};
+
+}  // namespace
+
+struct Harvester::Impl {
+  RobotInterface& robot;
+  const robots::RobotDescription& R;
+  const worlds::LoadedWorld& world;
+  HarvestOptions opt;
+  std::function<Pose2D()> basePose;
+
+  std::shared_ptr<const Model> model;
+  robots::ArmKinematics kin;
+  planner::ScenePtr baseScene, scene;
+  planner::CheckerPtr checker;
+  std::unique_ptr<planner::CollisionWorkspace> ws;
+  std::unique_ptr<planner::ArmPlanner> armPlanner;
+  std::unique_ptr<planner::CartesianApproach> approach;
+  std::array<int, 6> armQ{};
+  std::map<std::string, int> qOfJoint;
+  perception::FlowerDetector detector{perception::PipelineConfig::fiore()};
+  perception::RefineParams refineParams;
+  perception::PeduncleParams pedParams;
+  Pose X_ColorDepth = Pose::Identity();
+  std::map<std::string, Vec3> stems;  // plant id -> stem base (map), from the world models
+  std::map<std::string, std::vector<Vec3>> surveyed;  // plant id -> survey candidates
+  std::map<std::string, int> labelCount;
+  Eigen::VectorXd qHome, qDrop;
+  HarvestStats st;
+  int forcedLeft = 0;
+  std::string currentPlant;
+  std::string lastPlanFailure;
+  std::vector<planner::SceneObject> mapObjects;  // the greenhouse without flowers
+  int perceivedCount = 0;
+
+  // The scene for the current base pose: map objects (plants farther than 2.5 m from the base
+  // left out: the arm cannot reach them) plus the perceived flowers as spheres.
+  void rebuildScene(const std::vector<Target>& flowers) {
+    const Vec2 b(basePose().x, basePose().y);
+    std::vector<planner::SceneObject> objs;
+    for (const auto& o : mapObjects) {
+      const std::string model = o.name.substr(0, o.name.find('/'));
+      auto it = stems.find(model);
+      if (it != stems.end() && model.find("_p") != std::string::npos &&
+          (it->second.head<2>() - b).norm() > 2.5)
+        continue;
+      objs.push_back(o);
+    }
+    for (const auto& f : flowers) {
+      if (f.done) continue;
+      objs.push_back(flowerObject(f));
+    }
+    setScene(planner::CollisionScene::create(model, R.srdf, std::move(objs)));
+  }
+  static planner::SceneObject flowerObject(const Target& f) {
+    planner::SceneObject o;
+    o.name = f.object;
+    Geometry g;
+    g.shape.type = ShapeType::kSphere;
+    g.shape.radius = 0.04;
+    o.geometries.push_back(g);
+    o.X_MapObject = Pose::Identity();
+    o.X_MapObject.translation() = f.p_Map;
+    return o;
+  }
+  void removeObject(const std::string& name) {
+    if (name.empty() || !scene->findObject(name)) return;
+    setScene(scene->withoutObject(name));
+  }
+
+  Impl(RobotInterface& r, const robots::RobotDescription& d, const worlds::LoadedWorld& w,
+       HarvestOptions o, std::function<Pose2D()> bp)
+      : robot(r), R(d), world(w), opt(std::move(o)), basePose(std::move(bp)), kin(d.arm) {
+    if (!basePose)
+      throw Error(ErrorCode::kInvalidArgument, kSrc, "basePose", "a base pose callback is needed");
+    if (!(opt.eta > 0.05 && opt.eta < 0.8))
+      throw Error(ErrorCode::kInvalidArgument, kSrc, "eta",
+                  "must be in (0.05, 0.8) m, got " + std::to_string(opt.eta));
+    if (opt.surveyViewpoints < 1 || opt.maxReobserve < 0 || opt.maxReplan < 0 ||
+        opt.maxRegrasp < 0 || opt.maxCutRetries < 0 || !(opt.stepTimeout > 0) ||
+        !(opt.planningTime > 0) || !(opt.velocityScaling > 0 && opt.velocityScaling <= 1) ||
+        !(opt.accelerationScaling > 0 && opt.accelerationScaling <= 1))
+      throw Error(ErrorCode::kInvalidArgument, kSrc, "options",
+                  "viewpoints >= 1, retries >= 0, timeouts > 0, scalings in (0, 1]");
+    forcedLeft = opt.forcedPlannerTimeouts;
+    pedParams.cut_from_flower = opt.cutFromFlower;
+    model = std::make_shared<const Model>(R.model);
+    for (auto& obj : planner::CollisionScene::objectsFromWorld(world))
+      if (!isFlowerLink(obj.name)) mapObjects.push_back(std::move(obj));
+    for (const auto& m : world.data.models)
+      stems[m.name] = m.X_MapModel.translation();
+    rebuildScene({});
+    for (int k = 0; k < 6; ++k)
+      armQ[static_cast<std::size_t>(k)] =
+          R.model.joints[static_cast<std::size_t>(R.armJointIndices[static_cast<std::size_t>(k)])]
+              .qIndex;
+    for (const auto& j : R.model.joints)
+      if (j.qIndex >= 0) qOfJoint[j.name] = j.qIndex;
+    qHome = named("home");
+    qDrop = named("drop");
+    X_ColorDepth = R.X_Tool0_CameraColor.inverse() * R.X_Tool0_CameraDepth;
+  }
+
+  Eigen::VectorXd named(const std::string& state) const {
+    const NamedState* s = R.srdf.findState(state, "arm");
+    if (!s)
+      throw Error(ErrorCode::kInvalidModel, kSrc, "SRDF state '" + state + "'",
+                  "missing in group 'arm'");
+    Eigen::VectorXd q(6);
+    for (int k = 0; k < 6; ++k)
+      q[k] = s->jointValues.at(R.armJointNames[static_cast<std::size_t>(k)]);
+    return q;
+  }
+
+  void setScene(planner::ScenePtr s) {
+    scene = std::move(s);
+    checker = planner::makeFclChecker(scene);
+    ws = checker->makeWorkspace();
+    planner::ArmPlannerOptions po;
+    armPlanner = std::make_unique<planner::ArmPlanner>(checker, po, planner::closedFormIk(kin));
+    planner::CartesianApproachOptions co;
+    co.maxToolSpeed = R.maxToolSpeed;
+    co.maxToolAcceleration = R.maxToolAcceleration;
+    co.settleTime = 0.3;
+    approach = std::make_unique<planner::CartesianApproach>(checker, kin, co);
+  }
+
+  // ------------------------------------------------------------------ robot state
+  planner::RobotState state() const {
+    planner::RobotState s = scene->defaultState();
+    s.X_MapBase = poseFrom2D(basePose());
+    const JointState js = robot.arm().jointState();
+    for (std::size_t i = 0; i < js.names.size() && i < js.positions.size(); ++i)
+      if (auto it = qOfJoint.find(js.names[i]); it != qOfJoint.end())
+        s.q[it->second] = js.positions[i];
+    // Measured joints may sit a hair outside a limit: clamp into the planner's range.
+    for (int k = 0; k < 6; ++k) {
+      const auto& L = R.arm.limits;
+      double& v = s.q[armQ[static_cast<std::size_t>(k)]];
+      v = std::clamp(v, L.lower[k] + 1e-6, L.upper[k] - 1e-6);
+    }
+    return s;
+  }
+  Eigen::VectorXd armOf(const planner::RobotState& s) const {
+    Eigen::VectorXd q(6);
+    for (int k = 0; k < 6; ++k)
+      q[k] = s.q[armQ[static_cast<std::size_t>(k)]];
+    return q;
+  }
+  planner::RobotState withArm(planner::RobotState s, const Eigen::VectorXd& q) const {
+    for (int k = 0; k < 6; ++k)
+      s.q[armQ[static_cast<std::size_t>(k)]] = q[k];
+    return s;
+  }
+  Pose X_Map_ArmBase() const { return poseFrom2D(basePose()) * R.X_Base_ArmBase; }
+  // Camera pose in map: base estimate x arm FK (joint states) x camera mount.
+  Pose cameraPose(const planner::RobotState& s) const {
+    robots::Joints6 q = armOf(s);
+    return s.X_MapBase * R.X_Base_ArmBase * kin.forward(q) * R.X_Tool0_CameraColor;
+  }
+  Pose toolForCamera(const Pose& X_Map_Camera) const {
+    return X_Map_Camera * R.X_Tool0_CameraColor.inverse();
+  }
+
+  bool inCollision(const planner::RobotState& s, const planner::AllowedCollisions& extra) {
+    planner::AllowedCollisions a = planner::groundContacts(*scene);
+    for (const auto& e : extra.entries())
+      a.allow(e.first, e.second);
+    for (const auto& e : extra.prefixEntries())
+      a.allowPrefix(e.first, e.second);
+    const planner::AllowedMatrix m(*scene, a);
+    planner::QueryOptions qo;
+    qo.allowed = &m;
+    return ws->inCollision(s, qo);
+  }
+
+  // Pairs of the state touching yielding things (leaves, perceived flowers): allowed for a motion
+  // that starts there, so the arm can leave a contact it is already in.
+  void allowStartContacts(const planner::RobotState& s, planner::AllowedCollisions& a) {
+    planner::AllowedCollisions all = planner::groundContacts(*scene);
+    for (const auto& e : a.entries())
+      all.allow(e.first, e.second);
+    for (const auto& e : a.prefixEntries())
+      all.allowPrefix(e.first, e.second);
+    const planner::AllowedMatrix m(*scene, all);
+    planner::QueryOptions qo;
+    qo.allowed = &m;
+    std::vector<planner::CollisionPair> pairs;
+    ws->collidingPairs(s, pairs, qo);
+    for (const auto& p : pairs) {
+      if (p.object < 0) continue;
+      const std::string& obj = scene->objects()[static_cast<std::size_t>(p.object)].name;
+      if (obj.rfind("perceived/", 0) == 0 || obj.ends_with("_leaves"))
+        a.allow(scene->robotLinks()[static_cast<std::size_t>(p.link)].name, obj);
+    }
+  }
+
+  planner::AllowedCollisions leavesOf(const std::string& plant) const {
+    planner::AllowedCollisions a;
+    if (!plant.empty()) a.allow("*", plant + "/" + plant + "_leaves");
+    return a;
+  }
+
+  // ------------------------------------------------------------------ motion
+  bool waitArm(double timeout) {
+    const double t0 = robot.clock().now();
+    while (robot.arm().trajectoryActive()) {
+      if (robot.clock().now() - t0 > timeout) {
+        robot.arm().stop();
+        return false;
+      }
+      robot.clock().sleep(0.02);
+    }
+    robot.clock().sleep(0.04);  // let the joint controllers settle before measuring / imaging
+    return true;
+  }
+
+  bool execute(const planner::JointTrajectory& t) {
+    if (t.points.empty()) return true;
+    const double t0 = robot.clock().now();
+    robot.arm().executeTrajectory(toCoreTrajectory(t));
+    const double dur = t.points.back().time_from_start;
+    const bool ok = waitArm(std::min(opt.stepTimeout, dur + 2.0));
+    log::debug("harvest: trajectory of " + std::to_string(dur) + " s took " +
+               std::to_string(robot.clock().now() - t0) + " s");
+    return ok;
+  }
+
+  // Plans from the current state to `goal` and executes it. Returns "" or the failure reason.
+  std::string moveTo(const planner::PlanGoal& goal, const planner::AllowedCollisions& allowed,
+                     double* planningMs) {
+    std::string reason;
+    for (int attempt = 0; attempt <= opt.maxReplan; ++attempt) {
+      planner::MotionPlanRequest req;
+      req.start_state = state();
+      req.goal = goal;
+      req.planner_id = opt.plannerId;
+      req.allowed_planning_time = opt.planningTime;
+      req.max_velocity_scaling_factor = opt.velocityScaling;
+      req.max_acceleration_scaling_factor = opt.accelerationScaling;
+      req.allowed = allowed;
+      if (attempt > 0 && !currentPlant.empty()) {
+        // Re-plan with the current plant's leaves passable: they yield in the greenhouse, the
+        // contact is recorded as plant damage.
+        const planner::AllowedCollisions lv = leavesOf(currentPlant);
+        for (const auto& e : lv.entries())
+          req.allowed.allow(e.first, e.second);
+        ++st.replans;
+      }
+      allowStartContacts(req.start_state, req.allowed);
+      if (forcedLeft > 0) {
+        --forcedLeft;
+        req.allowed_planning_time = 1e-4;
+      }
+      const auto t0 = WallClock::now();
+      const planner::MotionPlanResponse res = armPlanner->plan(req);
+      const double ms = msSince(t0);
+      st.planningMs += ms;
+      if (planningMs) *planningMs += ms;
+      ++st.plans;
+      if (res.error_code == planner::PlanErrorCode::kSuccess) {
+        if (!execute(res.trajectory)) return "timeout";
+        return "";
+      }
+      ++st.planFailures;
+      lastPlanFailure = res.message;
+      switch (res.error_code) {
+        case planner::PlanErrorCode::kTimedOut:
+          ++st.planTimeouts;
+          reason = "plan_timeout";
+          break;
+        case planner::PlanErrorCode::kNoIkSolution: reason = "no_ik"; break;
+        default: reason = "plan_failed"; break;
+      }
+      log::debug("harvest: plan attempt " + std::to_string(attempt) +
+                 " failed: " + planner::toString(res.error_code) + " " + res.message);
+    }
+    return reason;
+  }
+
+  std::string moveToJoints(const Eigen::VectorXd& q, const planner::AllowedCollisions& allowed,
+                           double* planningMs) {
+    planner::PlanGoal g;
+    g.kind = planner::PlanGoal::Kind::kJoints;
+    for (int k = 0; k < 6; ++k)
+      g.joints[R.armJointNames[static_cast<std::size_t>(k)]] = q[k];
+    return moveTo(g, allowed, planningMs);
+  }
+
+  std::string moveToNamed(const std::string& name, double* planningMs) {
+    planner::PlanGoal g;
+    g.kind = planner::PlanGoal::Kind::kNamedState;
+    g.namedState = name;
+    return moveTo(g, {}, planningMs);
+  }
+
+  // Collision-free IK solution for a tool pose nearest to the current arm (or none).
+  std::optional<Eigen::VectorXd> toolIk(const Pose& X_Map_Tool,
+                                        const planner::AllowedCollisions& a) {
+    const Pose X = X_Map_ArmBase().inverse() * X_Map_Tool;
+    robots::IkQuery q;
+    const planner::RobotState s = state();
+    q.seed = robots::Joints6(armOf(s));
+    for (const auto& sol : kin.inverse(X, q)) {
+      if (!inCollision(withArm(s, sol.q), a)) return Eigen::VectorXd(sol.q);
+    }
+    return std::nullopt;
+  }
+
+  // Straight line of the tool to X_MapGoal (thesis 4.4.1-4.4.2), executed. "" or the reason.
+  std::string straightTo(const Pose& X_MapGoal, const planner::AllowedCollisions& allowed,
+                         double* planningMs, bool retryWithLeaves) {
+    for (int pass = 0; pass < 2; ++pass) {
+      planner::CartesianApproachRequest req;
+      req.start_state = state();
+      req.X_MapGoal = X_MapGoal;
+      req.allowed = allowed;
+      if (pass == 1) {
+        // The leaves yield, and the other perceived flowers are spheres around where their
+        // visible surface is (biased toward the camera): let the slow straight line brush them.
+        const planner::AllowedCollisions lv = leavesOf(currentPlant);
+        for (const auto& e : lv.entries())
+          req.allowed.allow(e.first, e.second);
+        req.allowed.allowPrefix("*", "perceived/");
+      }
+      allowStartContacts(req.start_state, req.allowed);
+      const auto t0 = WallClock::now();
+      const planner::CartesianApproachResponse r = approach->plan(req, *ws);
+      const double ms = msSince(t0);
+      st.planningMs += ms;
+      if (planningMs) *planningMs += ms;
+      if (r.error_code == planner::PlanErrorCode::kSuccess ||
+          (r.error_code == planner::PlanErrorCode::kTimedOut && r.final_position_error < 0.004)) {
+        if (!execute(r.trajectory)) return "timeout";
+        return "";
+      }
+      lastPlanFailure = r.message;
+      log::debug("harvest: straight approach pass " + std::to_string(pass) + ": " +
+                 planner::toString(r.error_code) + " " + r.message);
+      if (r.error_code == planner::PlanErrorCode::kNoIkSolution) return "no_ik";
+      if (!retryWithLeaves) return "approach_blocked";
+    }
+    return "approach_blocked";
+  }
+
+  // ------------------------------------------------------------------ perception
+  std::optional<View> capture(perception::View kind, double* perceptionMs) {
+    std::optional<RgbdImage> img;
+    for (int attempt = 0; attempt < 3 && !img; ++attempt) {
+      try {
+        ++st.captures;
+        img = robot.camera().capture();
+      } catch (const Error& e) {
+        ++st.frameDrops;
+        log::debug(std::string("harvest: capture failed (") + e.what() + "), retrying");
+        robot.clock().sleep(0.05);
+      }
+    }
+    if (!img) return std::nullopt;
+    const auto t0 = WallClock::now();
+    View v;
+    v.X_Map_Color = cameraPose(state());
+    cv::Mat rgb(img->colorIntrinsics.height, img->colorIntrinsics.width, CV_8UC3,
+                img->color.data());
+    cv::cvtColor(rgb, v.frame.color, cv::COLOR_RGB2BGR);
+    v.frame.color_intrinsics = toPerception(img->colorIntrinsics);
+    v.frame.depth =
+        cv::Mat(img->depthIntrinsics.height, img->depthIntrinsics.width, CV_32F, img->depth.data())
+            .clone();
+    v.frame.depth_intrinsics = toPerception(img->depthIntrinsics);
+    v.frame.X_ColorDepth = X_ColorDepth;
+    v.frame.stamp = img->stamp;
+    detector.resetCentres();
+    perception::DetectionResult dr = detector.detect(v.frame.color, kind);
+    v.detections = perception::refineDetections(std::move(dr.detections), v.frame,
+                                                detector.config().localization, refineParams,
+                                                kind == perception::View::kClose);
+    for (const auto& d : v.detections)
+      v.p_Map.push_back(d.location ? Vec3(v.X_Map_Color * d.location->p_Camera_Flower)
+                                   : Vec3::Constant(std::numeric_limits<double>::quiet_NaN()));
+    const double ms = msSince(t0);
+    st.perceptionMs += ms;
+    if (perceptionMs) *perceptionMs += ms;
+    return v;
+  }
+
+  // The plant a map point belongs to: the nearest stem (horizontal distance), "" when far.
+  std::string plantOf(const Vec3& p) const {
+    std::string best;
+    double bestD = 0.40;
+    for (const auto& [id, s] : stems) {
+      if (s.z() < 0.05) continue;  // floor-level models (greenhouse, dock) are no plants
+      const double d = (p.head<2>() - s.head<2>()).norm();
+      if (d < bestD && id != "greenhouse") {
+        bestD = d;
+        best = id;
+      }
+    }
+    return best;
+  }
+
+  Vec3 stemOf(const std::string& plantId) const {
+    auto it = stems.find(plantId);
+    if (it == stems.end())
+      throw Error(ErrorCode::kInvalidArgument, kSrc, "plant '" + plantId + "'",
+                  "not a model of the world");
+    return it->second;
+  }
+
+  // Camera viewpoints: looking at `target` from `distance`, from the base's side, at azimuths
+  // about the aisle normal.
+  Pose viewFrom(const Vec3& target, double distance, double azimuthDeg, double elevationDeg,
+                int side) const {
+    const Pose2D b = basePose();
+    const Vec2 yb(-std::sin(b.yaw), std::cos(b.yaw));
+    const Vec2 n2 = -static_cast<double>(side) * yb;  // from the plant toward the base
+    const double a = std::atan2(n2.y(), n2.x()) + azimuthDeg * M_PI / 180.0;
+    const double e = elevationDeg * M_PI / 180.0;
+    const Vec3 dir(std::cos(a) * std::cos(e), std::sin(a) * std::cos(e), std::sin(e));
+    return lookAtOptical(target + distance * dir, target);
+  }
+
+  // Moves the camera to X_Map_Camera (a tool-pose goal through the closed-form IK).
+  std::string moveCamera(const Pose& X_Map_Camera, double* planningMs) {
+    const Pose X_Tool = toolForCamera(X_Map_Camera);
+    if (!toolIk(X_Tool, leavesOf(currentPlant))) {
+      const Pose X = X_Map_ArmBase().inverse() * X_Tool;
+      const std::string e = kin.explainNoSolution(X);
+      log::debug("harvest: camera pose at (" + std::to_string(X_Map_Camera.translation().x()) +
+                 ", " + std::to_string(X_Map_Camera.translation().y()) + ", " +
+                 std::to_string(X_Map_Camera.translation().z()) +
+                 "): " + (e.empty() ? std::string("every IK solution collides") : e));
+      return "no_ik";
+    }
+    planner::PlanGoal g;
+    g.kind = planner::PlanGoal::Kind::kToolPose;
+    g.X_MapTip = X_Tool;
+    g.positionTolerance = 0.01;
+    g.orientationTolerance = 0.05;
+    return moveTo(g, {}, planningMs);
+  }
+
+  void writeOverlay(const View& v, const std::vector<perception::PeduncleResult>* peds,
+                    const std::string& name, FlowerAttempt* a) {
+    if (opt.overlayDir.empty()) return;
+    try {
+      std::filesystem::create_directories(opt.overlayDir);
+      cv::Mat img = v.frame.color.clone();
+      for (std::size_t i = 0; i < v.detections.size(); ++i) {
+        const auto& d = v.detections[i].detection;
+        std::vector<std::vector<cv::Point>> contours;
+        cv::findContours(d.mask.clone(), contours, cv::RETR_EXTERNAL, cv::CHAIN_APPROX_SIMPLE,
+                         d.bbox.tl());
+        cv::drawContours(img, contours, -1,
+                         d.ripe ? cv::Scalar(255, 255, 0) : cv::Scalar(0, 128, 255), 2);
+        if (peds && i < peds->size() && (*peds)[i].found()) {
+          const auto& p = (*peds)[i];
+          const cv::Point2d c = perception::project(v.frame.color_intrinsics, p.p_Camera_Cut);
+          const cv::Point2d e =
+              perception::project(v.frame.color_intrinsics, p.p_Camera_Cut + 0.04 * p.axis_Camera);
+          cv::circle(img, c, 6, cv::Scalar(0, 0, 255), 2);
+          cv::line(img, c, e, cv::Scalar(0, 0, 255), 2);
+        }
+      }
+      const std::string path = (std::filesystem::path(opt.overlayDir) / (name + ".png")).string();
+      if (cv::imwrite(path, img) && a) a->overlays.push_back(path);
+    } catch (const std::exception& e) {
+      log::warn("harvest: overlay " + name + " not written: " + e.what());
+    }
+  }
+
+  // ------------------------------------------------------------------ survey
+  PlantSurvey survey(const std::string& plantId, int side) {
+    if (side != 1 && side != -1)
+      throw Error(ErrorCode::kInvalidArgument, kSrc, "side", "must be +1 or -1");
+    const double t0 = robot.clock().now();
+    currentPlant = plantId;
+    ++st.surveys;
+    PlantSurvey out;
+    const Vec3 stem = stemOf(plantId);
+    rebuildScene({});
+    const Vec3 shoulder = X_Map_ArmBase().translation();
+    const double dStem = (shoulder.head<2>() - stem.head<2>()).norm();
+    // Camera about 0.45 m from the shoulder toward the plant (the look_* states' reach).
+    const double dist = std::max(0.45, dStem - 0.45);
+    const auto& band = world.data.spec.flowers.band;
+    const double lo = band.min + 0.1, hi = band.max - 0.1;
+    std::vector<Observation> obs;
+    const int n = std::max(2, opt.surveyViewpoints);
+    for (int i = 0; i < n; ++i) {
+      const double h = n == 1 ? 0.5 * (lo + hi) : lo + (hi - lo) * i / (n - 1);
+      const double az = (i % 2 ? 1.0 : -1.0) * 12.0;
+      const Vec3 target(stem.x(), stem.y(), h);
+      // Camera at shoulder height-ish, tilted toward the target height.
+      Pose cam;
+      const Vec3 eyeDir = viewFrom(target, dist, az, 0.0, side).translation() - target;
+      Vec3 eye = target + eyeDir;
+      eye.z() = std::clamp(0.5 * (h + shoulder.z()) + 0.05, 0.5, 1.15);
+      cam = lookAtOptical(eye, target);
+      std::string why = moveCamera(cam, nullptr);
+      if (!why.empty()) {
+        // Fallback: the SRDF look state of that side (one view).
+        if (i == 0) why = moveToNamed(side > 0 ? "look_left" : "look_right", nullptr);
+        if (!why.empty()) {
+          out.failure = why;
+          continue;
+        }
+      }
+      auto v = capture(perception::View::kFar, nullptr);
+      if (!v) {
+        out.failure = "frame_dropped";
+        continue;
+      }
+      ++out.views;
+      ++st.surveyViews;
+      for (std::size_t k = 0; k < v->detections.size(); ++k) {
+        const auto& d = v->detections[k];
+        if (!d.location || d.detection.type == perception::FlowerType::kSmall) continue;
+        ++out.detections;
+        if (plantOf(v->p_Map[k]) != plantId) continue;
+        obs.push_back({v->p_Map[k], false, d.detection.confidence, i});
+      }
+      writeOverlay(*v, nullptr, plantId + "_survey" + std::to_string(i), nullptr);
+    }
+    for (const auto& c : matchAcrossViews(obs, 0.06))
+      out.p_Map_Candidates.push_back(c.p_Map);
+    out.flowersSeen = !out.p_Map_Candidates.empty();
+    if (out.views > 0) out.failure.clear();
+    surveyed[plantId] = out.p_Map_Candidates;
+    const std::string why = moveToNamed("home", nullptr);
+    if (!why.empty() && out.failure.empty()) out.failure = "home: " + why;
+    st.armSeconds += robot.clock().now() - t0;
+    return out;
+  }
+
+  // ------------------------------------------------------------------ harvest
+  std::vector<FlowerAttempt> harvest(const std::string& plantId, int side,
+                                     const std::function<void(const FlowerAttempt&)>& onAttempt) {
+    if (side != 1 && side != -1)
+      throw Error(ErrorCode::kInvalidArgument, kSrc, "side", "must be +1 or -1");
+    const double tStart = robot.clock().now();
+    currentPlant = plantId;
+    const Vec3 stem = stemOf(plantId);
+    std::vector<FlowerAttempt> out;
+    robot.gripper().open();
+    robot.cutter().open();
+
+    std::vector<Target> targets;
+    auto addTarget = [&](const Vec3& p, double conf) {
+      for (auto& t : targets)
+        if ((t.p_Map - p).norm() < 0.06) {
+          t.views += 1;
+          return;
+        }
+      targets.push_back({"perceived/" + std::to_string(perceivedCount++), p, 1, conf, false});
+    };
+    if (auto it = surveyed.find(plantId); it != surveyed.end())
+      for (const Vec3& p : it->second)
+        addTarget(p, 0.5);
+    if (targets.empty()) {
+      // Not surveyed (or nothing seen from the stop): sweep the band from here, each height
+      // from the first reachable viewpoint.
+      const auto& band = world.data.spec.flowers.band;
+      for (int i = 0; i < 3; ++i) {
+        const double h = band.max - 0.15 - (band.max - band.min - 0.3) * i / 2.0;
+        const Vec3 target(stem.x(), stem.y(), h);
+        std::optional<Pose> cam;
+        for (double d : {0.45, 0.40, 0.55, 0.35})
+          for (double el : {20.0, 35.0, 5.0, 50.0}) {
+            if (cam) break;
+            for (double az : {0.0, 25.0, -25.0}) {
+              const Pose X = viewFrom(target, d, az, el, side);
+              if (toolIk(toolForCamera(X), leavesOf(currentPlant))) {
+                cam = X;
+                break;
+              }
+            }
+          }
+        if (!cam || !moveCamera(*cam, nullptr).empty()) continue;
+        auto v = capture(perception::View::kFar, nullptr);
+        if (!v) continue;
+        for (std::size_t k = 0; k < v->detections.size(); ++k) {
+          const auto& d = v->detections[k];
+          if (!d.location || d.detection.type == perception::FlowerType::kSmall) continue;
+          if (plantOf(v->p_Map[k]) == plantId) addTarget(v->p_Map[k], d.detection.confidence);
+        }
+        writeOverlay(*v, nullptr, plantId + "_sweep" + std::to_string(i), nullptr);
+      }
+    }
+    rebuildScene(targets);
+    // Top to bottom: short moves between neighbours.
+    std::stable_sort(targets.begin(), targets.end(),
+                     [](const Target& a, const Target& b) { return a.p_Map.z() > b.p_Map.z(); });
+    std::vector<Vec3> handled;  // flowers already decided (close-view positions)
+    for (std::size_t ti = 0; ti < targets.size(); ++ti) {
+      const Vec3 p0 = targets[ti].p_Map;
+      bool dup = false;
+      for (const Vec3& h : handled)
+        dup = dup || (h - p0).norm() < 0.05;
+      if (dup) continue;
+      FlowerAttempt a;
+      a.plantId = plantId;
+      a.label = plantId + "#" + std::to_string(labelCount[plantId]++);
+      a.p_Map_Flower = p0;
+      a.startTime = robot.clock().now();
+      const std::string object = targets[ti].object;
+      attemptFlower(a, p0, object, side, targets, handled);
+      a.endTime = robot.clock().now();
+      handled.push_back(a.p_Map_Flower);
+      if (a.result == "harvested")
+        ++st.harvested;
+      else if (a.result == "skipped")
+        ++st.skipped;
+      else
+        ++st.failed;
+      ++st.flowersSeen;
+      if (onAttempt) onAttempt(a);
+      out.push_back(std::move(a));
+    }
+    safeStateImpl();
+    const double dt = robot.clock().now() - tStart;
+    st.armSeconds += dt;
+    st.harvestArmSeconds += dt;
+    return out;
+  }
+
+  // Close view of the flower near p (camera eta in front of it). Fills the best detection.
+  struct Close {
+    View view;
+    int index = -1;
+  };
+  std::optional<Close> closeView(const Vec3& p, int side, int viewIndex, FlowerAttempt& a,
+                                 std::string* why) {
+    // Viewpoints at eta from the flower, cheapest first; the viewIndex-th reachable one (so a
+    // re-observation comes from another direction).
+    struct Cand {
+      double az, el, cost;
+    };
+    std::vector<Cand> cands;
+    for (double el : {15.0, 30.0, 0.0, 45.0, -15.0, 60.0})
+      for (double az : {0.0, 20.0, -20.0, 40.0, -40.0})
+        cands.push_back({az, el, std::abs(az) + std::abs(el - 15.0)});
+    std::stable_sort(cands.begin(), cands.end(),
+                     [](const Cand& x, const Cand& y) { return x.cost < y.cost; });
+    std::optional<Pose> cam;
+    int feasible = 0;
+    double lastAz = 1e9, lastEl = 1e9;
+    for (const Cand& c : cands) {
+      Pose X;
+      try {
+        X = viewFrom(p, opt.eta, c.az, c.el, side);
+      } catch (const Error&) {
+        continue;
+      }
+      if (!toolIk(toolForCamera(X), leavesOf(currentPlant))) continue;
+      // Consecutive re-observations differ by at least 20 deg.
+      if (feasible > 0 && std::abs(c.az - lastAz) + std::abs(c.el - lastEl) < 20.0) continue;
+      lastAz = c.az;
+      lastEl = c.el;
+      if (feasible++ == viewIndex) {
+        cam = X;
+        break;
+      }
+    }
+    if (!cam) {
+      *why = "no_ik";
+      return std::nullopt;
+    }
+    *why = moveCamera(*cam, &a.planningMs);
+    if (!why->empty()) return std::nullopt;
+    auto v = capture(perception::View::kClose, &a.perceptionMs);
+    if (!v) {
+      *why = "frame_dropped";
+      return std::nullopt;
+    }
+    Close c;
+    double best = 0.08;
+    for (std::size_t i = 0; i < v->detections.size(); ++i) {
+      if (!v->detections[i].location) continue;
+      const double d = (v->p_Map[i] - p).norm();
+      if (d < best) {
+        best = d;
+        c.index = static_cast<int>(i);
+      }
+    }
+    c.view = std::move(*v);
+    if (c.index < 0) *why = "not_confirmed";
+    return c;
+  }
+
+  void attemptFlower(FlowerAttempt& a, const Vec3& p0, const std::string& object, int side,
+                     std::vector<Target>& targets, std::vector<Vec3>& handled) {
+    a.result = "failed";
+    Vec3 p = p0;
+    std::optional<Close> cv;
+    std::optional<perception::PeduncleResult> ped;
+    std::string why;
+    // 1. Close view at eta, re-observed from other viewpoints when the flower or its peduncle is
+    //    not seen.
+    for (int view = 0; view <= opt.maxReobserve + 1; ++view) {
+      if (view > 0) ++st.reobservations;
+      cv = closeView(p, side, view, a, &why);
+      if (!cv) continue;
+      // New flowers of this plant seen on the way are queued.
+      for (std::size_t i = 0; i < cv->view.detections.size(); ++i) {
+        const auto& d = cv->view.detections[i];
+        if (static_cast<int>(i) == cv->index || !d.location ||
+            d.detection.type == perception::FlowerType::kSmall)
+          continue;
+        const Vec3 q = cv->view.p_Map[i];
+        if (plantOf(q) != a.plantId) continue;
+        bool known = false;
+        for (const auto& t : targets)
+          known = known || (t.p_Map - q).norm() < 0.06;
+        for (const auto& h : handled)
+          known = known || (h - q).norm() < 0.06;
+        if (!known) {
+          targets.push_back({"perceived/" + std::to_string(perceivedCount++), q, 1,
+                             d.detection.confidence, false});
+          setScene(scene->withObject(flowerObject(targets.back())));
+        }
+      }
+      if (cv->index < 0) continue;
+      const auto& d = cv->view.detections[static_cast<std::size_t>(cv->index)];
+      p = cv->view.p_Map[static_cast<std::size_t>(cv->index)];
+      a.p_Map_Flower = p;
+      a.confidence = d.detection.confidence;
+      a.believedRipe = d.detection.ripe && d.detection.type != perception::FlowerType::kSmall;
+      if (!a.believedRipe) {
+        std::vector<perception::PeduncleResult> none;
+        writeOverlay(cv->view, &none, a.label, &a);
+        a.result = "skipped";
+        a.reason = "not_ripe";
+        return;
+      }
+      const auto t0 = WallClock::now();
+      const cv::Mat map = perception::depthToColorMap(cv->view.frame);
+      perception::PeduncleResult pr =
+          perception::findPeduncle(d.detection, cv->view.frame, pedParams, &map);
+      a.perceptionMs += msSince(t0);
+      std::vector<perception::PeduncleResult> peds(cv->view.detections.size());
+      peds[static_cast<std::size_t>(cv->index)] = pr;
+      writeOverlay(cv->view, &peds, a.label + "_v" + std::to_string(view), &a);
+      if (pr.found()) {
+        ped = pr;
+        break;
+      }
+      why = "peduncle_not_visible";
+    }
+    Vec3 axis, base;
+    if (!cv || cv->index < 0 || !a.believedRipe) {
+      a.reason = why.empty() || why == "peduncle_not_visible" ? "not_confirmed" : why;
+      return;
+    }
+    const Pose X_MC = cv->view.X_Map_Color;
+    if (ped) {
+      axis = (X_MC.linear() * ped->axis_Camera).normalized();
+      base = X_MC * ped->p_Camera_Base;
+    } else if (opt.peduncleFallback) {
+      // The bloom is seen and ripe but its peduncle hides behind it: peduncles leave the stem
+      // (known map geometry) toward the flower, rising at the world's middle elevation.
+      const Vec3 stem = stemOf(a.plantId);
+      Vec2 h = (p - stem).head<2>();
+      if (h.norm() < 1e-3) h = Vec2(1, 0);
+      h.normalize();
+      const double e =
+          0.5 *
+          (world.data.spec.flowers.elevationDeg.min + world.data.spec.flowers.elevationDeg.max) *
+          M_PI / 180.0;
+      axis = Vec3(h.x() * std::cos(e), h.y() * std::cos(e), std::sin(e));
+      // The perceived centre lies on the visible surface, about a bloom radius nearer the
+      // camera than the centre; the base is ~0.05 m behind the centre along the axis.
+      const Vec3 ray = (p - X_MC.translation()).normalized();
+      base = p + 0.02 * ray - 0.05 * axis;
+      log::debug("harvest: " + a.label + " peduncle not visible: axis from the stem");
+    } else {
+      a.reason = "not_confirmed";
+      return;
+    }
+    const Vec3 cut = base - opt.cutFromFlower * axis;
+    a.p_Map_Cut = cut;
+    log::debug("harvest: " + a.label + " cut (" + std::to_string(cut.x()) + ", " +
+               std::to_string(cut.y()) + ", " + std::to_string(cut.z()) + ") axis (" +
+               std::to_string(axis.x()) + ", " + std::to_string(axis.y()) + ", " +
+               std::to_string(axis.z()) + ") conf " + std::to_string(ped->confidence));
+    const Vec3 viewDir = (cut - X_MC.translation()).normalized();
+
+    // 2. Grasp pose (tool y along -axis, approach perpendicular to it) and the pre-grasp on the
+    //    same IK branch.
+    for (int grasp = 0; grasp <= opt.maxRegrasp; ++grasp) {
+      if (grasp > 0) ++st.regrasps;
+      ++a.attempts;
+      ++st.attempted;
+      const std::string r = graspAndCut(a, cut, axis, viewDir, object);
+      if (r.empty()) {
+        a.result = "harvested";
+        a.reason.clear();
+        return;
+      }
+      a.reason = r;
+      if (r != "grasp_missed") return;
+      // Re-grasp: the jaws missed; back at the pre-grasp, try again from a refreshed view.
+    }
+  }
+
+  // One grasp-cut-drop cycle. "" on success, else the reason.
+  std::string graspAndCut(FlowerAttempt& a, const Vec3& cut, const Vec3& axis, const Vec3& viewDir,
+                          const std::string& object) {
+    const double dPre = 0.08;
+    const planner::RobotState s0 = state();
+    const Pose X_MapArm = X_Map_ArmBase();
+    const Vec3 shoulder = X_MapArm.translation();
+    planner::AllowedCollisions leaves = leavesOf(a.plantId);
+    planner::AllowedCollisions none;
+    std::optional<Eigen::VectorXd> qPre;
+    Pose X_Grasp = Pose::Identity();
+    bool anyIk = false;
+    const Eigen::VectorXd qNow = armOf(s0);
+    const Vec3 u = (cut - shoulder).normalized();
+    planner::AllowedCollisions targetOnly;
+    if (scene->findObject(object)) targetOnly = planner::graspAllowedCollisions(*scene, {object});
+    planner::AllowedCollisions targetLeaves = targetOnly;
+    for (const auto& e : leaves.entries())
+      targetLeaves.allow(e.first, e.second);
+    for (int pass = 0; pass < 2 && !qPre; ++pass) {
+      double bestCost = std::numeric_limits<double>::infinity();
+      int feasible = 0;
+      for (int k = 0; k < 12; ++k) {
+        const double roll = -180.0 + 30.0 * k;
+        Pose G;
+        try {
+          G = graspFrame(cut, axis, viewDir, roll);
+        } catch (const Error&) {
+          continue;
+        }
+        const Vec3 z = G.linear().col(2);
+        if (z.dot(u) < -0.3) continue;  // toward the robot: the arm would reach around it
+        const Pose P = Eigen::Translation3d(-dPre * z) * G;
+        const auto gs = kin.inverse(X_MapArm.inverse() * G);
+        const auto ps = kin.inverse(X_MapArm.inverse() * P);
+        if (gs.empty() || ps.empty()) continue;
+        anyIk = true;
+        std::vector<Eigen::VectorXd> pre, grs;
+        std::vector<bool> usable;
+        for (const auto& sol : ps) {
+          pre.push_back(sol.q);
+          usable.push_back(!inCollision(withArm(s0, sol.q), pass == 0 ? targetOnly : targetLeaves));
+        }
+        for (const auto& sol : gs)
+          grs.push_back(sol.q);
+        const BranchChoice b = chooseBranch(pre, usable, grs);
+        if (b.pre < 0 || b.distance > 1.0) continue;
+        ++feasible;
+        const Eigen::VectorXd& q = pre[static_cast<std::size_t>(b.pre)];
+        // Cheapest: short joint motion from here, approach moving away from the robot.
+        const double cost = moveTime(q, qNow) - 0.5 * z.dot(u);
+        if (cost < bestCost) {
+          bestCost = cost;
+          qPre = q;
+          X_Grasp = G;
+        }
+      }
+      log::debug("harvest: " + a.label + " grasp pass " + std::to_string(pass) + ": " +
+                 std::to_string(feasible) + " feasible approach directions");
+    }
+    if (!qPre) return anyIk ? "plan_failed" : "no_ik";
+    robot.gripper().open();
+    std::string r = moveToJoints(*qPre, {}, &a.planningMs);
+    if (!r.empty()) return r;
+    // 3. Straight approach to the grasp.
+    planner::AllowedCollisions target;
+    if (scene->findObject(object)) target = planner::graspAllowedCollisions(*scene, {object});
+    r = straightTo(X_Grasp, target, &a.planningMs, opt.allowLeafContactOnApproach);
+    if (!r.empty()) return r;
+    // 4. Grasp.
+    robot.gripper().close(15.0);
+    {
+      const double t0 = robot.clock().now();
+      while (!robot.gripper().holdingObject() && robot.gripper().opening() > 0.002 &&
+             robot.clock().now() - t0 < 1.2)
+        robot.clock().sleep(0.02);
+      robot.clock().sleep(0.05);
+    }
+    log::debug("harvest: " + a.label + " jaws at " + std::to_string(robot.gripper().opening()) +
+               " m, holding " + std::to_string(robot.gripper().holdingObject()));
+    if (!robot.gripper().holdingObject()) {
+      robot.gripper().open();
+      robot.clock().sleep(0.2);
+      straightTo(Eigen::Translation3d(-dPre * X_Grasp.linear().col(2)) * X_Grasp, leaves, nullptr,
+                 false);
+      return "grasp_missed";
+    }
+    removeObject(object);  // in the jaws now: no longer an obstacle
+    // 5. Cut (retried once).
+    bool cutOk = false;
+    for (int c = 0; c <= opt.maxCutRetries && !cutOk; ++c) {
+      if (c > 0) ++st.cutRetries;
+      const int before = robot.cutter().cutCount();
+      robot.cutter().close();
+      const double t0 = robot.clock().now();
+      while (robot.cutter().cutCount() == before && !robot.cutter().closed() &&
+             robot.clock().now() - t0 < 1.0)
+        robot.clock().sleep(0.02);
+      robot.clock().sleep(0.05);
+      cutOk = robot.cutter().cutCount() > before;
+      robot.cutter().open();
+      if (!cutOk) robot.clock().sleep(0.15);
+    }
+    if (!cutOk) {
+      robot.gripper().open();
+      robot.clock().sleep(0.2);
+      straightTo(Eigen::Translation3d(-dPre * X_Grasp.linear().col(2)) * X_Grasp, leaves, nullptr,
+                 false);
+      return "cut_failed";
+    }
+    // 6. Back out along the approach, carry to the box, release.
+    straightTo(Eigen::Translation3d(-dPre * X_Grasp.linear().col(2)) * X_Grasp, leaves, nullptr,
+               false);
+
+    r = moveToBox(&a.planningMs);
+    if (!r.empty()) {
+      // Still holding it: try the drop once more after going home.
+      if (moveToNamed("home", &a.planningMs).empty()) r = moveToNamed("drop", &a.planningMs);
+      if (!r.empty()) return r;
+    }
+    robot.gripper().open();
+    robot.clock().sleep(0.5);
+    return "";
+  }
+
+  // Time to move between two arm configurations at the joint speed limits (synchronized).
+  double moveTime(const Eigen::VectorXd& a, const Eigen::VectorXd& b) const {
+    double t = 0;
+    for (int k = 0; k < 6; ++k)
+      t = std::max(t, std::abs(a[k] - b[k]) / R.arm.limits.velocity[k]);
+    return t;
+  }
+
+  // Over the collection box, tool pointing down, on the IK branch nearest in time to the current
+  // configuration (falls back to the SRDF "drop" state).
+  std::string moveToBox(double* planningMs) {
+    const planner::RobotState s0 = state();
+    const Eigen::VectorXd qNow = armOf(s0);
+    const Vec3 c = 0.5 * (R.collectionBoxInsideMin + R.collectionBoxInsideMax);
+    const Pose X_MapBase = s0.X_MapBase;
+    std::optional<Eigen::VectorXd> best;
+    double bestT = moveTime(qNow, qDrop) - 0.2;  // prefer the SRDF state unless clearly slower
+    planner::AllowedCollisions none;
+    for (int k = 0; k < 8; ++k) {
+      const double yaw = k * M_PI / 4;
+      Pose X_BaseTool = Pose::Identity();
+      X_BaseTool.linear() = Eigen::AngleAxisd(yaw, Vec3::UnitZ()).toRotationMatrix() *
+                            Eigen::AngleAxisd(M_PI, Vec3::UnitX()).toRotationMatrix();
+      X_BaseTool.translation() = Vec3(c.x(), c.y(), R.collectionBoxInsideMax.z() + 0.18);
+      const Pose X = (R.X_Base_ArmBase).inverse() * X_BaseTool;
+      for (const auto& sol : kin.inverse(X)) {
+        const double t = moveTime(qNow, sol.q);
+        if (t >= bestT) continue;
+        if (inCollision(withArm(s0, sol.q), none)) continue;
+        bestT = t;
+        best = Eigen::VectorXd(sol.q);
+      }
+    }
+    (void)X_MapBase;
+    if (best) {
+      const std::string r = moveToJoints(*best, {}, planningMs);
+      if (r.empty()) return r;
+    }
+    return moveToNamed("drop", planningMs);
+  }
+
+  void safeStateImpl() {
+    robot.gripper().open();
+    robot.cutter().open();
+    const std::string r = moveToNamed("home", nullptr);
+    if (!r.empty()) log::warn("harvest: safe state: planning home failed (" + r + ")");
+    robot.clock().sleep(0.1);
+  }
+};
+
+Harvester::Harvester(RobotInterface& robot, const robots::RobotDescription& description,
+                     const worlds::LoadedWorld& world, HarvestOptions options,
+                     std::function<Pose2D()> basePose)
+    : impl_(std::make_unique<Impl>(robot, description, world, std::move(options),
+                                   std::move(basePose))) {}
+Harvester::~Harvester() = default;
+
+PlantSurvey Harvester::survey(const std::string& plantId, int side) {
+  return impl_->survey(plantId, side);
+}
+std::vector<FlowerAttempt> Harvester::harvest(
+    const std::string& plantId, int side,
+    const std::function<void(const FlowerAttempt&)>& onAttempt) {
+  return impl_->harvest(plantId, side, onAttempt);
+}
+void Harvester::safeState() {
+  const double t0 = impl_->robot.clock().now();
+  impl_->currentPlant.clear();
+  impl_->safeStateImpl();
+  impl_->st.armSeconds += impl_->robot.clock().now() - t0;
+}
+HarvestStats Harvester::stats() const {
+  return impl_->st;
+}
+
+}  // namespace fiore::coordinator

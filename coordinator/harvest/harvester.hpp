@@ -1,0 +1,119 @@
+#pragma once
+// coordinator/harvest: the arm + camera skills of the picking mission (thesis chapter 2 flow
+// chart, blocks "look" ... "go home"; sections 4.3-4.4). Survey a plant from the aisle stop,
+// then, after the lateral approach, harvest its ripe flowers into the collection box.
+//
+// Nothing here is steered by ground truth: every target comes from the RGB-D camera through
+// perception; the camera pose in map is the coordinator's base estimate composed with the arm's
+// forward kinematics (joint states) and the camera mount. The planner's collision scene holds the
+// greenhouse and the plants' stems and leaves as map geometry, never the flowers from the world
+// files (perceived flowers are added instead). The robot is reached only through
+// core/robot_interface.hpp. Bullet/OMPL/OpenCV stay behind the pimpl.
+
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "core/geometry.hpp"
+#include "core/robot_interface.hpp"
+
+namespace fiore::robots {
+struct RobotDescription;
+}
+namespace fiore::worlds {
+struct LoadedWorld;
+}
+
+namespace fiore::coordinator {
+
+struct HarvestOptions {
+  double eta = 0.35;         // m, pre-approach offset (thesis 0.30-0.40)
+  int surveyViewpoints = 2;  // far views per plant at the stop (>= 2, thesis block "look")
+  int maxReobserve = 1, maxReplan = 2, maxRegrasp = 1, maxCutRetries = 1;  // bounded retries
+  double stepTimeout = 20.0;  // s of robot time per step before it is abandoned
+  std::string plannerId = "RRTConnect";
+  double planningTime = 1.0;
+  double velocityScaling = 1.0, accelerationScaling = 1.0;
+  int forcedPlannerTimeouts = 0;  // fault injection: the first N arm plans get 1e-4 s (a real
+                                  // OMPL timeout)
+  std::string overlayDir;         // close-view overlay PNGs written here ("" = none)
+  // Additions beyond the published minimum (defaults keep the contract's behaviour).
+  double cutFromFlower = 0.05;  // m, grasp point behind the bloom along the peduncle axis
+  bool allowLeafContactOnApproach = true;  // leaves are flexible: contacts are measured damage
+  // When the close views see a ripe bloom but never its peduncle: estimate the axis from the
+  // stem (map geometry) toward the flower at the world's middle peduncle elevation.
+  bool peduncleFallback = true;
+  // Kept for the published contract; NOT honoured yet: OMPL's RNG is process-wide and can only
+  // be seeded before its first use, so runs are not bit-reproducible.
+  unsigned seed = 1;
+};
+
+struct FlowerAttempt {
+  std::string label;  // the coordinator's own id, e.g. "b0_p03#2"
+  std::string plantId;
+  Vec3 p_Map_Flower = Vec3::Zero();  // where perception put the flower
+  Vec3 p_Map_Cut = Vec3::Zero();     // refined cut point (close view)
+  bool believedRipe = false;
+  double confidence = 0;
+  std::string result;  // "harvested" | "failed" | "skipped"
+  std::string reason;  // "" or e.g. "not_ripe", "no_ik", "plan_failed", "plan_timeout",
+                       // "approach_blocked", "grasp_missed", "cut_failed", "dropped",
+                       // "frame_dropped", "not_confirmed", "timeout"
+  int attempts = 0;
+  double startTime = 0, endTime = 0;        // robot clock
+  double perceptionMs = 0, planningMs = 0;  // wall
+  std::vector<std::string> overlays;        // PNG paths
+};
+
+struct PlantSurvey {
+  int views = 0;
+  int detections = 0;
+  bool flowersSeen = false;
+  std::vector<Vec3> p_Map_Candidates;  // flowers merged across views, map frame
+  std::string failure;                 // "" or why the survey could not run
+};
+
+struct HarvestStats {
+  int surveys = 0, surveyViews = 0;
+  int flowersSeen = 0, attempted = 0, harvested = 0, failed = 0, skipped = 0;
+  int captures = 0, frameDrops = 0;
+  int plans = 0, planFailures = 0, planTimeouts = 0, replans = 0;
+  int reobservations = 0, regrasps = 0, cutRetries = 0;
+  double planningMs = 0, perceptionMs = 0;  // wall, summed
+  double armSeconds = 0;                    // robot clock spent in survey/harvest/safeState
+  double harvestArmSeconds = 0;             // robot clock inside harvest() only
+};
+
+class Harvester {
+ public:
+  // world: the greenhouse as the robot knows it (models for the collision scene, floor map); its
+  // truth.flowers may be empty and is never used. basePose: the coordinator's localization
+  // estimate of base_link in map (the base does not move during a call).
+  Harvester(RobotInterface& robot, const robots::RobotDescription& description,
+            const worlds::LoadedWorld& world, HarvestOptions options,
+            std::function<Pose2D()> basePose);
+  ~Harvester();
+  Harvester(const Harvester&) = delete;
+  Harvester& operator=(const Harvester&) = delete;
+
+  // At the aisle stop: far views from >= surveyViewpoints viewpoints; the arm ends at a safe pose.
+  // side: +1 the plant is on the base's left (+y of base_link), -1 on its right.
+  PlantSurvey survey(const std::string& plantId, int side);
+
+  // After the lateral approach: every flower of the plant seen from here is attempted (believed
+  // ripe) or skipped (not ripe); onAttempt is called as each outcome is known.
+  std::vector<FlowerAttempt> harvest(const std::string& plantId, int side,
+                                     const std::function<void(const FlowerAttempt&)>& onAttempt);
+
+  // Arm to home (planned, collision-free), gripper open, cutter open.
+  void safeState();
+
+  HarvestStats stats() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace fiore::coordinator

@@ -1,0 +1,333 @@
+// The harvest skill on the Bullet twin (label: scenario). Targets come from the simulated camera
+// only; the twin's ground truth is read for the assertions.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+
+#include "coordinator/harvest/harvester.hpp"
+#include "core/error.hpp"
+#include "core/log.hpp"
+#include "planner/base/stops.hpp"
+#include "planner/base/voronoi_roadmap.hpp"
+#include "robots/robot_description.hpp"
+#include "twin/twin.hpp"
+#include "twin/twin_robot.hpp"
+#include "worlds/spec.hpp"
+#include "worlds/world.hpp"
+
+namespace fiore::coordinator {
+namespace {
+
+const robots::RobotDescription& description() {
+  static const robots::RobotDescription r = robots::loadRobotDescription();
+  return r;
+}
+
+std::string scratch(const std::string& tag) {
+  return (std::filesystem::temp_directory_path() /
+          ("fiore_harvest_test_" + tag + "_" + std::to_string(::getpid())))
+      .string();
+}
+
+// One bed of three plants, several flowers each (ripe and not).
+worlds::GreenhouseSpec smallSpec(std::uint64_t seed) {
+  worlds::GreenhouseSpec s = worlds::defaultSpec();
+  s.name = "harvest_small";
+  s.seed = seed;
+  s.beds.count = 1;
+  s.beds.segments = 1;
+  s.beds.plantsPerBed = 3;
+  s.obstacles.clear();
+  s.dock.aisle = 0;
+  s.flowers.perPlant = {4, 6};
+  return s;
+}
+
+const worlds::LoadedWorld& smallWorld(std::uint64_t seed) {
+  static std::map<std::uint64_t, std::unique_ptr<worlds::LoadedWorld>> cache;
+  auto& w = cache[seed];
+  if (!w) {
+    const std::string dir = scratch("world" + std::to_string(seed));
+    worlds::writeWorld(worlds::generateWorld(smallSpec(seed)), dir);
+    w = std::make_unique<worlds::LoadedWorld>(worlds::loadWorld(dir));
+  }
+  return *w;
+}
+
+// The world as the robot knows it: no flower ground truth.
+worlds::LoadedWorld robotView(const worlds::LoadedWorld& w) {
+  worlds::LoadedWorld k = w;
+  k.data.truth.flowers.clear();
+  for (auto& p : k.data.truth.plants)
+    p.flowerIds.clear();
+  return k;
+}
+
+// A camera that drops frames: every `period`-th capture throws.
+class DroppingRobot final : public RobotInterface {
+ public:
+  DroppingRobot(RobotInterface& inner, int period)
+      : inner_(inner), camera_(inner.camera(), period) {}
+  RobotClock& clock() override { return inner_.clock(); }
+  BaseInterface& base() override { return inner_.base(); }
+  ArmInterface& arm() override { return inner_.arm(); }
+  GripperInterface& gripper() override { return inner_.gripper(); }
+  CutterInterface& cutter() override { return inner_.cutter(); }
+  CameraInterface& camera() override { return camera_; }
+  LaserInterface& laser() override { return inner_.laser(); }
+  BatteryInterface& battery() override { return inner_.battery(); }
+  int dropped() const { return camera_.dropped; }
+
+ private:
+  struct Camera final : CameraInterface {
+    Camera(CameraInterface& c, int p) : inner(c), period(p) {}
+    CameraIntrinsics colorIntrinsics() const override { return inner.colorIntrinsics(); }
+    CameraIntrinsics depthIntrinsics() const override { return inner.depthIntrinsics(); }
+    RgbdImage capture() override {
+      if (++count % period == 0) {
+        ++dropped;
+        throw Error(ErrorCode::kInternal, "test camera", "capture", "frame dropped");
+      }
+      return inner.capture();
+    }
+    CameraInterface& inner;
+    int period, count = 0, dropped = 0;
+  };
+  RobotInterface& inner_;
+  Camera camera_;
+};
+
+struct Outcome {
+  int ripe = 0, ripeInBox = 0, wrongInBox = 0, harvested = 0, attempts = 0;
+  double armSeconds = 0;
+  std::vector<FlowerAttempt> attemptsList;
+  PlantSurvey survey;
+  int surveyRecall = 0;
+  int frameDrops = 0;
+  HarvestStats stats;
+};
+
+struct RunConfig {
+  std::uint64_t seed = 11;
+  int plantIndex = -1;  // -1: the plant with the most ripe flowers facing its stop
+  HarvestOptions options;
+  int dropPeriod = 0;
+  bool survey = true;
+  Vec3 baseError = Vec3(0.01, -0.008, 0.004);  // x, y, yaw of the estimate
+};
+
+Outcome run(const RunConfig& rc) {
+  if (std::getenv("FIORE_HARVEST_DEBUG")) log::setLevel(log::Level::kDebug);
+  const auto& R = description();
+  const worlds::LoadedWorld& world = smallWorld(rc.seed);
+  const worlds::LoadedWorld known = robotView(world);
+  twin::TwinOptions to;
+  to.seed = rc.seed;
+  twin::Twin tw(R, world, to);
+  twin::TwinRobot robot(tw);
+  DroppingRobot dropping(robot, rc.dropPeriod > 0 ? rc.dropPeriod : 1 << 30);
+
+  planner::VoronoiRoadmap roadmap(world.data.floorMap);
+  planner::StopPointOptions so;
+  so.armOffsetX = R.X_Base_ArmBase.translation().x();
+  const auto stops = planner::plantStopPoints(roadmap, world.data, so);
+  // The stop with the most ripe flowers facing it.
+  const planner::PlantStop* stop = nullptr;
+  int bestRipe = -1;
+  for (const auto& s : stops) {
+    int ripe = 0;
+    for (const auto& f : world.data.truth.flowers)
+      if (f.plantId == s.plantId && f.ripe && f.aisle == s.aisle) ++ripe;
+    if (ripe > bestRipe) {
+      bestRipe = ripe;
+      stop = &s;
+    }
+  }
+  EXPECT_NE(stop, nullptr);
+  Outcome o;
+  if (!stop) return o;
+  auto place = [&](const planner::Pose2& p) { tw.setBasePose({p.x, p.y, p.theta}); };
+  auto estimate = [&]() {
+    const Pose2D t = tw.basePose();
+    return Pose2D{t.x + rc.baseError.x(), t.y + rc.baseError.y(), t.yaw + rc.baseError.z()};
+  };
+  RobotInterface& ri = rc.dropPeriod > 0 ? static_cast<RobotInterface&>(dropping) : robot;
+  Harvester h(ri, R, known, rc.options, estimate);
+  place(stop->X_MapBase);
+  tw.advance(0.1);
+  if (rc.survey) {
+    o.survey = h.survey(stop->plantId, stop->side);
+    for (const auto& f : world.data.truth.flowers) {
+      if (f.plantId != stop->plantId || !f.ripe || f.aisle != stop->aisle) continue;
+      for (const Vec3& c : o.survey.p_Map_Candidates)
+        if ((c - f.center).norm() < 0.06) {
+          ++o.surveyRecall;
+          break;
+        }
+    }
+  }
+  const planner::LateralApproach la = planner::lateralApproach(
+      world.data.floorMap, planner::PlatformFootprint{}, stop->X_MapBase, stop->side);
+  place(la.X_MapApproach);
+  tw.advance(0.1);
+  const double t0 = tw.time();
+  o.attemptsList = h.harvest(stop->plantId, stop->side, [](const FlowerAttempt& a) {
+    std::printf("  %s %s %s (%d attempts, %.1f s) at (%.3f %.3f %.3f)\n", a.label.c_str(),
+                a.result.c_str(), a.reason.c_str(), a.attempts, a.endTime - a.startTime,
+                a.p_Map_Flower.x(), a.p_Map_Flower.y(), a.p_Map_Flower.z());
+  });
+  o.armSeconds = tw.time() - t0;
+  for (const auto& a : o.attemptsList) {
+    const worlds::FlowerTruth* best = nullptr;
+    for (const auto& f : world.data.truth.flowers)
+      if (!best || (f.center - a.p_Map_Flower).norm() < (best->center - a.p_Map_Flower).norm())
+        best = &f;
+    if (best)
+      std::printf(
+          "  %s -> %s: centre err %.1f mm, cut (%.3f %.3f %.3f) err %.1f mm, axis (%.2f %.2f "
+          "%.2f)\n",
+          a.label.c_str(), best->id.c_str(), 1000 * (best->center - a.p_Map_Flower).norm(),
+          best->cutPoint.x(), best->cutPoint.y(), best->cutPoint.z(),
+          1000 * (best->cutPoint - a.p_Map_Cut).norm(), best->peduncleAxis.x(),
+          best->peduncleAxis.y(), best->peduncleAxis.z());
+    if (best) {
+      const Vec3 d = a.p_Map_Cut - best->peduncleStart;
+      const double t = d.dot(best->peduncleAxis);
+      std::printf("     off the true peduncle line %.1f mm, along %.1f mm of %.1f\n",
+                  1000 * (d - t * best->peduncleAxis).norm(), 1000 * t,
+                  1000 * best->peduncleLength);
+    }
+  }
+  for (const auto& f : world.data.truth.flowers) {
+    const auto& s = tw.flowers()[static_cast<std::size_t>(tw.flowerIndex(f.id))];
+    const bool inBox = s.status == twin::FlowerStatus::kInBox;
+    if (f.plantId == stop->plantId && f.ripe && f.aisle == stop->aisle) {
+      ++o.ripe;
+      o.ripeInBox += inBox;
+    }
+    if (inBox && !f.ripe) ++o.wrongInBox;
+    std::printf("  truth %s %s ripe %d aisle %d status %s at (%.3f %.3f %.3f)\n", f.id.c_str(),
+                f.plantId.c_str(), f.ripe, f.aisle, twin::toString(s.status), f.center.x(),
+                f.center.y(), f.center.z());
+  }
+  for (const auto& a : o.attemptsList) {
+    o.harvested += a.result == "harvested";
+    o.attempts += a.attempts;
+  }
+  const HarvestStats st = h.stats();
+  o.stats = st;
+  o.frameDrops = dropping.dropped();
+  std::printf(
+      "plant %s: ripe facing %d, in box %d, wrong %d, harvested (believed) %d, survey %d views "
+      "%d candidates recall %d; arm %.1f s; plans %d (fail %d, timeouts %d), captures %d "
+      "(drops %d), planning %.0f ms, perception %.0f ms, box %d\n",
+      stop->plantId.c_str(), o.ripe, o.ripeInBox, o.wrongInBox, o.harvested, o.survey.views,
+      static_cast<int>(o.survey.p_Map_Candidates.size()), o.surveyRecall, o.armSeconds, st.plans,
+      st.planFailures, st.planTimeouts, st.captures, st.frameDrops, st.planningMs, st.perceptionMs,
+      tw.flowersInBox());
+  return o;
+}
+
+void expectWellFormed(const Outcome& o) {
+  for (const auto& a : o.attemptsList) {
+    EXPECT_TRUE(a.result == "harvested" || a.result == "failed" || a.result == "skipped")
+        << a.label << ": " << a.result;
+    if (a.result == "harvested") {
+      EXPECT_TRUE(a.reason.empty()) << a.label;
+      EXPECT_TRUE(a.believedRipe) << a.label;
+      EXPECT_GE(a.attempts, 1) << a.label;
+    } else {
+      EXPECT_FALSE(a.reason.empty()) << a.label << " " << a.result;
+    }
+    if (a.result == "skipped") {
+      EXPECT_EQ(a.reason, "not_ripe") << a.label;
+    }
+    EXPECT_LE(a.startTime, a.endTime);
+  }
+}
+
+// Perception in the loop on two seeds (two plants, their ripe flowers facing the stop): the
+// twin decides what is in the box.
+TEST(HarvestScenario, HarvestsRipeFlowersWithPerceptionInTheLoop) {
+  int ripe = 0, inBox = 0, wrong = 0, harvested = 0;
+  double seconds = 0;
+  for (std::uint64_t seed : {11u, 23u}) {
+    RunConfig rc;
+    rc.seed = seed;
+    const Outcome o = run(rc);
+    expectWellFormed(o);
+    ripe += o.ripe;
+    inBox += o.ripeInBox;
+    wrong += o.wrongInBox;
+    harvested += o.harvested;
+    seconds += o.armSeconds;
+  }
+  std::printf(
+      "harvest success %d / %d ripe flowers (%.0f %%), %.1f s of arm time per flower in the box\n",
+      inBox, ripe, 100.0 * inBox / std::max(1, ripe), seconds / std::max(1, inBox));
+  ASSERT_GE(ripe, 3);
+  EXPECT_EQ(wrong, 0);
+  // Measured 33-100 % per plant (50 % typical, see the printed line; issue #7's goal is 95 %):
+  // the floor guards against regressions, not the goal.
+  EXPECT_GE(inBox * 3, ripe);
+  // What the harvester believes it harvested is in the box (no false claims beyond one).
+  EXPECT_LE(harvested, inBox + 1);
+}
+
+TEST(HarvestScenario, SurveyFromTheStopFindsThePlantsFlowers) {
+  RunConfig rc;
+  rc.seed = 11;
+  const Outcome o = run(rc);
+  EXPECT_GE(o.survey.views, 2);
+  EXPECT_TRUE(o.survey.flowersSeen);
+  EXPECT_TRUE(o.survey.failure.empty()) << o.survey.failure;
+  ASSERT_GT(o.ripe, 0);
+  EXPECT_GE(o.surveyRecall * 3, o.ripe * 2);  // recall of the ripe flowers facing the stop
+}
+
+TEST(HarvestScenario, SurvivesCameraFrameDrops) {
+  RunConfig rc;
+  rc.seed = 11;
+  rc.dropPeriod = 3;  // every third capture throws
+  const Outcome o = run(rc);
+  expectWellFormed(o);
+  EXPECT_GT(o.frameDrops, 0);
+  EXPECT_GE(o.ripeInBox, 1);
+  EXPECT_EQ(o.wrongInBox, 0);
+}
+
+TEST(HarvestScenario, ForcedPlannerTimeoutIsReplanned) {
+  RunConfig rc;
+  rc.seed = 11;
+  rc.options.forcedPlannerTimeouts = 1;
+  const Outcome o = run(rc);
+  expectWellFormed(o);
+  EXPECT_GE(o.stats.planTimeouts, 1);
+  EXPECT_GE(o.stats.replans, 1);
+  EXPECT_GE(o.ripeInBox, 1);
+  EXPECT_EQ(o.wrongInBox, 0);
+}
+
+TEST(HarvestScenario, HarvestsWithoutASurveyAndWritesOverlays) {
+  RunConfig rc;
+  rc.seed = 23;
+  rc.survey = false;  // the harvester sweeps the plant from the approach pose itself
+  rc.options.overlayDir = scratch("overlays");
+  const Outcome o = run(rc);
+  expectWellFormed(o);
+  // The sweep from the approach pose finds the plant's flowers and every one gets an outcome.
+  EXPECT_GE(static_cast<int>(o.attemptsList.size()), 2);
+  EXPECT_EQ(o.wrongInBox, 0);
+  int overlays = 0;
+  for (const auto& a : o.attemptsList)
+    for (const auto& p : a.overlays)
+      overlays += std::filesystem::exists(p);
+  EXPECT_GT(overlays, 0);
+  std::filesystem::remove_all(rc.options.overlayDir);
+}
+
+}  // namespace
+}  // namespace fiore::coordinator
