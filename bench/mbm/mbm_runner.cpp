@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <ctime>
 #include <filesystem>
 #include <fstream>
@@ -308,34 +309,42 @@ int runMbm(const MbmOptions& o) {
   }
   const auto robot = moveit::loadRobotDescription((fs::path(o.dataDir) / "panda.urdf").string(),
                                                   (fs::path(o.dataDir) / "panda.srdf").string());
-  // Our checker's robot: the meshes as tight enclosing spheres (sphere_model.hpp explains why).
-  moveit::RobotDescription sphereRobot;
-  if (o.withSphereChecker) {
-    sphereRobot = {moveit::sphereApproximatedModel(*robot.model, o.sphereResolution), robot.srdf};
-    std::size_t n = 0;
-    for (const Link& l : sphereRobot.model->links)
-      n += l.collisions.size();
-    std::printf("Panda sphere model for the sphere checker: %zu spheres (voxel %.3g m)\n", n,
-                o.sphereResolution);
-  }
+  // Our checker: planner/collision's sphere checker with surface covers of the Panda's meshes,
+  // clusters and exact FCL confirmation (tight_sphere_checker.hpp).
   moveit::TightSphereOptions to;
   to.cell = o.sphereResolution;
   to.clusterCell = o.clusterResolution;
+  moveit::TightSphereOptions spheresOnly = to;
+  spheresOnly.exactConfirm = false;
+  {
+    const ScenePtr bare = CollisionScene::create(robot.model, robot.srdf, {});
+    const CheckerPtr c = moveit::makeTightSphereChecker(bare, to);
+    std::size_t n = 0;
+    for (std::size_t l = 0; l < bare->robotLinks().size(); ++l)
+      n += robotLinkSpheres(*c, static_cast<int>(l)).size();
+    std::printf(
+        "Panda sphere cover: %zu spheres on %zu links (surface voxel %.3g m, clusters %.3g m)\n", n,
+        bare->robotLinks().size(), o.sphereResolution, o.clusterResolution);
+  }
 
   ArmPlannerOptions po;
   po.edge_resolution = o.edgeResolution;
   po.range = o.range;
   po.simplify = false;  // simplified below, timed on its own
+  // Discrete edge checks (as the baseline): conservative advancement pays for itself on our
+  // primitive robot but not on the Panda's 1,177 mesh spheres, whose clearance bounds cost more
+  // than the states they skip (A/B in docs/BENCHMARKS.md). FIORE_CLEARANCE=1 turns it on.
+  po.clearance_steps = std::getenv("FIORE_CLEARANCE") != nullptr;
   // Only segment ends are sampled: the MBM figures are about planning, and a 10 ms sampled
   // trajectory of a raw RRT path costs more than the plan itself (tested in the unit tests).
   po.trajectory_period = 1e6;
 
   std::vector<PlannerSetup> planners;
   planners.push_back(
-      {"fiore_RRTConnect_tight", "fiore sphere hierarchy + exact FCL confirmation", {}});
+      {"fiore_RRTConnect_tight", "fiore sphere checker + exact FCL confirmation", {}});
   if (o.withSphereChecker) {
     planners.push_back(
-        {"fiore_RRTConnect_spheres", "planner/collision sphere checker, tight Panda spheres", {}});
+        {"fiore_RRTConnect_spheres", "fiore sphere checker alone (conservative)", {}});
   }
   if (o.baseline) planners.push_back({"ompl_RRTConnect_FCL", "FCL 0.7 (MoveIt-style)", {}});
 
@@ -375,13 +384,7 @@ int runMbm(const MbmOptions& o) {
         const auto tb1 = Clock::now();
         const CheckerPtr tight = moveit::makeTightSphereChecker(S, to);
         CheckerPtr spheres;
-        if (o.withSphereChecker) {
-          SphereCheckerOptions so;
-          so.resolution = o.sphereResolution;
-          so.maxSpheresPerGeometry = o.maxSpheresPerGeometry;
-          spheres = makeSphereChecker(
-              CollisionScene::create(sphereRobot.model, sphereRobot.srdf, S->objects()), so);
-        }
+        if (o.withSphereChecker) spheres = moveit::makeTightSphereChecker(S, spheresOnly);
         const auto tb2 = Clock::now();
         buildFcl += std::chrono::duration<double>(tb1 - tb0).count();
         buildSphere += std::chrono::duration<double>(tb2 - tb1).count();
@@ -474,8 +477,8 @@ int runMbm(const MbmOptions& o) {
   }
   if (built > 0) {
     std::printf(
-        "scene build per problem (not in planning time): FCL %s, sphere hierarchy (+ sphere "
-        "checker if on) %s\n",
+        "scene build per problem (not in planning time): FCL %s, sphere checker (x2 with "
+        "--with-sphere-checker) %s\n",
         fmtUs(buildFcl / built).c_str(), fmtUs(buildSphere / built).c_str());
   }
   std::printf("OMPL benchmark logs: %s/mbm_<scene>.log\n", o.outDir.c_str());

@@ -1,6 +1,6 @@
 #pragma once
 // MotionBenchMaker (Panda, 7 scenes x 100 problems) through fiore's MoveIt input: our default
-// planner (RRTConnect + sphere hierarchy with exact confirmation) and the OMPL RRTConnect + FCL
+// planner (RRTConnect + sphere checker with exact confirmation) and the OMPL RRTConnect + FCL
 // baseline configured as MoveIt would, on every problem in the same run. Every returned path is
 // re-checked densely with FCL against the exact meshes; a colliding path is a failure, printed
 // loudly. Shared by the fiore_bench_mbm executable and `fiore bench mbm`.
@@ -23,14 +23,13 @@ struct MbmOptions {
   double edgeResolution = 0.01;      // rad, L2 joint step between checked edge states
   double range = 0.0;                // RRTConnect range, 0 = OMPL's default (MoveIt's too)
   double recheckResolution = 0.005;  // rad, dense FCL re-check step
-  // Our default checker: planner/moveit's sphere hierarchy + exact FCL confirmation
-  // (tight_sphere_checker.hpp), with these voxels.
-  double sphereResolution = 0.03;   // m, fine sphere voxel
+  // Our default checker: planner/collision's sphere checker with surface covers of the meshes,
+  // clusters and exact FCL confirmation (planner/moveit/tight_sphere_checker.hpp).
+  double sphereResolution = 0.03;   // m, surface cover voxel
   double clusterResolution = 0.08;  // m, cluster voxel
-  // Also run planner/collision's sphere checker on the tight sphere model of the Panda
-  // (sphere_model.hpp); off by default: at 2,700 spheres it is slower than FCL.
+  // Also run the same sphere checker without the exact confirmation (spheres alone).
   bool withSphereChecker = false;
-  int maxSpheresPerGeometry = 256;
+  int maxSpheresPerGeometry = 256;  // unused (the surface voxel decides); kept for the CLI
   std::uint64_t seed = 1;
   bool verbose = false;  // one line per problem
 };

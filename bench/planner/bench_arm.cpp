@@ -83,6 +83,15 @@ void writeLog(const std::string& path, const std::vector<Result>& results, doubl
   }
 }
 
+// CPU time of this thread (s): on a loaded machine the wall clock of a short plan is inflated
+// less than that of a long one (fewer preemptions), so wall-clock ratios drift with the load;
+// thread CPU time does not.
+double threadCpuSeconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
 }  // namespace
 
 // Arguments (for profiling): --ours-only [repeat] skips the FCL baseline and the dense
@@ -112,9 +121,16 @@ int main(int argc, char** argv) {
     for (const auto& p : set.problems)
       (void)ours.plan(p.request, *oursWs);
   }
+  std::vector<double> cpu[2];  // ms per plan, thread CPU time
   for (const auto& p : set.problems) {
+    double c0 = threadCpuSeconds();
     results[0].runs.push_back(ours.plan(p.request, *oursWs));
-    if (!oursOnly) results[1].runs.push_back(baseline.plan(p.request, *fclWs));
+    cpu[0].push_back(1e3 * (threadCpuSeconds() - c0));
+    if (!oursOnly) {
+      c0 = threadCpuSeconds();
+      results[1].runs.push_back(baseline.plan(p.request, *fclWs));
+      cpu[1].push_back(1e3 * (threadCpuSeconds() - c0));
+    }
   }
   if (oursOnly) {
     std::vector<double> t;
@@ -144,6 +160,17 @@ int main(int argc, char** argv) {
         percentile(t, 0.5), percentile(t, 0.95), percentile(len, 0.5));
   }
   std::printf("  median planning time ratio baseline / ours: %.1fx\n",
+              medians[1] / std::max(1e-9, medians[0]));
+  for (int k = 0; k < 2; ++k) {
+    std::vector<double> t;
+    for (std::size_t i = 0; i < results[k].runs.size(); ++i) {
+      if (results[k].runs[i].error_code == PlanErrorCode::kSuccess) t.push_back(cpu[k][i]);
+    }
+    medians[k] = percentile(t, 0.5);
+    std::printf("  %-34s thread CPU time per plan: median %.3f ms  p95 %.3f ms\n",
+                results[k].name.c_str(), percentile(t, 0.5), percentile(t, 0.95));
+  }
+  std::printf("  median CPU-time ratio baseline / ours: %.1fx (load-independent)\n",
               medians[1] / std::max(1e-9, medians[0]));
   // Dense exact re-check of our paths (2 mm joint steps, FCL).
   const AllowedMatrix acm(*w.scene, groundContacts(*w.scene));

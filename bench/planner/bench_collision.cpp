@@ -91,6 +91,29 @@ void report(const char* set, const std::vector<RobotState>& states, const QueryO
   std::printf("  false alarms from the environment: %ld, from self-collision: %ld\n", envAlarms,
               selfAlarms);
   std::printf("  (Bullet vs FCL: %ld FCL collisions Bullet does not report)\n", bulletMissed);
+  if (bulletMissed == 0) return;
+  // Why Bullet misses them: FCL's signed penetration depth of the deepest pair in those states
+  // (a margin / contact-definition difference shows as sub-millimetre depths), and which kinds
+  // of pairs they are.
+  long selfMiss = 0, envMiss = 0;
+  std::vector<double> depth;
+  std::vector<CollisionPair> pairs;
+  for (std::size_t i = 0; i < states.size(); ++i) {
+    if (!f.hit[i] || b.hit[i]) continue;
+    fcl.collidingPairs(states[i], pairs, o);
+    for (const CollisionPair& cp : pairs)
+      (cp.otherLink >= 0 ? selfMiss : envMiss) += 1;
+    depth.push_back(-fcl.minDistance(states[i], o));
+  }
+  std::sort(depth.begin(), depth.end());
+  auto q = [&](double p) {
+    return depth[std::min(depth.size() - 1, std::size_t(p * depth.size()))];
+  };
+  long under1mm = std::count_if(depth.begin(), depth.end(), [](double d) { return d < 1e-3; });
+  std::printf(
+      "  Bullet misses: pairs self %ld, environment %ld; FCL penetration depth median %.2g m, p95 "
+      "%.2g m, max %.2g m; %ld of %zu under 1 mm\n",
+      selfMiss, envMiss, q(0.5), q(0.95), depth.back(), under1mm, depth.size());
 }
 
 }  // namespace

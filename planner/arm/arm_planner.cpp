@@ -1,5 +1,6 @@
 #include "planner/arm/arm_planner.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <memory>
@@ -10,6 +11,7 @@
 #include "planner/common/trapezoid.hpp"
 
 #include <ompl/base/MotionValidator.h>
+#include <ompl/base/PlannerTerminationCondition.h>
 #include <ompl/base/ProblemDefinition.h>
 #include <ompl/base/SpaceInformation.h>
 #include <ompl/base/goals/GoalState.h>
@@ -44,6 +46,7 @@ const char* toString(PlanErrorCode c) {
     case PlanErrorCode::kPlanningFailed: return "PLANNING_FAILED";
     case PlanErrorCode::kInvalidMotionPlan: return "INVALID_MOTION_PLAN";
     case PlanErrorCode::kTimedOut: return "TIMED_OUT";
+    case PlanErrorCode::kPreempted: return "PREEMPTED";
     case PlanErrorCode::kStartStateInCollision: return "START_STATE_IN_COLLISION";
     case PlanErrorCode::kStartStateViolatesPathConstraints:
       return "START_STATE_VIOLATES_PATH_CONSTRAINTS";
@@ -92,7 +95,7 @@ class GroupValidity final : public ob::StateValidityChecker {
 // (its checker spheres) moves per unit of joint j (rad or m), in every configuration: the
 // distance from joint j's origin to the point is at most the joint offsets down the chain
 // (plus the full stroke of prismatic joints on the way) plus the link's bounding sphere.
-// Empty when a joint of the chain mimics another (its motion would be missed).
+// Empty when a joint of the chain mimics a group joint (its motion would be missed).
 std::vector<std::vector<double>> motionRates(const CollisionChecker& checker,
                                              const std::vector<int>& groupJoints) {
   const CollisionScene& S = checker.scene();
@@ -112,7 +115,14 @@ std::vector<std::vector<double>> motionRates(const CollisionChecker& checker,
         if (groupJoints[g] != j) continue;
         rate[l][g] = J.type == JointType::kPrismatic ? 1.0 : reach;
       }
-      if (J.mimicJoint) return {};
+      // A joint mimicking a group joint moves with it, which these rates do not model; one
+      // mimicking a joint outside the group (the Panda's second finger) stays put.
+      if (J.mimicJoint) {
+        const auto leader = M.findJoint(*J.mimicJoint);
+        if (!leader ||
+            std::find(groupJoints.begin(), groupJoints.end(), *leader) != groupJoints.end())
+          return {};
+      }
       reach += J.X_ParentJoint.translation().norm();
       if (J.type == JointType::kPrismatic)
         reach += std::max(std::abs(J.limits.lower), std::abs(J.limits.upper));
@@ -203,22 +213,18 @@ class ClearanceMotionValidator final : public ob::MotionValidator {
       pairRate_[k] = r;
     }
     const double len = std::sqrt(len2);
-    return len > 0 ? std::min(1.0, resolution_ / len) : 1.0;
+    minStep_ = len > 0 ? std::min(1.0, resolution_ / len) : 1.0;
+    return minStep_;
   }
   // Is the state at parameter u free; radius: the parameter distance certified around it.
   bool check(const double* a, const double* b, double u, double& radius) const {
     for (std::size_t i = 0; i < qIndex_.size(); ++i)
       scratch_.q[qIndex_[i]] = a[i] + u * (b[i] - a[i]);
-    if (ws_->inCollisionWithClearance(scratch_, clearance_, pairClearance_, options_)) {
+    // The checker computes the certified radius itself, refining only what can lower it and
+    // stopping once it is below one edge_resolution step (the step taken anyway).
+    if (ws_->inCollisionWithRadius(scratch_, linkRate_, pairRate_, minStep_, radius, options_)) {
       ++invalid_;
       return false;
-    }
-    radius = std::numeric_limits<double>::infinity();
-    for (std::size_t l = 0; l < rate_.size(); ++l) {
-      if (linkRate_[l] > 0) radius = std::min(radius, clearance_[l] / linkRate_[l]);
-    }
-    for (std::size_t k = 0; k < pairs_.size(); ++k) {
-      if (pairRate_[k] > 0) radius = std::min(radius, pairClearance_[k] / pairRate_[k]);
     }
     return true;
   }
@@ -250,6 +256,7 @@ class ClearanceMotionValidator final : public ob::MotionValidator {
   mutable std::vector<double> linkRate_;
   mutable std::vector<float> pairClearance_;
   mutable std::vector<double> pairRate_;
+  mutable double minStep_ = 1.0;
   mutable std::vector<std::pair<double, double>> queue_;  // reused: no allocation per edge
 };
 
@@ -374,6 +381,16 @@ MotionPlanResponse ArmPlanner::plan(const MotionPlanRequest& req, CollisionWorks
   const auto t0 = Clock::now();
   const CollisionScene& S = checker_->scene();
   const Model& M = S.robot();
+  const bool cancellable = req.cancel_flag || req.cancel;
+  auto cancelled = [&req] {
+    return (req.cancel_flag && req.cancel_flag->load(std::memory_order_relaxed)) ||
+           (req.cancel && req.cancel());
+  };
+  auto preempted = [&](const char* stage) {
+    return fail(PlanErrorCode::kPreempted, std::string("planning cancelled by the caller ") + stage,
+                t0);
+  };
+  if (cancellable && cancelled()) return preempted("before it started");
 
   // --- group -------------------------------------------------------------------------------
   const PlanningGroup* group = S.srdf().findGroup(req.group_name);
@@ -554,6 +571,7 @@ MotionPlanResponse ArmPlanner::plan(const MotionPlanRequest& req, CollisionWorks
     std::uniform_real_distribution<double> u(-1.0, 1.0);
     int solutions = 0;
     for (int k = 0; k <= options_.tolerance_samples && goals.empty(); ++k) {
+      if (cancellable && cancelled()) return preempted("while solving the goal pose's IK");
       Pose X_MapTip = G.X_MapTip;
       if (k > 0) {  // inside the tolerance box / cone, only when the exact pose gives nothing
         X_MapTip.translation() +=
@@ -652,6 +670,10 @@ MotionPlanResponse ArmPlanner::plan(const MotionPlanRequest& req, CollisionWorks
   const auto deadline = t0 + std::chrono::duration_cast<Clock::duration>(
                                  std::chrono::duration<double>(req.allowed_planning_time));
   for (int attempt = 0; attempt < req.num_planning_attempts; ++attempt) {
+    if (cancellable && cancelled()) {
+      ctx->planner->clear();
+      return preempted(attempt == 0 ? "before the OMPL search" : "between planning attempts");
+    }
     const double left = std::chrono::duration<double>(deadline - Clock::now()).count();
     if (left <= 0) break;
     auto pdef = std::make_shared<ob::ProblemDefinition>(si);
@@ -678,7 +700,17 @@ MotionPlanResponse ArmPlanner::plan(const MotionPlanRequest& req, CollisionWorks
     planner->setProblemDefinition(pdef);
     if (!planner->isSetup()) planner->setup();
     const double budget = left / (req.num_planning_attempts - attempt);
-    const ob::PlannerStatus status = planner->solve(budget);
+    // The caller's cancellation is polled inside OMPL's loop through the termination condition
+    // (evaluated on this thread at every iteration; no helper thread).
+    const ob::PlannerStatus status = cancellable ? planner->solve(ob::plannerOrTerminationCondition(
+                                                       ob::timedPlannerTerminationCondition(budget),
+                                                       ob::PlannerTerminationCondition(cancelled)))
+                                                 : planner->solve(budget);
+    // A cancelled request wants no answer, not even one found just before the stop.
+    if (cancellable && cancelled()) {
+      planner->clear();
+      return preempted("during the OMPL search");
+    }
     if (status != ob::PlannerStatus::EXACT_SOLUTION) {
       if (status == ob::PlannerStatus::TIMEOUT ||
           status == ob::PlannerStatus::APPROXIMATE_SOLUTION) {

@@ -4,6 +4,7 @@
 // count or joint names except the optional closed-form IK that serves tool-pose goals.
 // OMPL headers stay in the .cpp (pimpl-free: the planner keeps no OMPL state between calls).
 
+#include <atomic>
 #include <functional>
 #include <map>
 #include <string>
@@ -19,6 +20,7 @@ enum class PlanErrorCode : int {
   kPlanningFailed = -1,
   kInvalidMotionPlan = -2,
   kTimedOut = -6,
+  kPreempted = -7,  // cancelled through MotionPlanRequest::cancel / cancel_flag
   kStartStateInCollision = -10,
   kStartStateViolatesPathConstraints = -11,
   kGoalInCollision = -12,
@@ -52,6 +54,13 @@ struct MotionPlanRequest {
   double max_velocity_scaling_factor = 1.0;  // (0, 1]
   double max_acceleration_scaling_factor = 1.0;  // (0, 1]
   AllowedCollisions allowed;                     // pairs allowed to touch (plus the SRDF's)
+  // Cooperative cancellation (optional, either or both): polled between the request's stages and
+  // inside OMPL's solve() through its PlannerTerminationCondition (every few hundred
+  // microseconds, on the planner's thread). When cancel() returns true or *cancel_flag is set,
+  // plan() stops and returns kPreempted ("PREEMPTED", MoveIt's code) with the stage it stopped
+  // in. cancel is called from the planning thread; cancel_flag may be set from any thread.
+  std::function<bool()> cancel;
+  const std::atomic<bool>* cancel_flag = nullptr;
 };
 
 struct JointTrajectoryPoint {

@@ -56,6 +56,16 @@ class CollisionWorkspace {
   virtual bool inCollisionWithClearance(const RobotState& state, std::span<float> linkClearance,
                                         std::span<float> pairClearance,
                                         const QueryOptions& options = {});
+  // Conservative advancement in one call: inCollision(), plus, when free, `radius`, a lower
+  // bound of min(min_l linkClearance[l] / linkRate[l], min_k pairClearance[k] / pairRate[k])
+  // over the entries with a positive rate (rates: how far link l / pair k may move per unit of
+  // the motion parameter; sizes as inCollisionWithClearance's spans). Computed only as precisely
+  // as needed: refinements that cannot lower the minimum are skipped, and once the bound is
+  // known to be at most `floor` the answer is radius = 0 (nothing certified beyond the state).
+  // The default goes through inCollisionWithClearance.
+  virtual bool inCollisionWithRadius(const RobotState& state, std::span<const double> linkRate,
+                                     std::span<const double> pairRate, double floor, double& radius,
+                                     const QueryOptions& options = {});
   // out[i] = inCollision(states[i]). out.size() must equal states.size().
   virtual void inCollisionBatch(std::span<const RobotState> states, std::span<std::uint8_t> out,
                                 const QueryOptions& options = {});

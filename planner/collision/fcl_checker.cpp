@@ -262,6 +262,26 @@ bool CollisionWorkspace::inCollisionWithClearance(const RobotState& state,
   return inCollision(state, options);
 }
 
+bool CollisionWorkspace::inCollisionWithRadius(const RobotState& state,
+                                               std::span<const double> linkRate,
+                                               std::span<const double> pairRate, double floor,
+                                               double& radius, const QueryOptions& options) {
+  thread_local std::vector<float> lc, pc;
+  lc.resize(linkRate.size());
+  pc.resize(pairRate.size());
+  radius = 0;
+  if (inCollisionWithClearance(state, lc, pc, options)) return true;
+  double r = std::numeric_limits<double>::infinity();
+  for (std::size_t l = 0; l < lc.size(); ++l) {
+    if (linkRate[l] > 0) r = std::min(r, lc[l] / linkRate[l]);
+  }
+  for (std::size_t k = 0; k < pc.size(); ++k) {
+    if (pairRate[k] > 0) r = std::min(r, pc[k] / pairRate[k]);
+  }
+  radius = r <= floor ? 0.0 : r;
+  return false;
+}
+
 void CollisionWorkspace::inCollisionBatch(std::span<const RobotState> states,
                                           std::span<std::uint8_t> out,
                                           const QueryOptions& options) {

@@ -13,7 +13,8 @@ namespace fiore::planner {
 
 using FclGeometryPtr = std::shared_ptr<fcl::CollisionGeometryd>;
 // One BVH per mesh: meshes are shared between links and models (core caches them), so their
-// FCL models are built once per cache.
+// FCL models are built once per process (a process-wide cache behind makeFclGeometry, valid
+// while the mesh lives) and once more looked up per FclMeshCache.
 using FclMeshCache = std::map<const TriangleMesh*, FclGeometryPtr>;
 
 // Box, cylinder, sphere, capsule or an OBBRSS BVH of a loaded mesh. Throws

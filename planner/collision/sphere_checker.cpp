@@ -1,10 +1,16 @@
 #include "planner/collision/sphere_checker.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
+#include <map>
+#include <tuple>
 
 #include "core/error.hpp"
+#include "planner/collision/fcl_geometry.hpp"
+
+#include <fcl/narrowphase/collision.h>
 
 namespace fiore::planner {
 
@@ -199,7 +205,71 @@ std::vector<Sphere> tightestCover(const Shape& s, std::vector<Sphere> best, int 
   return best;
 }
 
+// kSurface cover of a mesh in its own frame (see MeshCover).
+std::vector<Sphere> surfaceCover(const TriangleMesh& m, double cell) {
+  // Longest-edge bisection until every edge is at most half a cell, so a triangle assigned to a
+  // voxel (by its centroid) reaches at most half a cell outside it.
+  const double maxEdge = cell / 2;
+  std::map<std::tuple<int, int, int>, std::vector<Vec3>> groups;
+  std::vector<std::array<Vec3, 3>> stack;
+  for (const auto& t : m.triangles) {
+    stack.push_back({m.vertices[t[0]], m.vertices[t[1]], m.vertices[t[2]]});
+    while (!stack.empty()) {
+      const std::array<Vec3, 3> tri = stack.back();
+      stack.pop_back();
+      int k = 0;
+      double longest = -1;
+      for (int i = 0; i < 3; ++i) {
+        const double l = (tri[(i + 1) % 3] - tri[i]).norm();
+        if (l > longest) {
+          longest = l;
+          k = i;
+        }
+      }
+      if (longest > maxEdge) {
+        const Vec3 mid = (tri[k] + tri[(k + 1) % 3]) / 2;
+        stack.push_back({tri[k], mid, tri[(k + 2) % 3]});
+        stack.push_back({mid, tri[(k + 1) % 3], tri[(k + 2) % 3]});
+        continue;
+      }
+      const Vec3 c = (tri[0] + tri[1] + tri[2]) / 3;
+      auto& pts = groups[{static_cast<int>(std::floor(c.x() / cell)),
+                          static_cast<int>(std::floor(c.y() / cell)),
+                          static_cast<int>(std::floor(c.z() / cell))}];
+      pts.insert(pts.end(), tri.begin(), tri.end());
+    }
+  }
+  std::vector<Sphere> out;
+  out.reserve(groups.size());
+  for (const auto& [key, pts] : groups) {
+    Vec3 lo = pts.front(), hi = pts.front();
+    for (const Vec3& p : pts) {
+      lo = lo.cwiseMin(p);
+      hi = hi.cwiseMax(p);
+    }
+    const Vec3 c = (lo + hi) / 2;
+    double r = 0;
+    for (const Vec3& p : pts)
+      r = std::max(r, (p - c).norm());
+    out.push_back({c, r + 1e-6});  // a hair more: float rounding must not uncover a vertex
+  }
+  return out;
+}
+
 }  // namespace
+
+std::vector<Sphere> surfaceMeshSpheres(const Geometry& g, double cell) {
+  if (!(cell > 0))
+    throw Error(ErrorCode::kInvalidArgument, "sphere cover", "cell", "must be positive");
+  if (g.shape.type != ShapeType::kMesh || !g.shape.mesh) {
+    throw Error(ErrorCode::kUnsupported, "sphere cover", "geometry '" + g.name + "'",
+                "not a loaded mesh");
+  }
+  std::vector<Sphere> out = surfaceCover(*g.shape.mesh, cell);
+  for (auto& sp : out)
+    sp.center = g.X_LinkGeom * sp.center;
+  return out;
+}
 
 std::vector<Sphere> enclosingSpheres(const Geometry& g, const SphereCheckerOptions& options) {
   const Shape& s = g.shape;
@@ -221,6 +291,13 @@ std::vector<Sphere> enclosingSpheres(const Geometry& g, const SphereCheckerOptio
     const double r = std::hypot(s.radius, h / 2);
     for (int i = 0; i <= k; ++i)
       local.push_back({Vec3(0, 0, -s.length / 2 + i * h), r});
+  } else if (s.type == ShapeType::kMesh && options.meshCover == MeshCover::kSurface) {
+    double cell = std::max(options.resolution, 1e-3);
+    for (int iter = 0; iter < 60; ++iter) {
+      local = surfaceCover(*s.mesh, cell);
+      if (static_cast<int>(local.size()) <= cap) break;
+      cell *= 1.2;
+    }
   } else {
     double cell = std::max(options.resolution, 1e-3);
     for (int iter = 0; iter < 60; ++iter) {
@@ -444,6 +521,33 @@ inline void apply(const F34& X, const float* p, float* o) {
   o[0] = X.r[0] * p[0] + X.r[1] * p[1] + X.r[2] * p[2] + X.t[0];
   o[1] = X.r[3] * p[0] + X.r[4] * p[1] + X.r[5] * p[2] + X.t[1];
   o[2] = X.r[6] * p[0] + X.r[7] * p[1] + X.r[8] * p[2] + X.t[2];
+}
+
+// out = X * local for points [b, e) of SoA arrays: the one sphere/cluster transform loop of
+// both query paths (vectorizes: no aliasing, unit stride).
+inline void transformPoints(const F34& X, const float* __restrict lx, const float* __restrict ly,
+                            const float* __restrict lz, float* __restrict x, float* __restrict y,
+                            float* __restrict z, int b, int e) {
+  const float r0 = X.r[0], r1 = X.r[1], r2 = X.r[2], r3 = X.r[3], r4 = X.r[4], r5 = X.r[5],
+              r6 = X.r[6], r7 = X.r[7], r8 = X.r[8], t0 = X.t[0], t1 = X.t[1], t2 = X.t[2];
+  for (int i = b; i < e; ++i) {
+    x[i] = r0 * lx[i] + r1 * ly[i] + r2 * lz[i] + t0;
+    y[i] = r3 * lx[i] + r4 * ly[i] + r5 * lz[i] + t1;
+    z[i] = r6 * lx[i] + r7 * ly[i] + r8 * lz[i] + t2;
+  }
+}
+
+// Exact test of two geometry sets (FCL narrow phase).
+bool exactCollide(const std::vector<std::pair<FclGeometryPtr, Pose>>& A, const Pose& XA,
+                  const std::vector<std::pair<FclGeometryPtr, Pose>>& B, const Pose& XB) {
+  fcl::CollisionRequestd req;
+  for (const auto& [ga, Xa] : A) {
+    for (const auto& [gb, Xb] : B) {
+      fcl::CollisionResultd res;
+      if (fcl::collide(ga.get(), XA * Xa, gb.get(), XB * Xb, req, res) > 0) return true;
+    }
+  }
+  return false;
 }
 
 inline F34 mul(const F34& A, const F34& B) {
@@ -725,6 +829,9 @@ class SphereWorkspace final : public CollisionWorkspace {
   bool inCollisionWithClearance(const RobotState& state, std::span<float> linkClearance,
                                 std::span<float> pairClearance,
                                 const QueryOptions& options) override;
+  bool inCollisionWithRadius(const RobotState& state, std::span<const double> linkRate,
+                             std::span<const double> pairRate, double floor, double& radius,
+                             const QueryOptions& options) override;
 
  private:
   void update(const RobotState& state);
@@ -741,10 +848,22 @@ class SphereWorkspace final : public CollisionWorkspace {
   bool fixedLinkHitsEnv(int l, const F34& X, const QueryOptions& o,
                         std::vector<CollisionPair>* out = nullptr);
   void ensureSpheres(int l);
+  void ensureClusters(int l);
   void ensurePrims(int l);
+  // exactConfirm: FCL on the exact geometry at the query's exact (double) link poses; pairs
+  // found free are remembered for the rest of the query.
+  void beginQuery(const RobotState& state);
+  const Pose& exactPose(int l);
+  bool confirmEnv(int l, int object);
+  bool confirmSelf(int a, int b);
   bool fastEnvLink(int l, const QueryOptions& o);
   bool fastFixedSelf(int l, const QueryOptions& o);
   bool fastMovingPair(int a, int b);
+  // Lower bound of the distance field F (frame: X * base frame, X null = base frame) minus the
+  // spheres of link l, descending into the clusters within `refine`.
+  float refinedClearance(int l, const DistanceField& F, const F34* X, float refine);
+  // Lower bound of the distance between moving links a and b (as fastMovingPair tests them).
+  float refinedPairClearance(int a, int b, float refine);
 
   std::shared_ptr<const SphereChecker> keep_;
   const SphereChecker& ck_;
@@ -758,8 +877,13 @@ class SphereWorkspace final : public CollisionWorkspace {
   std::vector<F34> F_;                        // base-frame link poses
   std::vector<Sphere4> bRoot_;                // link bounding-sphere centres, base frame
   std::vector<std::vector<Prim>> rootPrims_;  // moving links' primitives, base frame
-  std::vector<std::uint32_t> sphereTick_, primTick_;
+  std::vector<std::uint32_t> sphereTick_, primTick_, clusterTick_;
+  std::vector<float> qx_, qy_, qz_;  // cluster centres, base frame
   std::uint32_t queryTick_ = 0;
+  const RobotState* state_ = nullptr;
+  std::vector<Pose> exactPoses_;
+  bool exactPosesValid_ = false;
+  std::vector<std::pair<int, int>> exactFree_;  // (link, link) or (link, -1 - object)
   F34 X_MapBase_;
   F34 updateBase_;  // X_MapBase of the last update()
   Eigen::Matrix4d baseKey_ = Eigen::Matrix4d::Zero();
@@ -783,6 +907,13 @@ class SphereChecker final : public CollisionChecker,
   // Robot spheres, link frame, SoA; link l owns [begin_[l], begin_[l + 1]).
   std::vector<float> lx_, ly_, lz_, lr_;
   std::vector<int> begin_;
+  // Clusters, link frame: link l owns clusters [clBegin_[l], clBegin_[l + 1]); cluster k holds
+  // spheres [cs_[k], ce_[k]) and encloses them (centre cx/cy/cz, radius cr incl. padding).
+  std::vector<int> clBegin_, cs_, ce_;
+  std::vector<float> cx_, cy_, cz_, cr_;
+  int numClusters(int l) const { return clBegin_[l + 1] - clBegin_[l]; }
+  // exactConfirm: FCL geometry of every robot link (link frame) and object (map frame).
+  std::vector<std::vector<std::pair<FclGeometryPtr, Pose>>> robotExact_, objectExact_;
   std::vector<Vec3> boundCenter_;  // link frame
   std::vector<float> boundRadius_;
   std::vector<int> modelLink_;
@@ -830,29 +961,69 @@ SphereChecker::SphereChecker(ScenePtr scene, const SphereCheckerOptions& opt)
     : scene_(std::move(scene)), opt_(opt) {
   const auto& S = *scene_;
   begin_.push_back(0);
+  clBegin_.push_back(0);
   for (const auto& link : S.robotLinks()) {
     std::vector<Sphere> all;
     for (const auto& g : link.geometries) {
       auto s = enclosingSpheres(g, opt_);
       all.insert(all.end(), s.begin(), s.end());
     }
-    Vec3 lo = Vec3::Constant(1e30), hi = Vec3::Constant(-1e30);
-    for (const auto& s : all) {
-      lo = lo.cwiseMin(s.center);
-      hi = hi.cwiseMax(s.center);
+    // Clusters: voxel groups of the spheres, contiguous in the SoA arrays (one cluster, the
+    // whole link, when the link has few spheres).
+    std::vector<std::pair<int, int>> groupRanges;  // [begin, end) into `all` after reordering
+    if (static_cast<int>(all.size()) > opt_.clusterMinSpheres && opt_.clusterCell > 0) {
+      std::map<std::tuple<int, int, int>, std::vector<Sphere>> groups;
+      for (const Sphere& sp : all) {
+        groups[{static_cast<int>(std::floor(sp.center.x() / opt_.clusterCell)),
+                static_cast<int>(std::floor(sp.center.y() / opt_.clusterCell)),
+                static_cast<int>(std::floor(sp.center.z() / opt_.clusterCell))}]
+            .push_back(sp);
+      }
+      all.clear();
+      for (const auto& [key, members] : groups) {
+        const int b = static_cast<int>(all.size());
+        all.insert(all.end(), members.begin(), members.end());
+        groupRanges.emplace_back(b, static_cast<int>(all.size()));
+      }
+    } else if (!all.empty()) {
+      groupRanges.emplace_back(0, static_cast<int>(all.size()));
     }
-    const Vec3 mid = all.empty() ? Vec3::Zero() : Vec3((lo + hi) / 2);
-    double br = 0;
+    auto boundOf = [&](int b, int e, Vec3& c) {
+      Vec3 lo = Vec3::Constant(1e30), hi = Vec3::Constant(-1e30);
+      for (int i = b; i < e; ++i) {
+        lo = lo.cwiseMin(all[i].center);
+        hi = hi.cwiseMax(all[i].center);
+      }
+      c = b < e ? Vec3((lo + hi) / 2) : Vec3::Zero();
+      double r = 0;
+      for (int i = b; i < e; ++i)
+        r = std::max(r, (all[i].center - c).norm() + all[i].radius + opt_.padding + kSlack);
+      return r + kSlack;
+    };
+    Vec3 mid;
+    const double br = boundOf(0, static_cast<int>(all.size()), mid);
+    const int sphereBase = static_cast<int>(lx_.size());
     for (const auto& s : all) {
       const double r = s.radius + opt_.padding + kSlack;
       lx_.push_back(static_cast<float>(s.center.x()));
       ly_.push_back(static_cast<float>(s.center.y()));
       lz_.push_back(static_cast<float>(s.center.z()));
       lr_.push_back(static_cast<float>(r));
-      br = std::max(br, (s.center - mid).norm() + r);
     }
+    for (auto [b, e] : groupRanges) {
+      Vec3 c;
+      const double r = groupRanges.size() == 1 ? br : boundOf(b, e, c);
+      if (groupRanges.size() == 1) c = mid;
+      cx_.push_back(static_cast<float>(c.x()));
+      cy_.push_back(static_cast<float>(c.y()));
+      cz_.push_back(static_cast<float>(c.z()));
+      cr_.push_back(static_cast<float>(r));
+      cs_.push_back(sphereBase + b);
+      ce_.push_back(sphereBase + e);
+    }
+    clBegin_.push_back(static_cast<int>(cx_.size()));
     boundCenter_.push_back(mid);
-    boundRadius_.push_back(static_cast<float>(br + kSlack));
+    boundRadius_.push_back(static_cast<float>(br));
     std::vector<Prim> lp;
     bool exact = true;
     for (const auto& g : link.geometries) {
@@ -942,6 +1113,19 @@ SphereChecker::SphereChecker(ScenePtr scene, const SphereCheckerOptions& opt)
           continue;
       }
       prims_.push_back(p);
+    }
+  }
+  if (opt_.exactConfirm || opt_.exactFixedLinks) {
+    FclMeshCache meshes;
+    for (const auto& link : S.robotLinks()) {
+      auto& v = robotExact_.emplace_back();
+      for (const auto& g : link.geometries)
+        v.emplace_back(makeFclGeometry(g.shape, meshes), g.X_LinkGeom);
+    }
+    for (const auto& obj : S.objects()) {
+      auto& v = objectExact_.emplace_back();
+      for (const auto& g : obj.geometries)
+        v.emplace_back(makeFclGeometry(g.shape, meshes), obj.X_MapObject * g.X_LinkGeom);
     }
   }
   // Bounding spheres from the AABBs; the grid spans their union.
@@ -1131,7 +1315,7 @@ void SphereChecker::compileFast() {
       s.r = lr_[i];
       fixedRootSpheres_[l].push_back(s);
     }
-    if (opt_.fixedFineResolution > 0) {
+    if (opt_.fixedFineResolution > 0 && !opt_.exactFixedLinks) {
       SphereCheckerOptions fine = opt_;
       fine.resolution = opt_.fixedFineResolution;
       fine.maxSpheresPerGeometry = 1 << 20;
@@ -1177,6 +1361,10 @@ void SphereChecker::compileFast() {
       for (const Prim& p : fixedRootPrims_[a]) {
         for (const Sphere4& s : fixedRootSpheres_[b])
           hit |= primDist2(p, s.c[0], s.c[1], s.c[2]) <= s.r * s.r;
+      }
+      if (hit && (opt_.exactConfirm || opt_.exactFixedLinks)) {
+        hit = exactCollide(robotExact_[a], X0[S.robotLinks()[a].link], robotExact_[b],
+                           X0[S.robotLinks()[b].link]);
       }
       if (hit) fixedSelfHits_.emplace_back(a, b);
     } else if (fixed_[a] != fixed_[b]) {
@@ -1245,6 +1433,11 @@ SphereWorkspace::SphereWorkspace(std::shared_ptr<const SphereChecker> keep)
   rootPrims_ = checker.linkPrims_;
   sphereTick_.assign(nl, 0);
   primTick_.assign(nl, 0);
+  clusterTick_.assign(nl, 0);
+  qx_.resize(checker.cx_.size());
+  qy_.resize(checker.cx_.size());
+  qz_.resize(checker.cx_.size());
+  exactPoses_.resize(checker.scene().kinematics().numLinks());
 }
 
 void SphereWorkspace::update(const RobotState& state) {
@@ -1253,22 +1446,8 @@ void SphereWorkspace::update(const RobotState& state) {
   const int nl = static_cast<int>(ck_.boundRadius_.size());
   for (int l = 0; l < nl; ++l) {
     const Pose& X = linkPoses_[ck_.modelLink_[l]];
-    const Eigen::Matrix3f R = X.linear().cast<float>();
-    const Eigen::Vector3f t = X.translation().cast<float>();
-    const float r00 = R(0, 0), r01 = R(0, 1), r02 = R(0, 2), r10 = R(1, 0), r11 = R(1, 1),
-                r12 = R(1, 2), r20 = R(2, 0), r21 = R(2, 1), r22 = R(2, 2);
-    const float tx = t.x(), ty = t.y(), tz = t.z();
-    const float* __restrict lx = ck_.lx_.data();
-    const float* __restrict ly = ck_.ly_.data();
-    const float* __restrict lz = ck_.lz_.data();
-    float* __restrict x = x_.data();
-    float* __restrict y = y_.data();
-    float* __restrict z = z_.data();
-    for (int i = ck_.begin_[l]; i < ck_.begin_[l + 1]; ++i) {
-      x[i] = r00 * lx[i] + r01 * ly[i] + r02 * lz[i] + tx;
-      y[i] = r10 * lx[i] + r11 * ly[i] + r12 * lz[i] + ty;
-      z[i] = r20 * lx[i] + r21 * ly[i] + r22 * lz[i] + tz;
-    }
+    transformPoints(toF34(X), ck_.lx_.data(), ck_.ly_.data(), ck_.lz_.data(), x_.data(), y_.data(),
+                    z_.data(), ck_.begin_[l], ck_.begin_[l + 1]);
     const auto& src = ck_.linkPrims_[l];
     for (std::size_t k = 0; k < src.size(); ++k) {
       const Prim& p = src[k];
@@ -1334,6 +1513,9 @@ bool SphereWorkspace::envLink(int l, const QueryOptions& o, std::vector<Collisio
         if (dx * dx + dy * dy + dz * dz > rr * rr) continue;
         if (o.allowed && o.allowed->robotObject(l, p.object)) continue;
         if (!anyHit(p, x_.data() + b, y_.data() + b, z_.data() + b, r_.data() + b, n)) continue;
+        if ((ck_.opt_.exactConfirm || (ck_.opt_.exactFixedLinks && ck_.fixed_[l])) &&
+            !confirmEnv(l, p.object))
+          continue;
         if (!out) return true;
         const CollisionPair cp{l, -1, p.object};
         if (std::find(out->begin(), out->end(), cp) == out->end()) out->push_back(cp);
@@ -1473,6 +1655,7 @@ bool SphereWorkspace::sphereHitsEnv(const float* m, float r, int l, const QueryO
     tick_ = 1;
   }
   const float r2 = r * r;
+  const bool confirm = ck_.opt_.exactConfirm || (ck_.opt_.exactFixedLinks && ck_.fixed_[l]);
   bool hit = false;
   for (int ix = i0[0]; ix <= i1[0]; ++ix) {
     for (int iy = i0[1]; iy <= i1[1]; ++iy) {
@@ -1488,6 +1671,7 @@ bool SphereWorkspace::sphereHitsEnv(const float* m, float r, int l, const QueryO
         if (dx * dx + dy * dy + dz * dz > rr * rr) continue;
         if (o.allowed && o.allowed->robotObject(l, p.object)) continue;
         if (primDist2(p, m[0], m[1], m[2]) > r2) continue;
+        if (confirm && !confirmEnv(l, p.object)) continue;
         if (!out) return true;
         const CollisionPair cp{l, -1, p.object};
         if (std::find(out->begin(), out->end(), cp) == out->end()) out->push_back(cp);
@@ -1501,18 +1685,46 @@ bool SphereWorkspace::sphereHitsEnv(const float* m, float r, int l, const QueryO
 void SphereWorkspace::ensureSpheres(int l) {
   if (sphereTick_[l] == queryTick_) return;
   sphereTick_[l] = queryTick_;
-  const F34& X = F_[ck_.modelLink_[l]];
-  const float* __restrict lx = ck_.lx_.data();
-  const float* __restrict ly = ck_.ly_.data();
-  const float* __restrict lz = ck_.lz_.data();
-  float* __restrict x = x_.data();
-  float* __restrict y = y_.data();
-  float* __restrict z = z_.data();
-  for (int i = ck_.begin_[l]; i < ck_.begin_[l + 1]; ++i) {
-    x[i] = X.r[0] * lx[i] + X.r[1] * ly[i] + X.r[2] * lz[i] + X.t[0];
-    y[i] = X.r[3] * lx[i] + X.r[4] * ly[i] + X.r[5] * lz[i] + X.t[1];
-    z[i] = X.r[6] * lx[i] + X.r[7] * ly[i] + X.r[8] * lz[i] + X.t[2];
+  transformPoints(F_[ck_.modelLink_[l]], ck_.lx_.data(), ck_.ly_.data(), ck_.lz_.data(), x_.data(),
+                  y_.data(), z_.data(), ck_.begin_[l], ck_.begin_[l + 1]);
+}
+
+void SphereWorkspace::ensureClusters(int l) {
+  if (clusterTick_[l] == queryTick_) return;
+  clusterTick_[l] = queryTick_;
+  transformPoints(F_[ck_.modelLink_[l]], ck_.cx_.data(), ck_.cy_.data(), ck_.cz_.data(), qx_.data(),
+                  qy_.data(), qz_.data(), ck_.clBegin_[l], ck_.clBegin_[l + 1]);
+}
+
+void SphereWorkspace::beginQuery(const RobotState& state) {
+  state_ = &state;
+  exactPosesValid_ = false;
+  exactFree_.clear();
+}
+
+const Pose& SphereWorkspace::exactPose(int l) {
+  if (!exactPosesValid_) {
+    ck_.scene().kinematics().linkPoses(*state_, exactPoses_.data());
+    exactPosesValid_ = true;
   }
+  return exactPoses_[ck_.modelLink_[l]];
+}
+
+bool SphereWorkspace::confirmEnv(int l, int object) {
+  const std::pair<int, int> key{l, -1 - object};
+  if (std::find(exactFree_.begin(), exactFree_.end(), key) != exactFree_.end()) return false;
+  if (exactCollide(ck_.robotExact_[l], exactPose(l), ck_.objectExact_[object], Pose::Identity()))
+    return true;
+  exactFree_.push_back(key);
+  return false;
+}
+
+bool SphereWorkspace::confirmSelf(int a, int b) {
+  const std::pair<int, int> key{a, b};
+  if (std::find(exactFree_.begin(), exactFree_.end(), key) != exactFree_.end()) return false;
+  if (exactCollide(ck_.robotExact_[a], exactPose(a), ck_.robotExact_[b], exactPose(b))) return true;
+  exactFree_.push_back(key);
+  return false;
 }
 
 void SphereWorkspace::ensurePrims(int l) {
@@ -1529,11 +1741,20 @@ bool SphereWorkspace::fastEnvLink(int l, const QueryOptions& o) {
   apply(X_MapBase_, bRoot_[l].c, m);
   if (ck_.envCoarse_.lowerBound(m) >= ck_.boundRadius_[l]) return false;
   ensureSpheres(l);
-  for (int i = ck_.begin_[l]; i < ck_.begin_[l + 1]; ++i) {
-    const float p[3] = {x_[i], y_[i], z_[i]};
-    apply(X_MapBase_, p, m);
-    if (ck_.envField_.lowerBound(m) >= r_[i]) continue;
-    if (sphereHitsEnv(m, r_[i], l, o)) return true;
+  const bool many = ck_.numClusters(l) > 1;
+  if (many) ensureClusters(l);
+  for (int k = ck_.clBegin_[l]; k < ck_.clBegin_[l + 1]; ++k) {
+    if (many) {
+      const float c[3] = {qx_[k], qy_[k], qz_[k]};
+      apply(X_MapBase_, c, m);
+      if (ck_.envField_.lowerBound(m) >= ck_.cr_[k]) continue;
+    }
+    for (int i = ck_.cs_[k]; i < ck_.ce_[k]; ++i) {
+      const float p[3] = {x_[i], y_[i], z_[i]};
+      apply(X_MapBase_, p, m);
+      if (ck_.envField_.lowerBound(m) >= r_[i]) continue;
+      if (sphereHitsEnv(m, r_[i], l, o)) return true;
+    }
   }
   return false;
 }
@@ -1542,14 +1763,25 @@ bool SphereWorkspace::fastFixedSelf(int l, const QueryOptions& o) {
   const DistanceField& F = ck_.partnerFields_[ck_.partnerField_[l]];
   if (F.lowerBound(bRoot_[l].c) >= ck_.boundRadius_[l]) return false;
   ensureSpheres(l);
-  for (int i = ck_.begin_[l]; i < ck_.begin_[l + 1]; ++i) {
-    const float p[3] = {x_[i], y_[i], z_[i]};
-    if (F.lowerBound(p) >= r_[i]) continue;
-    const float r2 = r_[i] * r_[i];
-    for (int f : ck_.partners_[l]) {
-      if (o.allowed && o.allowed->robotRobot(l, f)) continue;
-      for (const Prim& q : ck_.fixedRootPrims_[f]) {
-        if (primDist2(q, p[0], p[1], p[2]) <= r2) return true;
+  const bool many = ck_.numClusters(l) > 1;
+  if (many) ensureClusters(l);
+  const bool confirm = ck_.opt_.exactConfirm;
+  for (int k = ck_.clBegin_[l]; k < ck_.clBegin_[l + 1]; ++k) {
+    if (many) {
+      const float c[3] = {qx_[k], qy_[k], qz_[k]};
+      if (F.lowerBound(c) >= ck_.cr_[k]) continue;
+    }
+    for (int i = ck_.cs_[k]; i < ck_.ce_[k]; ++i) {
+      const float p[3] = {x_[i], y_[i], z_[i]};
+      if (F.lowerBound(p) >= r_[i]) continue;
+      const float r2 = r_[i] * r_[i];
+      for (int f : ck_.partners_[l]) {
+        if (o.allowed && o.allowed->robotRobot(l, f)) continue;
+        for (const Prim& q : ck_.fixedRootPrims_[f]) {
+          if (primDist2(q, p[0], p[1], p[2]) > r2) continue;
+          if (!confirm || confirmSelf(std::min(l, f), std::max(l, f))) return true;
+          break;  // confirmed free: the next partner
+        }
       }
     }
   }
@@ -1561,31 +1793,50 @@ bool SphereWorkspace::fastMovingPair(int a, int b) {
               dz = bRoot_[a].c[2] - bRoot_[b].c[2];
   const float rr = ck_.boundRadius_[a] + ck_.boundRadius_[b];
   if (dx * dx + dy * dy + dz * dz > rr * rr) return false;
+  auto flagged = [&] { return !ck_.opt_.exactConfirm || confirmSelf(a, b); };
   const int e = !ck_.linkPrims_[b].empty() ? b : (!ck_.linkPrims_[a].empty() ? a : -1);
   if (e >= 0) {
     const int s = e == b ? a : b;
     ensureSpheres(s);
     ensurePrims(e);
-    const int n = ck_.begin_[s + 1] - ck_.begin_[s], o = ck_.begin_[s];
+    const bool many = ck_.numClusters(s) > 1;
+    if (many) ensureClusters(s);
     for (const Prim& p : rootPrims_[e]) {
-      if (anyHit(p, x_.data() + o, y_.data() + o, z_.data() + o, r_.data() + o, n)) return true;
+      for (int k = ck_.clBegin_[s]; k < ck_.clBegin_[s + 1]; ++k) {
+        if (many && primDist2(p, qx_[k], qy_[k], qz_[k]) > ck_.cr_[k] * ck_.cr_[k]) continue;
+        const int o = ck_.cs_[k], n = ck_.ce_[k] - o;
+        if (anyHit(p, x_.data() + o, y_.data() + o, z_.data() + o, r_.data() + o, n))
+          return flagged();
+      }
     }
     return false;
   }
   ensureSpheres(a);
   ensureSpheres(b);
-  for (int i = ck_.begin_[a]; i < ck_.begin_[a + 1]; ++i) {
-    int hit = 0;
-    for (int j = ck_.begin_[b]; j < ck_.begin_[b + 1]; ++j) {
-      const float ex = x_[j] - x_[i], ey = y_[j] - y_[i], ez = z_[j] - z_[i], r2 = r_[j] + r_[i];
-      hit |= (ex * ex + ey * ey + ez * ez <= r2 * r2);
+  ensureClusters(a);
+  ensureClusters(b);
+  for (int ka = ck_.clBegin_[a]; ka < ck_.clBegin_[a + 1]; ++ka) {
+    for (int kb = ck_.clBegin_[b]; kb < ck_.clBegin_[b + 1]; ++kb) {
+      const float cx = qx_[ka] - qx_[kb], cy = qy_[ka] - qy_[kb], cz = qz_[ka] - qz_[kb],
+                  cr = ck_.cr_[ka] + ck_.cr_[kb];
+      if (cx * cx + cy * cy + cz * cz > cr * cr) continue;
+      const int j0 = ck_.cs_[kb], j1 = ck_.ce_[kb];
+      for (int i = ck_.cs_[ka]; i < ck_.ce_[ka]; ++i) {
+        const float xi = x_[i], yi = y_[i], zi = z_[i], ri = r_[i];
+        int hit = 0;
+        for (int j = j0; j < j1; ++j) {
+          const float ex = x_[j] - xi, ey = y_[j] - yi, ez = z_[j] - zi, r2 = r_[j] + ri;
+          hit |= (ex * ex + ey * ey + ez * ez <= r2 * r2);
+        }
+        if (hit) return flagged();
+      }
     }
-    if (hit) return true;
   }
   return false;
 }
 
 bool SphereWorkspace::inCollision(const RobotState& state, const QueryOptions& o) {
+  beginQuery(state);
   refreshBase(state, o);
   if (o.checkEnvironment && baseEnvHit_) return true;
   if (o.checkSelf) {
@@ -1596,6 +1847,7 @@ bool SphereWorkspace::inCollision(const RobotState& state, const QueryOptions& o
   if (++queryTick_ == 0) {
     std::fill(sphereTick_.begin(), sphereTick_.end(), 0);
     std::fill(primTick_.begin(), primTick_.end(), 0);
+    std::fill(clusterTick_.begin(), clusterTick_.end(), 0);
     queryTick_ = 1;
   }
   const bool env = o.checkEnvironment && !ck_.envField_.empty();
@@ -1618,6 +1870,7 @@ bool SphereWorkspace::inCollision(const RobotState& state, const QueryOptions& o
 void SphereWorkspace::collidingPairs(const RobotState& state, std::vector<CollisionPair>& out,
                                      const QueryOptions& o) {
   out.clear();
+  beginQuery(state);
   update(state);
   const int nl = static_cast<int>(ck_.boundRadius_.size());
   if (o.checkEnvironment) {
@@ -1627,9 +1880,141 @@ void SphereWorkspace::collidingPairs(const RobotState& state, std::vector<Collis
   if (o.checkSelf) {
     for (auto [a, b] : ck_.scene().selfPairs()) {
       if (o.allowed && o.allowed->robotRobot(a, b)) continue;
-      if (selfPair(a, b)) out.push_back({a, b, -1});
+      if (selfPair(a, b) && (!ck_.opt_.exactConfirm || confirmSelf(a, b)))
+        out.push_back({a, b, -1});
     }
   }
+}
+
+float SphereWorkspace::refinedClearance(int l, const DistanceField& F, const F34* X, float refine) {
+  ensureSpheres(l);
+  const bool many = ck_.numClusters(l) > 1;
+  if (many) ensureClusters(l);
+  float d = 1e30f, m[3];
+  for (int k = ck_.clBegin_[l]; k < ck_.clBegin_[l + 1]; ++k) {
+    if (many) {
+      const float c[3] = {qx_[k], qy_[k], qz_[k]};
+      if (X) {
+        apply(*X, c, m);
+      } else {
+        std::copy(c, c + 3, m);
+      }
+      const float dk = F.lowerBound(m) - ck_.cr_[k];
+      if (dk >= refine) {
+        d = std::min(d, dk);
+        continue;
+      }
+    }
+    for (int i = ck_.cs_[k]; i < ck_.ce_[k]; ++i) {
+      const float p[3] = {x_[i], y_[i], z_[i]};
+      if (X) {
+        apply(*X, p, m);
+      } else {
+        std::copy(p, p + 3, m);
+      }
+      d = std::min(d, F.lowerBound(m) - r_[i]);
+    }
+  }
+  return d;
+}
+
+float SphereWorkspace::refinedPairClearance(int a, int b, float kRefine) {
+  constexpr float kBig = 1e30f;
+  float d = kBig;
+
+  // As fastMovingPair tests the pair: one link's spheres against the other's exact
+  // shapes where it has them (neighbours' spheres overlap), else sphere to sphere.
+  const int e = !ck_.linkPrims_[b].empty() ? b : (!ck_.linkPrims_[a].empty() ? a : -1);
+  // Clusters first: a cluster (pair) farther than kRefine bounds all its spheres.
+  if (e >= 0) {
+    const int sl = e == b ? a : b;
+    ensureSpheres(sl);
+    ensureClusters(sl);
+    ensurePrims(e);
+    for (const Prim& p : rootPrims_[e]) {
+      for (int kc = ck_.clBegin_[sl]; kc < ck_.clBegin_[sl + 1]; ++kc) {
+        const float dk = std::sqrt(primDist2(p, qx_[kc], qy_[kc], qz_[kc])) - ck_.cr_[kc];
+        if (dk >= kRefine) {
+          d = std::min(d, dk);
+          continue;
+        }
+        for (int i = ck_.cs_[kc]; i < ck_.ce_[kc]; ++i)
+          d = std::min(d, std::sqrt(primDist2(p, x_[i], y_[i], z_[i])) - r_[i]);
+      }
+    }
+  } else {
+    ensureSpheres(a);
+    ensureSpheres(b);
+    ensureClusters(a);
+    ensureClusters(b);
+    for (int ka = ck_.clBegin_[a]; ka < ck_.clBegin_[a + 1]; ++ka) {
+      for (int kb = ck_.clBegin_[b]; kb < ck_.clBegin_[b + 1]; ++kb) {
+        const float cx = qx_[ka] - qx_[kb], cy = qy_[ka] - qy_[kb], cz = qz_[ka] - qz_[kb];
+        const float dk = std::sqrt(cx * cx + cy * cy + cz * cz) - ck_.cr_[ka] - ck_.cr_[kb];
+        if (dk >= kRefine) {
+          d = std::min(d, dk);
+          continue;
+        }
+        for (int i = ck_.cs_[ka]; i < ck_.ce_[ka]; ++i) {
+          for (int j = ck_.cs_[kb]; j < ck_.ce_[kb]; ++j) {
+            const float ex = x_[j] - x_[i], ey = y_[j] - y_[i], ez = z_[j] - z_[i];
+            d = std::min(d, std::sqrt(ex * ex + ey * ey + ez * ez) - r_[i] - r_[j]);
+          }
+        }
+      }
+    }
+  }
+  return d;
+}
+
+bool SphereWorkspace::inCollisionWithRadius(const RobotState& state,
+                                            std::span<const double> linkRate,
+                                            std::span<const double> pairRate, double floor,
+                                            double& radius, const QueryOptions& o) {
+  radius = 0;
+  if (inCollision(state, o)) return true;
+  // As inCollisionWithClearance, with the rates at hand: a link or pair is refined only when its
+  // coarse bound could lower the running minimum, and the query stops once that is at most floor.
+  constexpr float kRefine = 0.05f, kMargin = 1e-4f;
+  double R = std::numeric_limits<double>::infinity();
+  auto limits = [&](float d, double rate) { return (d - kMargin) / rate < R; };
+  const bool env = o.checkEnvironment && !ck_.envField_.empty();
+  for (int l : ck_.moving_) {
+    const double rate = linkRate[l];
+    if (!(rate > 0)) continue;
+    float d = 1e30f;
+    if (env) {
+      float m[3];
+      apply(X_MapBase_, bRoot_[l].c, m);
+      float e = ck_.envField_.lowerBound(m) - ck_.boundRadius_[l];
+      if (e < kRefine && limits(e, rate))
+        e = refinedClearance(l, ck_.envField_, &X_MapBase_, kRefine);
+      d = std::min(d, e);
+    }
+    if (o.checkSelf && ck_.partnerField_[l] >= 0) {
+      const DistanceField& F = ck_.partnerFields_[ck_.partnerField_[l]];
+      float e = F.lowerBound(bRoot_[l].c) - ck_.boundRadius_[l];
+      if (e < kRefine && limits(e, rate)) e = refinedClearance(l, F, nullptr, kRefine);
+      d = std::min(d, e);
+    }
+    R = std::min(R, std::max(0.0f, d - kMargin) / rate);
+    if (R <= floor) return false;  // radius 0: nothing certified beyond the state
+  }
+  if (o.checkSelf) {
+    for (std::size_t k = 0; k < ck_.movingPairs_.size(); ++k) {
+      const double rate = pairRate[ck_.movingPairSlot_[k]];
+      if (!(rate > 0)) continue;
+      const auto [a, b] = ck_.movingPairs_[k];
+      const float dx = bRoot_[a].c[0] - bRoot_[b].c[0], dy = bRoot_[a].c[1] - bRoot_[b].c[1],
+                  dz = bRoot_[a].c[2] - bRoot_[b].c[2];
+      float d = std::sqrt(dx * dx + dy * dy + dz * dz) - ck_.boundRadius_[a] - ck_.boundRadius_[b];
+      if (d < kRefine && limits(d, rate)) d = refinedPairClearance(a, b, kRefine);
+      R = std::min(R, std::max(0.0f, d - kMargin) / rate);
+      if (R <= floor) return false;
+    }
+  }
+  radius = R;
+  return false;
 }
 
 bool SphereWorkspace::inCollisionWithClearance(const RobotState& state, std::span<float> c,
@@ -1646,28 +2031,13 @@ bool SphereWorkspace::inCollisionWithClearance(const RobotState& state, std::spa
     if (env) {
       apply(X_MapBase_, bRoot_[l].c, m);
       float d = ck_.envField_.lowerBound(m) - ck_.boundRadius_[l];
-      if (d < kRefine) {
-        ensureSpheres(l);
-        d = kBig;
-        for (int i = ck_.begin_[l]; i < ck_.begin_[l + 1]; ++i) {
-          const float p[3] = {x_[i], y_[i], z_[i]};
-          apply(X_MapBase_, p, m);
-          d = std::min(d, ck_.envField_.lowerBound(m) - r_[i]);
-        }
-      }
+      if (d < kRefine) d = refinedClearance(l, ck_.envField_, &X_MapBase_, kRefine);
       c[l] = std::min(c[l], d);
     }
     if (o.checkSelf && ck_.partnerField_[l] >= 0) {
       const DistanceField& F = ck_.partnerFields_[ck_.partnerField_[l]];
       float d = F.lowerBound(bRoot_[l].c) - ck_.boundRadius_[l];
-      if (d < kRefine) {
-        ensureSpheres(l);
-        d = kBig;
-        for (int i = ck_.begin_[l]; i < ck_.begin_[l + 1]; ++i) {
-          const float p[3] = {x_[i], y_[i], z_[i]};
-          d = std::min(d, F.lowerBound(p) - r_[i]);
-        }
-      }
+      if (d < kRefine) d = refinedClearance(l, F, nullptr, kRefine);
       c[l] = std::min(c[l], d);
     }
   }
@@ -1677,30 +2047,7 @@ bool SphereWorkspace::inCollisionWithClearance(const RobotState& state, std::spa
       const float dx = bRoot_[a].c[0] - bRoot_[b].c[0], dy = bRoot_[a].c[1] - bRoot_[b].c[1],
                   dz = bRoot_[a].c[2] - bRoot_[b].c[2];
       float d = std::sqrt(dx * dx + dy * dy + dz * dz) - ck_.boundRadius_[a] - ck_.boundRadius_[b];
-      if (d < kRefine) {
-        // As fastMovingPair tests the pair: one link's spheres against the other's exact
-        // shapes where it has them (neighbours' spheres overlap), else sphere to sphere.
-        const int e = !ck_.linkPrims_[b].empty() ? b : (!ck_.linkPrims_[a].empty() ? a : -1);
-        d = kBig;
-        if (e >= 0) {
-          const int sl = e == b ? a : b;
-          ensureSpheres(sl);
-          ensurePrims(e);
-          for (const Prim& p : rootPrims_[e]) {
-            for (int i = ck_.begin_[sl]; i < ck_.begin_[sl + 1]; ++i)
-              d = std::min(d, std::sqrt(primDist2(p, x_[i], y_[i], z_[i])) - r_[i]);
-          }
-        } else {
-          ensureSpheres(a);
-          ensureSpheres(b);
-          for (int i = ck_.begin_[a]; i < ck_.begin_[a + 1]; ++i) {
-            for (int j = ck_.begin_[b]; j < ck_.begin_[b + 1]; ++j) {
-              const float ex = x_[j] - x_[i], ey = y_[j] - y_[i], ez = z_[j] - z_[i];
-              d = std::min(d, std::sqrt(ex * ex + ey * ey + ez * ez) - r_[i] - r_[j]);
-            }
-          }
-        }
-      }
+      if (d < kRefine) d = refinedPairClearance(a, b, kRefine);
       pc[ck_.movingPairSlot_[k]] = d;
     }
   }

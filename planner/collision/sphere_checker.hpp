@@ -6,13 +6,28 @@
 // the checker never answers "free" where FCL reports a collision. It may raise false alarms.
 //
 // Layout: robot spheres in float structure-of-arrays (x, y, z, r contiguous) so the
-// sphere-vs-primitive loops vectorize; the grid is a CSR array (cell -> primitive ids).
+// sphere-vs-primitive loops vectorize; the grid is a CSR array (cell -> primitive ids). Links
+// with many spheres (mesh links: the Panda's ~300 per link) keep them grouped under cluster
+// spheres, and every test descends link bound -> cluster -> spheres only where the coarser level
+// is unsure. Optionally (exactConfirm) a pair the spheres flag is confirmed with FCL on the exact
+// geometry, so answers equal FCL's while the spheres decide the (common) far cases.
+//
+// One mechanism for every robot: our primitive-built fiore_mm and mesh arms given as URDF + SRDF
+// (planner/moveit's makeTightSphereChecker is this checker with mesh-friendly options).
 
 #include <vector>
 
 #include "planner/collision/checker.hpp"
 
 namespace fiore::planner {
+
+// How a mesh is covered. kSurface: triangles split until every edge is at most half a cell,
+// grouped by the voxel of their centroid, each group enclosed by the box-centred sphere through
+// all its vertices (it contains the convex hull of each of its triangles, so the union encloses
+// the surface; the overshoot is about half a voxel diagonal and follows the surface). kVoxels:
+// circumscribed spheres of the voxels the triangles' bounding boxes touch (sticks out up to a
+// voxel diagonal: 1.5-3 cm on the Panda at 3 cm voxels).
+enum class MeshCover { kSurface, kVoxels };
 
 struct SphereCheckerOptions {
   double resolution = 0.04;        // m, target cell edge when covering a geometry with spheres
@@ -28,6 +43,21 @@ struct SphereCheckerOptions {
   // regular spheres touch the world (0: off).
   double fixedFineResolution = 0.02;
   double coverGrowth = 3.0;  // tight covers: at most this many times the default count (>= 8)
+  MeshCover meshCover = MeshCover::kSurface;
+  // Links with more than clusterMinSpheres spheres: spheres grouped by clusterCell voxels under
+  // one cluster sphere each (self pairs and field tests descend through the clusters).
+  double clusterCell = 0.08;
+  int clusterMinSpheres = 24;
+  // Confirm every (link, object) and (link, link) pair the spheres flag with FCL on the exact
+  // geometry (meshes as OBBRSS BVHs, as the FCL backend): inCollision / collidingPairs then
+  // answer as FCL does, without false alarms. minDistance and the clearances stay the spheres'
+  // lower bounds. Costs an FCL narrow phase per flagged pair (near contact only).
+  bool exactConfirm = false;
+  // Links fixed on the base (chassis, box, pedestal, wheels) are tested once per base pose: where
+  // their spheres touch the world, the (link, object) pair is decided by FCL on the exact
+  // geometry instead of by a fine sphere cover (fixedFineResolution is then unused). Exact and
+  // cheaper than thousands of fine spheres; answers for the base links equal FCL's.
+  bool exactFixedLinks = true;
 };
 
 // A sphere in some frame: centre (x, y, z) and radius.
@@ -41,6 +71,10 @@ struct Sphere {
 // for a mesh (FCL's semantics for BVH meshes). Throws kUnsupported for an unloaded mesh.
 std::vector<Sphere> enclosingSpheres(const Geometry& geometry,
                                      const SphereCheckerOptions& options = {});
+
+// The kSurface cover of a mesh geometry at voxel edge `cell` (link frame, X_LinkGeom applied).
+// Throws kUnsupported for an unloaded mesh or a non-mesh geometry, kInvalidArgument for cell <= 0.
+std::vector<Sphere> surfaceMeshSpheres(const Geometry& geometry, double cell);
 
 CheckerPtr makeSphereChecker(ScenePtr scene, const SphereCheckerOptions& options = {});
 

@@ -20,5 +20,5 @@ install(TARGETS fiore_planner_moveit
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
   LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(FILES moveit_io.hpp sphere_model.hpp tight_sphere_checker.hpp DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/fiore/planner/moveit)
-# The sphere-hierarchy loops are the planner's hot path.
-set_source_files_properties(tight_sphere_checker.cpp PROPERTIES COMPILE_OPTIONS "-O3")
+# tight_sphere_checker.cpp only configures planner/collision's sphere checker (its hot loops
+# are compiled there with -O3).

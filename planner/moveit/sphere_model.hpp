@@ -1,14 +1,12 @@
 #pragma once
 // Tight sphere models for robots given as meshes (any arm, e.g. the MBM Panda).
 //
-// Why: the sphere checker covers a mesh with the circumscribed spheres of the voxels its
-// triangles' bounding boxes touch (sphere_checker.cpp, coverOnce). For the Panda that cover
-// sticks out 1.5-3 cm, more than the 2.2 cm between panda_link5 and panda_link7 in the
-// MotionBenchMaker start pose, so every problem looked "start in collision". Here the mesh
-// is split into small triangles, the triangles are grouped by voxel, and each group gets the
-// smallest-box-centred sphere through all its vertices: the sphere contains the convex hull
-// of each of its triangles, so the union still ENCLOSES the mesh (the checker stays
-// conservative), but it follows the surface: overshoot about half the voxel diagonal.
+// The sphere checker covers meshes itself (SphereCheckerOptions::meshCover, default kSurface:
+// triangles split to edges of half a voxel, grouped by voxel, each group enclosed by the sphere
+// through all its vertices; the union ENCLOSES the mesh and follows its surface, overshoot about
+// half a voxel diagonal). The older voxel-box cover (kVoxels) stuck out 1.5-3 cm on the Panda,
+// more than the 2.2 cm between panda_link5 and panda_link7 in the MotionBenchMaker start pose.
+// These helpers expose the same cover to callers that want the spheres as a model.
 
 #include <memory>
 #include <vector>
@@ -18,7 +16,8 @@
 
 namespace fiore::planner::moveit {
 
-// Spheres in the link frame (Geometry::X_LinkGeom applied) enclosing a mesh geometry.
+// Spheres in the link frame (Geometry::X_LinkGeom applied) enclosing a mesh geometry: the
+// sphere checker's MeshCover::kSurface cover (surfaceMeshSpheres), kept under this name.
 // cell: voxel edge (m). Throws kUnsupported for an unloaded mesh, kInvalidArgument for cell<=0.
 std::vector<Sphere> tightMeshSpheres(const Geometry& geometry, double cell);
 

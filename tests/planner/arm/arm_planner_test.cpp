@@ -3,7 +3,10 @@
 
 #include <gtest/gtest.h>
 
+#include <atomic>
+#include <chrono>
 #include <cstdio>
+#include <thread>
 
 #include "planner/arm/closed_form_ik.hpp"
 #include "planner/arm/time_law.hpp"
@@ -159,6 +162,69 @@ TEST(ArmPlanner, ErrorCodes) {
   r.start_state.q.resize(2);
   EXPECT_EQ(code(r), PlanErrorCode::kInvalidRobotState);
   EXPECT_STREQ(toString(PlanErrorCode::kNoIkSolution), "NO_IK_SOLUTION");
+}
+
+// Cooperative cancellation: polled before the search and inside OMPL's solve() through its
+// termination condition; a cancelled request returns PREEMPTED and no path, whatever the search
+// had found.
+TEST(ArmPlanner, CancellationStopsPlanningWithPreempted) {
+  const auto& f = fixture();
+  MotionPlanRequest base = problems().front().request;
+  base.goal = PlanGoal{};
+  base.goal.kind = PlanGoal::Kind::kNamedState;
+  base.goal.namedState = "stow";
+
+  // Never cancelling changes nothing.
+  MotionPlanRequest r = base;
+  int polls = 0;
+  r.cancel = [&polls] {
+    ++polls;
+    return false;
+  };
+  const auto ok = f.planner.plan(r);
+  EXPECT_EQ(ok.error_code, PlanErrorCode::kSuccess) << ok.message;
+  EXPECT_GE(polls, 3);  // before the search, then inside OMPL's loop
+
+  // Cancelled before anything: immediate PREEMPTED.
+  std::atomic<bool> flag{true};
+  r = base;
+  r.cancel_flag = &flag;
+  auto res = f.planner.plan(r);
+  EXPECT_EQ(res.error_code, PlanErrorCode::kPreempted);
+  EXPECT_STREQ(toString(res.error_code), "PREEMPTED");
+  EXPECT_NE(res.message.find("before it started"), std::string::npos) << res.message;
+  EXPECT_TRUE(res.path.empty());
+  EXPECT_TRUE(res.trajectory.points.empty());
+
+  // Cancelled at the first evaluation of OMPL's termination condition (the stages before the
+  // search poll twice for a named-state goal): the search itself stops.
+  r = base;
+  int calls = 0;
+  r.cancel = [&calls] { return ++calls > 2; };
+  res = f.planner.plan(r);
+  EXPECT_EQ(res.error_code, PlanErrorCode::kPreempted);
+  EXPECT_NE(res.message.find("during the OMPL search"), std::string::npos) << res.message;
+  EXPECT_TRUE(res.path.empty());
+
+  // From another thread while RRT* (which uses all its time) plans with a 60 s budget: the
+  // plan returns long before the budget.
+  flag = false;
+  r = base;
+  r.planner_id = "RRTstar";
+  r.allowed_planning_time = 60.0;
+  r.cancel_flag = &flag;
+  std::thread canceller([&flag] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    flag = true;
+  });
+  res = f.planner.plan(r);
+  canceller.join();
+  EXPECT_EQ(res.error_code, PlanErrorCode::kPreempted) << res.message;
+  EXPECT_LT(res.planning_time, 30.0);
+
+  // The planner stays usable after a cancellation (its cached OMPL context was cleared).
+  const auto again = f.planner.plan(base);
+  EXPECT_EQ(again.error_code, PlanErrorCode::kSuccess) << again.message;
 }
 
 TEST(ArmPlanner, FlowerApproachProblems) {

@@ -5,6 +5,7 @@
 
 #include <chrono>
 #include <cstdio>
+#include <limits>
 #include <random>
 
 #include "bench/planner/bench_states.hpp"
@@ -373,6 +374,124 @@ TEST(SphereChecker, ClearancesAreConservative) {
   std::fill(c.begin(), c.end(), 1.0f);
   EXPECT_EQ(fcl->inCollisionWithClearance(states[0], c, pc, o), fcl->inCollision(states[0], o));
   EXPECT_EQ(*std::max_element(c.begin(), c.end()), 0.0f);
+}
+
+// inCollisionWithRadius is inCollisionWithClearance's certified radius computed lazily: the
+// same radius whenever it exceeds the floor, 0 (nothing certified) otherwise, for random rates;
+// the default implementation (FCL) certifies nothing.
+TEST(SphereChecker, RadiusQueryEqualsClearanceRadius) {
+  const auto& w = testWorld();
+  const auto ck = makeSphereChecker(w.scene);
+  auto lazy = ck->makeWorkspace();
+  auto full = ck->makeWorkspace();
+  QueryOptions o;
+  o.allowed = &w.ground;
+  std::mt19937_64 rng(91);
+  std::uniform_real_distribution<double> u(0.0, 2.0);
+  const auto states = testing::groupedStates(w, rng, 10, 60);
+  const std::size_t nl = w.scene->robotLinks().size(), np = w.scene->selfPairs().size();
+  std::vector<float> c(nl), pc(np);
+  std::vector<double> lr(nl), pr(np);
+  int compared = 0, floored = 0;
+  for (const auto& s : states) {
+    for (double& x : lr)
+      x = u(rng) < 0.2 ? 0.0 : u(rng);  // some links do not move
+    for (double& x : pr)
+      x = u(rng);
+    const double floor = u(rng) < 0.5 ? 0.0 : 0.02;
+    double radius = -1;
+    const bool hit = lazy->inCollisionWithRadius(s, lr, pr, floor, radius, o);
+    ASSERT_EQ(hit, full->inCollisionWithClearance(s, c, pc, o));
+    if (hit) continue;
+    double expect = std::numeric_limits<double>::infinity();
+    for (std::size_t l = 0; l < nl; ++l) {
+      if (lr[l] > 0) expect = std::min(expect, c[l] / lr[l]);
+    }
+    for (std::size_t k = 0; k < np; ++k) {
+      if (pr[k] > 0) expect = std::min(expect, pc[k] / pr[k]);
+    }
+    if (expect <= floor) {
+      EXPECT_EQ(radius, 0.0);
+      ++floored;
+    } else {
+      EXPECT_NEAR(radius, expect, 1e-6 * std::max(1.0, expect));
+      ++compared;
+    }
+  }
+  EXPECT_GT(compared, 50);
+  EXPECT_GT(floored, 5);
+  auto fcl = makeFclChecker(w.scene)->makeWorkspace();
+  double r = -1;
+  EXPECT_EQ(fcl->inCollisionWithRadius(states[0], lr, pr, 0.0, r, o),
+            fcl->inCollision(states[0], o));
+  EXPECT_EQ(r, 0.0);
+}
+
+// exactConfirm: every answer equals FCL's (the spheres only decide far cases); the default
+// checker never misses and raises more alarms; exactFixedLinks off (fine covers) never misses.
+TEST(SphereChecker, ExactConfirmationAnswersAsFcl) {
+  const auto& w = testWorld();
+  SphereCheckerOptions exact, fine;
+  exact.exactConfirm = true;
+  fine.exactFixedLinks = false;
+  auto e = makeSphereChecker(w.scene, exact)->makeWorkspace();
+  auto d = makeSphereChecker(w.scene)->makeWorkspace();
+  auto f = makeSphereChecker(w.scene, fine)->makeWorkspace();
+  auto fcl = makeFclChecker(w.scene)->makeWorkspace();
+  QueryOptions o;
+  o.allowed = &w.ground;
+  std::mt19937_64 rng(5);
+  const auto states = testing::groupedStates(w, rng, 15, 40);
+  int colliding = 0, alarmsDefault = 0;
+  std::vector<CollisionPair> pe, pf;
+  for (std::size_t i = 0; i < states.size(); ++i) {
+    const bool ref = fcl->inCollision(states[i], o);
+    ASSERT_EQ(e->inCollision(states[i], o), ref) << "state " << i;
+    const bool def = d->inCollision(states[i], o);
+    ASSERT_TRUE(def || !ref) << "default sphere checker missed state " << i;
+    ASSERT_TRUE(f->inCollision(states[i], o) || !ref) << "fine covers missed state " << i;
+    colliding += ref;
+    alarmsDefault += def && !ref;
+    if (i % 25 == 0) {
+      e->collidingPairs(states[i], pe, o);
+      EXPECT_EQ(pe.empty(), !ref) << "state " << i;
+    }
+  }
+  EXPECT_GT(colliding, 50);
+  EXPECT_GT(alarmsDefault, 0);  // the spheres alone do raise false alarms
+}
+
+TEST(SphereChecker, SurfaceCoverErrors) {
+  Geometry box;
+  box.shape.type = ShapeType::kBox;
+  box.shape.size = Vec3(0.1, 0.1, 0.1);
+  EXPECT_THROW(surfaceMeshSpheres(box, 0.02), Error);  // not a mesh
+  Geometry mesh;
+  mesh.shape.type = ShapeType::kMesh;
+  mesh.shape.meshPath = "/nowhere/part.stl";
+  EXPECT_THROW(surfaceMeshSpheres(mesh, 0.02), Error);  // not loaded
+  auto tri = std::make_shared<TriangleMesh>();
+  tri->vertices = {Vec3(0, 0, 0), Vec3(0.2, 0, 0), Vec3(0, 0.2, 0)};
+  tri->triangles = {{0, 1, 2}};
+  mesh.shape.mesh = tri;
+  EXPECT_THROW(surfaceMeshSpheres(mesh, 0.0), Error);
+  // Every point of the triangle lies in some sphere (barycentric samples).
+  const auto spheres = surfaceMeshSpheres(mesh, 0.05);
+  ASSERT_FALSE(spheres.empty());
+  std::mt19937 rng(2);
+  std::uniform_real_distribution<double> uu(0, 1);
+  for (int k = 0; k < 2000; ++k) {
+    double a = uu(rng), b = uu(rng);
+    if (a + b > 1) {
+      a = 1 - a;
+      b = 1 - b;
+    }
+    const Vec3 p = a * tri->vertices[1] + b * tri->vertices[2];
+    bool inside = false;
+    for (const auto& sp : spheres)
+      inside |= (p - sp.center).norm() <= sp.radius;
+    ASSERT_TRUE(inside) << "sample " << k;
+  }
 }
 
 }  // namespace

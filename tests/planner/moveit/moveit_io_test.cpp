@@ -421,7 +421,10 @@ TEST(MoveItPanda, TightCheckerAgreesWithFcl) {
   EXPECT_EQ(req.start_state.q.size(), st.q.size());
   (void)alarms;
   EXPECT_FALSE(exact->inCollision(req.start_state, qo));
-  EXPECT_THROW(exact->minDistance(req.start_state, qo, nullptr), Error);
+  // minDistance is the spheres' lower bound of FCL's (exact) distance.
+  const double lb = exact->minDistance(req.start_state, qo, nullptr);
+  EXPECT_LE(lb, fcl->minDistance(req.start_state, qo, nullptr) + 1e-6);
+  EXPECT_THROW(makeTightSphereChecker(S, TightSphereOptions{0.0, 0.08, true}), Error);
 }
 
 TEST(MoveItPanda, TightCheckerSpheresEncloseMeshes) {
