@@ -6,14 +6,18 @@ cd "$(dirname "$0")/.."
 
 # module -> project modules it must not include (regex alternation)
 declare -A FORBIDDEN_MODULES=(
-  [core]="robots|worlds|twin|planner|perception|coordinator|server|apps|bench"
-  [robots]="worlds|twin|planner|perception|coordinator|server|apps|bench"
-  [worlds]="twin|planner|perception|coordinator|server|apps|bench"
-  [twin]="planner|perception|coordinator|server|apps|bench"
-  [planner]="twin|perception|coordinator|server|apps|bench"
-  [perception]="twin|planner|coordinator|server|apps|bench"
-  [coordinator]="twin|server|apps|bench"
-  [server]="twin|apps|bench"
+  [core]="robots|worlds|twin|planner|perception|coordinator|hardware|server|apps|bench"
+  [robots]="worlds|twin|planner|perception|coordinator|hardware|server|apps|bench"
+  [worlds]="twin|planner|perception|coordinator|hardware|server|apps|bench"
+  [twin]="planner|perception|coordinator|hardware|server|apps|bench"
+  [planner]="twin|perception|coordinator|hardware|server|apps|bench"
+  [perception]="twin|planner|coordinator|hardware|server|apps|bench"
+  [coordinator]="twin|hardware|server|apps|bench"
+  [server]="twin|hardware|apps|bench"
+  # the ROS backend: core (+ robots for limits) and its own generated messages only
+  [hardware/ros]="worlds|twin|planner|perception|coordinator|server|apps|bench|hardware/ros_emulator"
+  # the emulator serves the twin through the backend's message glue
+  [hardware/ros_emulator]="planner|perception|coordinator|server|apps|bench"
 )
 # core stays free of the heavy third-party engines.
 CORE_FORBIDDEN_HEADERS='<(bullet/|btBullet|Bullet|fcl/|ompl/|opencv2/|GL/|osmesa|CLI/|nlohmann/|asio)'

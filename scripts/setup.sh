@@ -17,6 +17,11 @@ PACKAGES=(
   libfcl-dev libccd-dev libompl-dev libyaml-cpp-dev
   libboost-serialization-dev libboost-filesystem-dev libboost-system-dev
   libsqlite3-dev
+  # ROS 1 (hardware/ros backend and its twin-backed emulator; docs/HARDWARE.md)
+  libroscpp-dev libactionlib-dev python3-rosmaster python3-genmsg python3-gencpp
+  ros-std-msgs libstd-msgs-dev ros-geometry-msgs libgeometry-msgs-dev ros-sensor-msgs
+  libsensor-msgs-dev libnav-msgs-dev ros-trajectory-msgs libtrajectory-msgs-dev
+  ros-actionlib-msgs libactionlib-msgs-dev libtf2-msgs-dev
 )
 
 missing=()
