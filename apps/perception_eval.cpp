@@ -59,7 +59,7 @@ Stats statsOf(std::vector<double> v) {
 
 Metrics score(const std::vector<ViewCase>& views, const ScoreParams& params) {
   Metrics m;
-  std::vector<double> centre, cut, axis;
+  std::vector<double> centre, centreOrigin, cut, axis;
   for (std::size_t vi = 0; vi < views.size(); ++vi) {
     const ViewCase& v = views[vi];
     ++m.views;
@@ -99,7 +99,10 @@ Metrics score(const std::vector<ViewCase>& views, const ScoreParams& params) {
         continue;
       }
       ++m.tp;
-      if (d.center) centre.push_back(1000.0 * (*d.center - t->center).norm());
+      if (d.center) {
+        centre.push_back(1000.0 * (*d.center - t->visibleCenter.value_or(t->center)).norm());
+        centreOrigin.push_back(1000.0 * (*d.center - t->center).norm());
+      }
       if (v.close && t->distance >= params.cutMinDistance && t->distance <= params.cutMaxDistance) {
         ++m.cutTargets;
         if (d.cut) {
@@ -118,6 +121,7 @@ Metrics score(const std::vector<ViewCase>& views, const ScoreParams& params) {
   m.ripenessAccuracy =
       m.ripenessTotal ? static_cast<double>(m.ripenessCorrect) / m.ripenessTotal : 1.0;
   m.centerErrMm = statsOf(centre);
+  m.centerOriginErrMm = statsOf(centreOrigin);
   m.cutErrMm = statsOf(cut);
   m.axisErrDeg = statsOf(axis);
   return m;
@@ -326,8 +330,9 @@ EvalReport runEval(const EvalOptions& o) {
       const Pose X_Map_Depth = X_Map_Color * X_ColorDepth;
 
       const auto t0 = Clock::now();
+      // Colour view with ids and a noise-free depth (ground truth of the visible surface).
       cam.renderView(X_Map_Color, KcT, robot.camera.colorNear, robot.camera.colorFar, cf, true,
-                     false, true, false);
+                     true, true, false);
       cam.renderView(X_Map_Depth, KdT, 0.05, robot.camera.depthMaxRange + 1.0, df, false, true,
                      false, true);
       renderMs += msSince(t0);
@@ -342,13 +347,33 @@ EvalReport runEval(const EvalOptions& o) {
 
       // Ground truth visible in the view.
       std::vector<int> visible(truth.size(), 0);
-      for (std::uint32_t id : cf.ids)
-        if (auto it = idFlower.find(id); it != idFlower.end()) ++visible[it->second];
+      std::vector<Vec3> surfaceSum(truth.size(), Vec3::Zero());
+      std::vector<int> surfaceN(truth.size(), 0);
+      for (int v = 0; v < KcT.height; ++v)
+        for (int u = 0; u < KcT.width; ++u) {
+          const std::size_t k = static_cast<std::size_t>(v) * KcT.width + u;
+          auto it = idFlower.find(cf.ids[k]);
+          if (it == idFlower.end()) continue;
+          ++visible[it->second];
+          const float z = cf.depth.empty() ? 0.f : cf.depth[k];
+          if (z > 0) {
+            surfaceSum[it->second] += perception::backProject(kc, cv::Point2d(u, v), z);
+            ++surfaceN[it->second];
+          }
+        }
       std::vector<TruthFlower> gt;
       for (std::size_t i = 0; i < truth.size(); ++i) {
         if (!visible[i]) continue;
-        gt.push_back({truth[i].id, truth[i].ripe, visible[i], truth[i].center, truth[i].cutPoint,
-                      truth[i].peduncleAxis, (truth[i].center - eye).norm()});
+        TruthFlower t{truth[i].id,
+                      truth[i].ripe,
+                      visible[i],
+                      truth[i].center,
+                      truth[i].cutPoint,
+                      truth[i].peduncleAxis,
+                      (truth[i].center - eye).norm(),
+                      std::nullopt};
+        if (surfaceN[i] > 0) t.visibleCenter = X_Map_Color * (surfaceSum[i] / surfaceN[i]);
+        gt.push_back(t);
       }
       viewLighting[static_cast<std::size_t>(vi)] = worlds::toString(modes[w]);
       viewClose[static_cast<std::size_t>(vi)] = close;
@@ -409,6 +434,15 @@ EvalReport runEval(const EvalOptions& o) {
           s.ripe = d.ripe;
           s.positive = close ? d.ripe : d.type != perception::FlowerType::kSmall;
           // FIORE_EVAL_DEBUG=1: one stderr line per detection and peduncle (diagnosis).
+          if (std::getenv("FIORE_EVAL_DEBUG") && !s.positive && best != votes.end() &&
+              truth[best->first].ripe)
+            std::fprintf(stderr,
+                         "view %d %s NEG area %d -> %s votes %d ripe_frac %.2f id_frac %.2f "
+                         "type %d bbox %d,%d %dx%d\n",
+                         vi, run.detector.config().name.c_str(), d.area,
+                         truth[best->first].id.c_str(), best->second, d.ripe_fraction,
+                         d.identified_fraction, static_cast<int>(d.type), d.bbox.x, d.bbox.y,
+                         d.bbox.width, d.bbox.height);
           if (std::getenv("FIORE_EVAL_DEBUG") && s.positive && best != votes.end())
             std::fprintf(stderr, "view %d %s det area %d -> %s (%s) votes %d\n", vi,
                          run.detector.config().name.c_str(), d.area, truth[best->first].id.c_str(),
@@ -547,6 +581,14 @@ std::string reportTable(const EvalReport& r) {
     if (g.thesis.views) row(g.group, "thesis", g.thesis, false);
     if (g.fiore.views) row(g.group, "fiore", g.fiore, true);
   }
+  for (const GroupMetrics& g : r.groups)
+    if (g.group == "all" && g.fiore.centerOriginErrMm.count) {
+      std::snprintf(line, sizeof line,
+                    "centre mm: against the centroid of the bloom's visible surface (noise-free "
+                    "render); against the flower link origin (inside the cup) fiore %.1f / %.1f\n",
+                    g.fiore.centerOriginErrMm.median, g.fiore.centerOriginErrMm.p95);
+      s += line;
+    }
   s += "FP n/u/d: matched a non-ripe flower / no flower / a flower already matched. Thesis cut "
        "point n/a: the thesis painted its stems.\n";
   return s;

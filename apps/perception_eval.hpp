@@ -27,6 +27,11 @@ struct TruthFlower {
   Vec3 cut = Vec3::Zero();
   Vec3 axis = Vec3::UnitZ();  // unit, stem toward flower
   double distance = 0;        // m, camera to the bloom centre
+  // Centroid of the bloom's visible surface (3-D mean of its pixels in a noise-free depth
+  // render of the colour view): what a camera can measure. When set, the centre error is
+  // taken against it; `center` (the flower link origin, inside the cup 3.5 cm in front of the
+  // base) is then scored separately as centreOriginErrMm.
+  std::optional<Vec3> visibleCenter;
 };
 
 // One detection of one configuration in one view, already matched (map frame).
@@ -65,8 +70,9 @@ struct Metrics {
   double precision = 0, recall = 0, f1 = 0;  // precision / recall 1 when their base is empty
   int ripenessCorrect = 0, ripenessTotal = 0;
   double ripenessAccuracy = 0;
-  Stats centerErrMm;
-  int cutTargets = 0;  // close-view true positives at 0.2-0.6 m: peduncles to find
+  Stats centerErrMm;        // vs the visible-surface centroid (else the link origin)
+  Stats centerOriginErrMm;  // vs the flower link origin (a definition gap, see TruthFlower)
+  int cutTargets = 0;       // close-view true positives at 0.2-0.6 m: peduncles to find
   int cutFound = 0;
   Stats cutErrMm, axisErrDeg;
 };
@@ -78,7 +84,8 @@ struct Metrics {
 // to a ripe flower below minVisiblePx: ignored; matched to any flower beyond maxDistance from
 // the camera: ignored (out of working range). Unmatched ground-truth positives: FN.
 // Ripeness: every close-view detection matched to a flower (positive or not), verdict vs truth.
-// Centre error: TPs with a centre. Cut targets: close-view TPs whose bloom is within
+// Centre error: TPs with a centre, against visibleCenter when the truth has one (else center);
+// centreOriginErrMm always against center. Cut targets: close-view TPs whose bloom is within
 // [cutMinDistance, cutMaxDistance] of the camera; cut and axis errors over those found.
 // Throws fiore::Error(kInvalidArgument) for a detection matched to an id the view lacks.
 Metrics score(const std::vector<ViewCase>& views, const ScoreParams& params = {});

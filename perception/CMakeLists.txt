@@ -2,6 +2,7 @@
 # 3D localization). Takes images, depth and intrinsics only: never includes twin/ or planner/.
 add_library(fiore_perception
   color.cpp
+  depth_split.cpp
   localization.cpp
   peduncle.cpp
   pipeline.cpp

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <opencv2/imgproc.hpp>
 #include <vector>
 
@@ -49,13 +50,16 @@ cv::Mat depthToColorMap(const RgbdFrame& f) {
   const CameraIntrinsics& kc = f.color_intrinsics;
   const CameraIntrinsics& kd = f.depth_intrinsics;
   cv::Mat map(f.depth.size(), CV_32SC2);
+  cv::Mat zc(f.depth.size(), CV_32F, cv::Scalar(0));  // colour-frame z of valid returns
   const Mat3 R = f.X_ColorDepth.linear();
   const Vec3 t = f.X_ColorDepth.translation();
   for (int v = 0; v < map.rows; ++v) {
     const float* zr = f.depth.ptr<float>(v);
     auto* out = map.ptr<cv::Vec2i>(v);
+    float* zo = zc.ptr<float>(v);
     for (int u = 0; u < map.cols; ++u) {
-      const double z = (std::isfinite(zr[u]) && zr[u] > 0) ? zr[u] : 1.0;
+      const bool valid = std::isfinite(zr[u]) && zr[u] > 0;
+      const double z = valid ? zr[u] : 1.0;
       const Vec3 pc = R * backProject(kd, cv::Point2d(u, v), z) + t;
       if (!(pc.z() > 0)) {
         out[u] = cv::Vec2i(-1, -1);
@@ -67,6 +71,35 @@ cv::Mat depthToColorMap(const RgbdFrame& f) {
       out[u] = inside ? cv::Vec2i(static_cast<int>(std::lround(px.x)),
                                   static_cast<int>(std::lround(px.y)))
                       : cv::Vec2i(-1, -1);
+      if (inside && valid) zo[u] = static_cast<float>(pc.z());
+    }
+  }
+  // Occlusion: with a baseline between the sensors, the depth camera sees background beside a
+  // near object's edge that the colour camera sees hidden behind it. Those returns land on the
+  // near object's colour pixels; a z-buffer over cells a little larger than one depth pixel's
+  // footprint in the colour image keeps the nearest surface and unmaps returns behind it.
+  if (!f.X_ColorDepth.translation().isZero(0.0)) {
+    const double ratio = std::max(kc.fx / kd.fx, kc.fy / kd.fy);
+    const int cell = std::max(1, static_cast<int>(std::ceil(1.25 * ratio)));
+    const int gw = kc.width / cell + 1, gh = kc.height / cell + 1;
+    cv::Mat zbuf(gh, gw, CV_32F, cv::Scalar(std::numeric_limits<float>::infinity()));
+    for (int v = 0; v < map.rows; ++v) {
+      const auto* m = map.ptr<cv::Vec2i>(v);
+      const float* zo = zc.ptr<float>(v);
+      for (int u = 0; u < map.cols; ++u) {
+        if (zo[u] <= 0) continue;
+        float& b = zbuf.at<float>(m[u][1] / cell, m[u][0] / cell);
+        b = std::min(b, zo[u]);
+      }
+    }
+    for (int v = 0; v < map.rows; ++v) {
+      auto* m = map.ptr<cv::Vec2i>(v);
+      const float* zo = zc.ptr<float>(v);
+      for (int u = 0; u < map.cols; ++u) {
+        if (zo[u] <= 0) continue;
+        const float near = zbuf.at<float>(m[u][1] / cell, m[u][0] / cell);
+        if (zo[u] > near + 0.02f + 0.01f * near * near) m[u] = cv::Vec2i(-1, -1);
+      }
     }
   }
   return map;
@@ -196,16 +229,29 @@ FlowerLocation localize(const Detection& d, const RgbdFrame& f, const Localizati
 std::vector<std::optional<FlowerLocation>> localizeAll(std::vector<Detection>& detections,
                                                        const RgbdFrame& f,
                                                        const LocalizationParams& p) {
+  return localizeAll(detections, f, p, nullptr);
+}
+
+std::vector<std::optional<FlowerLocation>> localizeAll(std::vector<Detection>& detections,
+                                                       const RgbdFrame& f,
+                                                       const LocalizationParams& p,
+                                                       const cv::Mat* given) {
   validateFrame(f);
   validateParams(p);
-  const cv::Mat map = p.registration == Registration::kReproject && !detections.empty()
-                          ? depthToColorMap(f)
-                          : cv::Mat();
+  if (given && (given->size() != f.depth.size() || given->type() != CV_32SC2))
+    throw Error(ErrorCode::kInvalidArgument, "localizeAll", "map",
+                "depth-to-colour map must be CV_32SC2 of the depth image's size");
+  cv::Mat own;
+  const cv::Mat* map = nullptr;
+  if (p.registration == Registration::kReproject && !detections.empty()) {
+    if (!given) own = depthToColorMap(f);
+    map = given ? given : &own;
+  }
   std::vector<std::optional<FlowerLocation>> out;
   out.reserve(detections.size());
   for (Detection& d : detections) {
     try {
-      FlowerLocation loc = localize(d, f, p, map.empty() ? nullptr : &map);
+      FlowerLocation loc = localize(d, f, p, map);
       d.centroid_depth = loc.centroid_depth;
       out.emplace_back(std::move(loc));
     } catch (const Error& e) {

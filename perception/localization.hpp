@@ -53,7 +53,9 @@ cv::Point2d project(const CameraIntrinsics& k, const Vec3& p);
 // Colour pixel (rounded, CV_32SC2 at depth size; (-1, -1) behind the colour camera) seen by
 // each depth pixel: back-project with the depth intrinsics at the measured depth (1 m where
 // there is no return, exact when the two frames share an origin), move by X_ColorDepth,
-// project with the colour intrinsics. Computed once per frame, shared by its detections.
+// project with the colour intrinsics. Returns the colour camera cannot see (behind a nearer
+// surface by > 2 cm + 1 % z^2 in a z-buffer of ~1.25 depth-pixel cells; only with a
+// baseline) also map to (-1, -1). Computed once per frame, shared by its detections.
 cv::Mat depthToColorMap(const RgbdFrame& f);
 
 // The detection's mask at the depth resolution (CV_8U 0/255, depth image size). kReproject
@@ -86,6 +88,11 @@ FlowerLocation localize(const Detection& d, const RgbdFrame& f, const Localizati
 std::vector<std::optional<FlowerLocation>> localizeAll(std::vector<Detection>& detections,
                                                        const RgbdFrame& f,
                                                        const LocalizationParams& p);
+// Same with the frame's depthToColorMap() already computed (kReproject; ignored by kScale).
+std::vector<std::optional<FlowerLocation>> localizeAll(std::vector<Detection>& detections,
+                                                       const RgbdFrame& f,
+                                                       const LocalizationParams& p,
+                                                       const cv::Mat* map);
 
 // Pre-approach pose (4.44-4.51). Spherical coordinates of the flower point P = (x, y, z):
 // r = |P|, polar theta = atan2(sqrt(x^2 + y^2), z) (from +z), azimuth phi = atan2(y, x) (the

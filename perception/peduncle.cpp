@@ -120,6 +120,9 @@ void PeduncleParams::validate() const {
   if (!(std::isfinite(min_elongation) && min_elongation >= 1))
     bad("min_elongation", "must be finite and >= 1");
   if (!(base_percentile >= 0 && base_percentile <= 1)) bad("base_percentile", "must be in [0, 1]");
+  if (!pos(bloom_radius)) bad("bloom_radius", "must be finite and > 0");
+  if (!(std::isfinite(bloom_behind) && bloom_behind >= 0))
+    bad("bloom_behind", "must be finite and >= 0");
   if (!(std::isfinite(min_depth) && std::isfinite(max_depth) && min_depth >= 0 &&
         max_depth > min_depth))
     bad("min_depth/max_depth", "need 0 <= min_depth < max_depth, both finite");
@@ -395,7 +398,26 @@ PeduncleResult findPeduncle(const Detection& d, const RgbdFrame& f, const Pedunc
       h.reason = "green structure too wide for a peduncle (" +
                  std::to_string(static_cast<int>(std::lround(h.width * 1000))) + " mm)";
     } else {
-      h.ok = true;
+      // Ownership (coaxialPos bloom beyond the flower end).
+      std::vector<double> latDist, axialPos;
+      latDist.reserve(flower.size());
+      axialPos.reserve(flower.size());
+      for (const Vec3& q : flower) {
+        latDist.push_back(distanceToLine(h.line, q));
+        axialPos.push_back((q - h.line.point).dot(h.line.dir));
+      }
+      const double lat90 = percentile(latDist, 0.9), ax5 = percentile(axialPos, 0.05);
+      if (lat90 > p.bloom_radius) {
+        h.reason = "the bloom is not around this line (90 % of its points within " +
+                   std::to_string(static_cast<int>(std::lround(lat90 * 1000))) +
+                   " mm): another flower's peduncle";
+      } else if (ax5 < h.sMax - p.bloom_behind) {
+        h.reason = "the bloom extends " +
+                   std::to_string(static_cast<int>(std::lround((h.sMax - ax5) * 1000))) +
+                   " mm behind the peduncle's end: it passes by, not into it";
+      } else {
+        h.ok = true;
+      }
     }
     return h;
   };

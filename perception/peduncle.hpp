@@ -49,6 +49,12 @@ struct PeduncleParams {
   double base_percentile = 0.03;      // of the flower points' axial coordinates (the base)
   double occlusion_step = 0.01;       // m: petals this much nearer occlude the peduncle's end
   double max_hidden = 0.004;          // m: at most this much peduncle assumed behind the bloom
+  // Ownership: a bloom is coaxial with its own peduncle and lies beyond the peduncle's flower
+  // end, so a peduncle passing by (another flower's, touching this bloom in the image) fails:
+  // the bloom points' 90th-percentile distance from the line must stay within bloom_radius,
+  // and their 5th-percentile axial coordinate no more than bloom_behind before the flower end.
+  double bloom_radius = 0.055;  // m: open male petal tips ~0.045 m from the axis, plus noise
+  double bloom_behind = 0.015;  // m
   double min_depth = 0.1, max_depth = 1.5;  // m: close-view depth returns used
   std::uint64_t seed = 0x9ed;               // RANSAC sampling (deterministic)
 

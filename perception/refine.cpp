@@ -18,6 +18,7 @@ void RefineParams::validate() const {
   if (!(std::isfinite(min_major_axis) && min_major_axis >= 0))
     bad("min_major_axis", "must be finite and >= 0");
   if (!(ripe_fraction >= 0 && ripe_fraction <= 1)) bad("ripe_fraction", "must be in [0, 1]");
+  if (split_depth) depth_split.validate();
 }
 
 namespace {
@@ -64,7 +65,25 @@ std::vector<LocatedDetection> refineDetections(std::vector<Detection> dets, cons
                                                const LocalizationParams& lp, const RefineParams& rp,
                                                bool close_view) {
   rp.validate();
-  auto locs = localizeAll(dets, f, lp);
+  validateFrame(f);
+  const cv::Mat map = depthToColorMap(f);
+  std::vector<char> occluded(dets.size(), 0);
+  if (rp.split_depth) {
+    std::vector<Detection> split;
+    std::vector<char> occ;
+    for (const Detection& d : dets) {
+      DepthSplit s = splitByDepth(d, f, map, rp.depth_split, close_view);
+      const auto nearest = static_cast<std::size_t>(
+          std::min_element(s.depth.begin(), s.depth.end()) - s.depth.begin());
+      for (std::size_t k = 0; k < s.pieces.size(); ++k) {
+        split.push_back(std::move(s.pieces[k]));
+        occ.push_back(s.split() && k != nearest);
+      }
+    }
+    dets.swap(split);
+    occluded.swap(occ);
+  }
+  auto locs = localizeAll(dets, f, lp, &map);
   // Union-find over located pairs closer than merge_distance.
   std::vector<std::size_t> parent(dets.size());
   std::iota(parent.begin(), parent.end(), 0);
@@ -89,11 +108,12 @@ std::vector<LocatedDetection> refineDetections(std::vector<Detection> dets, cons
     if (parts.size() == 1) {
       ld.detection = std::move(dets[i]);
       ld.location = locs[i];
+      ld.occluded = occluded[i];
     } else {
       ld.detection = mergeMasks(parts);
       if (close_view) ld.detection.ripe = ld.detection.ripe_fraction >= rp.ripe_fraction;
       std::vector<Detection> one{ld.detection};
-      ld.location = localizeAll(one, f, lp)[0];
+      ld.location = localizeAll(one, f, lp, &map)[0];
       ld.detection = std::move(one[0]);
     }
     if (ld.location) {
@@ -101,9 +121,10 @@ std::vector<LocatedDetection> refineDetections(std::vector<Detection> dets, cons
           majorAxisPx(ld.detection) * ld.location->p_Camera_Flower.z() / f.color_intrinsics.fx;
       // A bloom cut by the image border is only partly seen: its size says nothing.
       const cv::Rect& b = ld.detection.bbox;
+      // (a margin of 2 px: the colour stage's clean-up may shave the outermost pixels)
       const bool truncated =
-          b.x <= 0 || b.y <= 0 || b.br().x >= f.color.cols || b.br().y >= f.color.rows;
-      if (!truncated && ld.major_axis < rp.min_major_axis) {
+          b.x <= 2 || b.y <= 2 || b.br().x >= f.color.cols - 2 || b.br().y >= f.color.rows - 2;
+      if (!truncated && !ld.occluded && ld.major_axis < rp.min_major_axis) {
         ld.detection.type = FlowerType::kSmall;
         ld.detection.ripe = false;
       }

@@ -8,6 +8,7 @@
 #include <optional>
 #include <vector>
 
+#include "perception/depth_split.hpp"
 #include "perception/localization.hpp"
 #include "perception/types.hpp"
 
@@ -17,6 +18,10 @@ struct RefineParams {
   double merge_distance = 0.05;  // m; two open blooms touching are >= 0.09 m apart
   double min_major_axis = 0.06;  // m; open male ~0.09 m across, female petals ~0.055 m
   double ripe_fraction = 0.5;    // ripeness rule re-applied to merged masks
+  // Before localization: detections holding two surfaces separated by a depth jump (a bloom
+  // in front of another) are cut into one detection per surface (depth_split.hpp).
+  bool split_depth = true;
+  DepthSplitParams depth_split;
   // Throws fiore::Error(kInvalidArgument) naming the field that is out of range.
   void validate() const;
 };
@@ -25,9 +30,13 @@ struct LocatedDetection {
   Detection detection;
   std::optional<FlowerLocation> location;  // nullopt: no usable depth
   double major_axis = 0;                   // m, 4 sqrt(largest mask moment) at the depth
+  // Cut from a detection by a depth jump and not its nearest surface: partly hidden by a
+  // nearer bloom, so (as for a bloom cut by the image border) its size is not judged.
+  bool occluded = false;
 };
 
-// Localizes, merges and size-checks one frame's detections (colour masks of `f`). In the far
+// Splits by depth (when rp.split_depth), localizes, merges and size-checks one frame's
+// detections (colour masks of `f`). In the far
 // view merged detections keep ripe = false. Malformed input throws as localizeAll does.
 std::vector<LocatedDetection> refineDetections(std::vector<Detection> detections,
                                                const RgbdFrame& f, const LocalizationParams& lp,

@@ -60,10 +60,13 @@ cv::Mat closeDisk(const cv::Mat& bw, int radius) {
   if (radius == 0) return bw.clone();
   const cv::Mat disk =
       cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * radius + 1, 2 * radius + 1));
-  cv::Mat out;
-  // Pad with background so closing does not glue regions to the border.
-  cv::morphologyEx(bw, out, cv::MORPH_CLOSE, disk, cv::Point(-1, -1), 1, cv::BORDER_CONSTANT,
-                   cv::Scalar(0));
+  cv::Mat grown, out;
+  // Dilate over a background frame, erode over a foreground frame: a region touching the
+  // border keeps its border pixels (erosion with a background frame would eat them, and the
+  // bloom would no longer look cut by the border); regions farther than `radius` from the
+  // border are not glued to it.
+  cv::dilate(bw, grown, disk, cv::Point(-1, -1), 1, cv::BORDER_CONSTANT, cv::Scalar(0));
+  cv::erode(grown, out, disk, cv::Point(-1, -1), 1, cv::BORDER_CONSTANT, cv::Scalar(255));
   return out;
 }
 

@@ -95,6 +95,25 @@ TEST(EvalScoring, FlowersOutOfWorkingRangeAreIgnored) {
   EXPECT_EQ(m.tp + m.fp + m.fn, 0);
 }
 
+TEST(EvalScoring, CentreAgainstTheVisibleSurfaceWhenKnown) {
+  // Flower a: link origin at (0, 0, 1), visible surface centroid 2 cm nearer the camera;
+  // flower b: no visible-surface truth (the origin is used for both figures).
+  ViewCase v;
+  v.close = true;
+  v.truth = {flower("a", true, 5000, Vec3(0, 0, 1)), flower("b", true, 5000, Vec3(1, 0, 1))};
+  v.truth[0].visibleCenter = Vec3(0, 0, 0.98);
+  ScoredDetection da = det("a", true, true), db = det("b", true, true);
+  da.center = Vec3(0.003, 0, 0.976);  // 5 mm from the surface centroid (3-4-5)
+  db.center = Vec3(1, 0, 1.007);      // 7 mm from b's origin
+  v.detections = {da, db};
+  const Metrics m = score({v});
+  ASSERT_EQ(m.centerErrMm.count, 2);
+  EXPECT_NEAR(m.centerErrMm.median, 6.0, 1e-9);  // (5 + 7) / 2
+  ASSERT_EQ(m.centerOriginErrMm.count, 2);
+  const double toOrigin = 1000.0 * Vec3(0.003, 0, -0.024).norm();
+  EXPECT_NEAR(m.centerOriginErrMm.median, 0.5 * (toOrigin + 7.0), 1e-9);
+}
+
 TEST(EvalScoring, EmptyAndStats) {
   const Metrics m = score({});
   EXPECT_EQ(m.tp + m.fp + m.fn, 0);
