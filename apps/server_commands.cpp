@@ -31,6 +31,7 @@ int serve(const ServeOptions& o) {
   opt.maxMessageBytes = o.maxMessageBytes;
   opt.maxConnections = o.maxConnections;
   opt.maxQueued = o.maxQueued;
+  opt.maxQueuedPerConnection = o.maxQueuedPerConnection;
   opt.requestTimeout = o.requestTimeout;
   opt.handleSignals = true;
   server::Server srv(service, opt);

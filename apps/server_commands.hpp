@@ -14,6 +14,7 @@ struct ServeOptions {
   std::size_t maxMessageBytes = std::size_t{4} << 20;
   std::size_t maxConnections = 128;
   std::size_t maxQueued = 256;
+  std::size_t maxQueuedPerConnection = 64;
   double requestTimeout = 30.0;
   bool defaultWorld = false;  // load the embedded default world before accepting clients
 };

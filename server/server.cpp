@@ -124,6 +124,7 @@ struct Connection : std::enable_shared_from_this<Connection> {
   bool closed = false;
   bool needsAuth = false;
   std::map<std::string, std::shared_ptr<Call>> inflight;  // by id key; notifications not listed
+  std::size_t active = 0;  // calls of this connection queued or running (notifications too)
 };
 
 struct Server::Impl {
@@ -487,6 +488,22 @@ struct Server::Impl {
                                           std::chrono::duration<double>(timeout));
       call->request = std::move(r);
       call->batch = batch;
+      // One connection cannot fill the shared queue and starve the others.
+      if (c->active >= options.maxQueuedPerConnection) {
+        busy++;
+        if (!call->request.notification) {
+          json err = rpc::makeError(
+              call->request.id, rpc::kBusy,
+              "connection busy: " + std::to_string(options.maxQueuedPerConnection) +
+                  " requests of this connection are queued or running; wait for answers",
+              json{{"max_queued_per_connection", options.maxQueuedPerConnection}});
+          if (batch)
+            immediate.push_back(std::move(err));
+          else
+            send(c, err.dump());
+        }
+        continue;
+      }
       if (!enqueue(call)) {
         busy++;
         if (!call->request.notification) {
@@ -501,6 +518,7 @@ struct Server::Impl {
         }
         continue;
       }
+      c->active++;
       if (!call->request.notification) c->inflight[key] = call;
       if (batch) batch->pending++;
     }
@@ -540,6 +558,7 @@ struct Server::Impl {
                         {{"max_message_bytes", options.maxMessageBytes},
                          {"max_connections", options.maxConnections},
                          {"max_queued", options.maxQueued},
+                         {"max_queued_per_connection", options.maxQueuedPerConnection},
                          {"request_timeout", options.requestTimeout},
                          {"max_planning_time", service.options().maxPlanningTime},
                          {"max_collision_states", service.options().maxCollisionStates}}},
@@ -626,6 +645,7 @@ struct Server::Impl {
       }
       served++;
       asio::post(io, [this, call, response = std::move(response)]() mutable {
+        if (auto c = call->conn.lock()) c->active--;
         if (!response.is_null())
           respond(call, std::move(response));
         else

@@ -21,7 +21,9 @@ struct ServerOptions {
   int workers = 0;         // 0 = one per hardware thread
   std::size_t maxMessageBytes = std::size_t{4} << 20;  // one line, without its newline
   std::size_t maxConnections = 128;
-  std::size_t maxQueued = 256;   // requests waiting for a worker; more get "busy" (-32000)
+  std::size_t maxQueued = 256;  // requests waiting for a worker; more get "busy" (-32000)
+  std::size_t maxQueuedPerConnection = 64;  // queued or running per connection; more: "busy"
+
   double requestTimeout = 30.0;  // s, default deadline of a request (queue wait included)
   double shutdownGrace = 5.0;    // s that in-flight requests get to finish on stop()
   std::size_t maxPendingOutputBytes = std::size_t{64} << 20;  // per connection; then it is dropped

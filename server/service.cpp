@@ -662,7 +662,9 @@ void ServiceCore::registerBuiltins() {
           "params.planner_id: unknown planner '" + p.plannerId + "' (known: " + list + ")",
           json{{"field", "params.planner_id"}});
     }
-    // The planner cannot be interrupted: bound its time by what is left of the deadline.
+    // A cancel request stops OMPL within a fraction of a millisecond; the deadline also bounds
+    // the planning time so a plan never outlives its request.
+    req.cancel_flag = ctx.cancelled;
     const double left = ctx.remainingSeconds() - 0.2;
     if (left <= 0) ctx.checkpoint();
     req.allowed_planning_time = std::max(1e-3, std::min(p.allowedPlanningTime, left));

@@ -272,6 +272,39 @@ TEST(Server, WorldPlansAndArmPlan) {
   EXPECT_EQ(grp["error"]["data"]["moveit_error_code"]["val"], -15) << grp;
 }
 
+// Cancelling a plan.arm stops OMPL itself: the only worker is free again long before the
+// plan's 30 s of allowed time (RRTstar, an optimizing planner, would use all of it).
+TEST(Server, CancelStopsPlanning) {
+  ServerOptions o;
+  o.workers = 1;
+  auto s = startServer(o, true);
+  Client c(s.path);
+  c.sendRaw(json{{"jsonrpc", "2.0"},
+                 {"id", "long"},
+                 {"method", "plan.arm"},
+                 {"params",
+                  {{"start_state", {{"joints", homeJoints()}}},
+                   {"goal", {{"named_state", "stow"}}},
+                   {"planner_id", "RRTstar"},
+                   {"allowed_planning_time", 30.0}}}}
+                .dump() +
+            "\n");
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  c.sendRaw(R"({"jsonrpc":"2.0","id":"c","method":"cancel","params":{"id":"long"}})"
+            "\n");
+  // Both answers come at once, in either order; then a call that needs the worker.
+  std::map<std::string, json> got;
+  for (int i = 0; i < 2; ++i) {
+    const json r = c.readJson(5);
+    ASSERT_TRUE(r.is_object()) << "no answer to the cancel";
+    got[r["id"].get<std::string>()] = r;
+  }
+  EXPECT_TRUE(got["c"]["result"]["cancelled"].get<bool>()) << got["c"];
+  EXPECT_EQ(errorCode(got["long"]), rpc::kCancelled) << got["long"];
+  const json after = c.call("test.sleep", {{"seconds", 0.01}}, 5);
+  EXPECT_TRUE(after.contains("result")) << "the worker was still planning after the cancel";
+}
+
 TEST(Server, PerceptionDetect) {
   auto s = startServer();
   Client c(s.path);
@@ -615,6 +648,40 @@ TEST(Server, DeadlineAndBusy) {
   for (int i = 0; i < 5; ++i)
     busy += errorCode(c.readJson(5)) == rpc::kBusy;
   EXPECT_GE(busy, 2);
+}
+
+// A connection past its own cap is refused while another connection is still served: one
+// client flooding the queue cannot starve the others.
+TEST(Server, PerConnectionCap) {
+  ServerOptions o;
+  o.workers = 1;
+  o.maxQueued = 64;
+  o.maxQueuedPerConnection = 3;
+  auto s = startServer(o);
+  Client flood(s.path), other(s.path);
+  for (int i = 0; i < 6; ++i)
+    flood.sendRaw(json{{"jsonrpc", "2.0"},
+                       {"id", i},
+                       {"method", "test.sleep"},
+                       {"params", {{"seconds", 0.05}}}}
+                      .dump() +
+                  "\n");
+  const json answer = other.call("server.health", json::object(), 5);
+  EXPECT_TRUE(answer.contains("result")) << answer;
+  int busy = 0, served = 0;
+  for (int i = 0; i < 6; ++i) {
+    const json r = flood.readJson(5);
+    if (errorCode(r) == rpc::kBusy) {
+      ++busy;
+      EXPECT_EQ(r["error"]["data"]["max_queued_per_connection"], 3) << r;
+    } else {
+      served += r.contains("result");
+    }
+  }
+  EXPECT_EQ(busy, 3);
+  EXPECT_EQ(served, 3);
+  // Once answered, the connection may queue again.
+  EXPECT_TRUE(flood.call("server.health", json::object(), 5).contains("result"));
 }
 
 TEST(Server, ConnectionLimit) {
