@@ -9,6 +9,8 @@
 #include "apps/exit_codes.hpp"
 #include "apps/kin_commands.hpp"
 #include "apps/perception_commands.hpp"
+#include "apps/ros_commands.hpp"
+#include "apps/run_commands.hpp"
 #include "apps/server_commands.hpp"
 #include "apps/twin_commands.hpp"
 #include "apps/world_commands.hpp"
@@ -47,6 +49,28 @@ int main(int argc, char** argv) {
   bool verbose = false;
   app.add_flag("-v,--verbose", verbose, "Debug logging on stderr");
   app.set_version_flag("--version", std::string("fiore ") + FIORE_VERSION);
+
+  // fiore run
+  RunOptions runOpt;
+  auto* runCmd = app.add_subcommand(
+      "run", "The picking mission (default: the embedded greenhouse on the twin); journal, report");
+  auto* runWorld = runCmd->add_option("--world", runOpt.worldDir, "Generated world directory");
+  auto* runSpec = runCmd->add_option("--spec", runOpt.specPath, "Greenhouse spec to generate");
+  runWorld->excludes(runSpec);
+  runCmd->add_option("--seed", runOpt.seed, "World (spec) and twin noise seed");
+  runCmd->add_option("--out", runOpt.outDir, "Output directory")->capture_default_str();
+  runCmd->add_flag("--resume", runOpt.resume, "Continue the running mission of --out's journal");
+  runCmd->add_option("--fault", runOpt.faults,
+                     "Inject a fault (repeatable): grasp-slip[:p] cut-failure[:p] "
+                     "false-positive[:p] frame-drop[:p] odometry-drift[:slip] "
+                     "blocked-aisle[:x,y] planner-timeout[:n]");
+  runCmd->add_option("--config", runOpt.configPath, "Mission config JSON (faults, battery, ...)");
+  runCmd->add_option("--max-plants", runOpt.maxPlants, "Visit only the first N plants (0 = all)")
+      ->capture_default_str();
+  runCmd->add_option("--backend", runOpt.backend, "Robot backend")->capture_default_str();
+  bool runQuiet = false, runNoOverlays = false;
+  runCmd->add_flag("--quiet", runQuiet, "No live progress on stderr");
+  runCmd->add_flag("--no-overlays", runNoOverlays, "Skip the close-view overlay PNGs");
 
   // fiore world ...
   auto* world = app.add_subcommand("world", "Greenhouse worlds: generate, describe");
@@ -124,6 +148,27 @@ int main(int argc, char** argv) {
       ->check(CLI::ExistingFile);
   twinStepCmd->add_option("--out", tstep.outDir, "Output directory")->capture_default_str();
   twinStepCmd->add_option("--seed", tstep.seed, "Noise seed")->capture_default_str();
+  // fiore twin ros-emulate (apps/ros_commands.hpp; needs the ROS 1 build)
+  TwinRosEmulateOptions tros;
+  auto* twinRosCmd = twinCmd->add_subcommand(
+      "ros-emulate",
+      "Serve the twin over ROS 1 as a live robot's drivers would (docs/HARDWARE.md)");
+  twinRosCmd->add_option("--world", tros.worldDir, "Generated world dir");
+  twinRosCmd->add_flag("--default", tros.useDefault, "Use the embedded default world");
+  twinRosCmd->add_flag("--small", tros.small, "One bed of three plants");
+  twinRosCmd->add_option("--config", tros.config, "Topic/action names (JSON)");
+  twinRosCmd->add_option("--master", tros.masterUri, "ROS master URI (default: ROS_MASTER_URI)");
+  twinRosCmd->add_option("--out", tros.outDir, "Output directory")->capture_default_str();
+  twinRosCmd->add_option("--seed", tros.seed, "Noise seed")->capture_default_str();
+  twinRosCmd->add_option("--duration", tros.duration, "Seconds to run (0 = until signalled)");
+  twinRosCmd->add_option("--camera-rate", tros.cameraRate, "Camera frames/s")
+      ->capture_default_str();
+  twinRosCmd->add_option("--depth-encoding", tros.depthEncoding, "32FC1 (m) or 16UC1 (mm)")
+      ->capture_default_str();
+  twinRosCmd->add_option("--real-time-factor", tros.realTimeFactor, "Twin s per wall s")
+      ->capture_default_str();
+  twinRosCmd->add_option("--cmd-vel-timeout", tros.cmdVelTimeout, "Driver watchdog, s")
+      ->capture_default_str();
 
   // fiore serve / fiore call
   ServeOptions serveOpt;
@@ -147,6 +192,11 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   serveCmd->add_option("--max-queued", serveOpt.maxQueued, "Requests waiting for a worker")
       ->capture_default_str();
+  serveCmd
+      ->add_option("--max-queued-per-connection", serveOpt.maxQueuedPerConnection,
+                   "Requests one connection may have queued or running")
+      ->capture_default_str()
+      ->check(CLI::Range(std::size_t{1}, std::size_t{1} << 20));
   serveCmd->add_option("--request-timeout", serveOpt.requestTimeout, "Default deadline, s")
       ->capture_default_str()
       ->check(CLI::Range(0.001, 3600.0));
@@ -190,7 +240,7 @@ int main(int argc, char** argv) {
   mbmCmd->add_option("--seed", mbm.seed, "OMPL random seed")->capture_default_str();
   mbmCmd->add_flag("--no-baseline", mbm.noBaseline, "Skip OMPL RRTConnect + FCL");
   mbmCmd->add_flag("--with-sphere-checker", mbm.withSphereChecker,
-                   "Also run planner/collision's sphere checker");
+                   "Also run the sphere checker without exact FCL confirmation of its hits");
   mbmCmd->add_flag("--per-problem", mbm.verbose, "One line per problem and planner");
 
   // fiore perception ...
@@ -231,6 +281,12 @@ int main(int argc, char** argv) {
       return twinRender(tren);
     }
     if (*twinStepCmd) return twinStep(tstep);
+    if (*twinRosCmd) return twinRosEmulate(tros);
+    if (*runCmd) {
+      runOpt.progress = !runQuiet;
+      runOpt.overlays = !runNoOverlays;
+      return runMission(runOpt);
+    }
     if (*serveCmd) return serve(serveOpt);
     if (*mbmCmd) return benchMbm(mbm);
     if (*pevCmd) {

@@ -1,0 +1,245 @@
+// `fiore run`: the whole picking mission (thesis ch. 2 flow chart) on a backend, with the journal,
+// the report and live progress.
+#include "apps/run_commands.hpp"
+
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <set>
+
+#include "apps/backends.hpp"
+#include "apps/exit_codes.hpp"
+#include "coordinator/journal/journal.hpp"
+#include "coordinator/journal/report.hpp"
+#include "coordinator/mission/faults.hpp"
+#include "coordinator/mission/mission.hpp"
+#include "core/error.hpp"
+#include "core/log.hpp"
+#include "robots/robot_description.hpp"
+#include "worlds/spec.hpp"
+#include "worlds/world.hpp"
+
+namespace fiore::apps {
+
+namespace {
+
+using nlohmann::json;
+namespace fs = std::filesystem;
+
+void ensureDir(const std::string& dir) {
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec) throw Error(ErrorCode::kInvalidArgument, dir, "", "cannot create: " + ec.message());
+}
+
+void writeText(const std::string& path, const std::string& text) {
+  std::ofstream f(path, std::ios::binary);
+  f << text;
+  if (!f) throw Error(ErrorCode::kInvalidArgument, path, "", "cannot write");
+}
+
+// The world the mission runs in: an existing directory, or a spec generated into outDir/world.
+std::string prepareWorld(const RunOptions& o, std::uint64_t seed, bool seedGiven) {
+  if (!o.worldDir.empty()) {
+    if (!fs::is_directory(o.worldDir))
+      throw Error(ErrorCode::kFileNotFound, o.worldDir, "--world",
+                  "is not a directory (generate one with `fiore world generate`)");
+    return fs::absolute(o.worldDir).string();
+  }
+  worlds::GreenhouseSpec spec =
+      o.specPath.empty() ? worlds::defaultSpec() : worlds::parseSpecFile(o.specPath);
+  if (seedGiven) spec.seed = seed;
+  const std::string dir = fs::absolute(fs::path(o.outDir) / "world").string();
+  worlds::writeWorld(worlds::generateWorld(spec), dir);
+  return dir;
+}
+
+class Progress {
+ public:
+  explicit Progress(bool on) : on_(on), tty_(isatty(fileno(stderr)) != 0) {}
+  void update(const coordinator::MissionProgress& p, bool force = false) {
+    if (!on_) return;
+    const auto now = std::chrono::steady_clock::now();
+    const double since = std::chrono::duration<double>(now - last_).count();
+    if (!force && since < (tty_ ? 0.25 : 10.0)) return;
+    last_ = now;
+    const double rtf = p.wallTime > 0 ? p.simTime / p.wallTime : 0.0;
+    std::fprintf(stderr,
+                 "%splants %d/%d  stops %d/%d  harvested %d (attempted %d)  sim %.0f s  wall "
+                 "%.0f s  x%.1f  battery %.0f%%  %-18s%s",
+                 tty_ ? "\r" : "", p.plantsDone, p.plantsTotal, p.stopsDone, p.stopsTotal,
+                 p.harvested, p.attempted, p.simTime, p.wallTime, rtf, 100.0 * p.battery,
+                 p.state.c_str(), tty_ ? "" : "\n");
+    std::fflush(stderr);
+    dirty_ = tty_;
+  }
+  void done() {
+    if (on_ && dirty_) std::fputc('\n', stderr);
+  }
+
+ private:
+  bool on_, tty_;
+  bool dirty_ = false;
+  std::chrono::steady_clock::time_point last_{};
+};
+
+}  // namespace
+
+int runMission(const RunOptions& in) {
+  RunOptions o = in;
+  coordinator::FaultPlan faults = coordinator::parseFaults(o.faults);
+  coordinator::MissionConfig cfg;
+  if (!o.configPath.empty()) {
+    cfg = coordinator::parseMissionConfigFile(o.configPath);
+    for (const auto& t : cfg.faultTexts)
+      coordinator::addFault(faults, t, o.configPath);
+    if (cfg.maxPlants && o.maxPlants == 0) o.maxPlants = *cfg.maxPlants;
+    if (cfg.seed && !o.seed) o.seed = cfg.seed;
+  }
+  if (o.maxPlants < 0)
+    throw Error(ErrorCode::kInvalidArgument, "fiore run", "--max-plants", "must be >= 0");
+  ensureDir(o.outDir);
+  const std::string journalPath = (fs::path(o.outDir) / "journal.sqlite").string();
+  std::vector<std::string> faultTexts = o.faults;
+  faultTexts.insert(faultTexts.end(), cfg.faultTexts.begin(), cfg.faultTexts.end());
+
+  // ---- the journal and, for a resume, what the first session was run with
+  if (o.resume && !fs::exists(journalPath))
+    throw Error(ErrorCode::kFileNotFound, journalPath, "--resume",
+                "no journal to resume in " + o.outDir);
+  coordinator::Journal journal = coordinator::Journal::open(journalPath);
+  std::string worldDir;
+  std::uint64_t seed = o.seed.value_or(1);
+  json config;
+  if (o.resume) {
+    const auto id = journal.resumableMission();
+    if (!id)
+      throw Error(ErrorCode::kInvalidArgument, journalPath, "--resume",
+                  "the journal holds no running mission (the last one finished)");
+    const auto row = journal.mission(*id);
+    try {
+      config = json::parse(row.info.configJson);
+      worldDir = config.at("world_dir").get<std::string>();
+      seed = config.at("seed").get<std::uint64_t>();
+      faultTexts = config.at("faults").get<std::vector<std::string>>();
+      o.maxPlants = config.at("max_plants").get<int>();
+      o.backend = config.at("backend").get<std::string>();
+      if (config.contains("capacity_wh"))
+        cfg.batteryCapacityWh = config["capacity_wh"].get<double>();
+      if (config.contains("initial_soc"))
+        cfg.initialStateOfCharge = config["initial_soc"].get<double>();
+      if (config.contains("low_battery")) cfg.lowBattery = config["low_battery"].get<double>();
+    } catch (const json::exception& e) {
+      throw Error(ErrorCode::kParseError, journalPath, "mission config",
+                  std::string("cannot read the first session's settings: ") + e.what());
+    }
+    faults = coordinator::parseFaults(faultTexts, journalPath);
+    if (!fs::is_directory(worldDir))
+      throw Error(ErrorCode::kFileNotFound, worldDir, "--resume",
+                  "the mission's world directory is gone");
+  } else {
+    worldDir = prepareWorld(o, seed, o.seed.has_value());
+    config = {{"world_dir", worldDir},
+              {"seed", seed},
+              {"faults", faultTexts},
+              {"max_plants", o.maxPlants},
+              {"backend", o.backend}};
+    if (cfg.batteryCapacityWh) config["capacity_wh"] = *cfg.batteryCapacityWh;
+    if (cfg.initialStateOfCharge) config["initial_soc"] = *cfg.initialStateOfCharge;
+    if (cfg.lowBattery) config["low_battery"] = *cfg.lowBattery;
+  }
+
+  const robots::RobotDescription robot = robots::loadRobotDescription();
+  const worlds::LoadedWorld world = worlds::loadWorld(worldDir);
+
+  BackendOptions bo;
+  bo.kind = o.backend;
+  bo.description = &robot;
+  bo.world = &world;
+  bo.seed = seed;
+  bo.faults = faults;
+  bo.batteryCapacityWh = cfg.batteryCapacityWh;
+  bo.initialStateOfCharge = cfg.initialStateOfCharge;
+  const auto backend = createBackend(bo);
+
+  if (o.resume) {
+    const auto id = journal.resumableMission();
+    const coordinator::ResumeState rs = journal.resumeState(*id);
+    std::optional<Pose2D> truePose;
+    if (rs.lastPose) truePose = rs.lastPose->hasTruth ? rs.lastPose->truth : rs.lastPose->estimate;
+    // In the box: what the referee saw there at the last finished stop, plus flowers the robot
+    // released into the box after it (still falling, "free", when the outcome was recorded).
+    std::set<std::string> inBoxSet;
+    if (rs.values.count("referee_in_box")) {
+      try {
+        for (const auto& boxed : json::parse(rs.values.at("referee_in_box")))
+          inBoxSet.insert(boxed.get<std::string>());
+      } catch (const json::exception&) {
+      }
+    }
+    for (const auto& f : rs.flowers)
+      if (f.result == "harvested" && !f.trueId.empty() &&
+          (f.trueStatus == "in_box" || f.trueStatus == "free" || f.trueStatus == "held"))
+        inBoxSet.insert(f.trueId);
+    const std::vector<std::string> inBox(inBoxSet.begin(), inBoxSet.end());
+    backend->restore(truePose, inBox);
+    std::fprintf(stderr,
+                 "fiore run: resuming mission %lld (%zu stops done, %zu flowers back in "
+                 "the box)\n",
+                 static_cast<long long>(*id), rs.values.size(), inBox.size());
+  }
+
+  coordinator::MissionOptions mo;
+  mo.maxPlants = o.maxPlants;
+  mo.resume = o.resume;
+  mo.backend = backend->name();
+  mo.configJson = config.dump();
+  mo.X_Base_Laser = backend->X_Base_Laser();
+  if (cfg.lowBattery) mo.lowBattery = *cfg.lowBattery;
+  mo.harvest.forcedPlannerTimeouts = faults.plannerTimeouts;
+  mo.harvest.seed = static_cast<unsigned>(seed);
+  const std::string overlayDir = (fs::path(o.outDir) / "overlays").string();
+  if (o.overlays) {
+    ensureDir(overlayDir);
+    mo.harvest.overlayDir = overlayDir;
+  }
+  Progress progress(o.progress);
+  coordinator::MissionHooks hooks;
+  hooks.progress = [&](const coordinator::MissionProgress& p) { progress.update(p); };
+  hooks.onTransition = [&](const std::string& s, const coordinator::StopTask* stop) {
+    backend->onTransition(s, stop);
+  };
+  if (!faults.empty()) std::fprintf(stderr, "fiore run: faults %s\n", faults.describe().c_str());
+  coordinator::Mission mission(backend->robot(), robot, world, journal, backend->referee(), mo,
+                               hooks);
+  const coordinator::MissionResult res = mission.run();
+  progress.done();
+
+  // ---- report
+  coordinator::ReportInputs ri;
+  if (const auto* ref = backend->referee()) {
+    ri.judged = true;
+    ri.worldFlowers = ref->flowers();
+    ri.contacts = ref->contacts();
+    ri.flowersInBox = ref->flowersInBox();
+  }
+  ri.overlayImages = res.overlays;
+  const coordinator::MissionReport report = coordinator::buildReport(journal, res.mission, ri);
+  const fs::path out(o.outDir);
+  writeText((out / "report.json").string(), coordinator::reportJson(report));
+  const std::string text = coordinator::reportText(report);
+  writeText((out / "report.txt").string(), text);
+  coordinator::renderRunPng(report, world.data, (out / "run.png").string());
+  std::fputs(text.c_str(), stdout);
+  for (const auto& s : backend->injected())
+    std::printf("  injected  %s\n", s.c_str());
+  std::printf("  written   %s (journal.sqlite, report.json, report.txt, run.png%s)\n",
+              o.outDir.c_str(), o.overlays ? ", overlays/" : "");
+  return res.atDock ? kExitOk : kExitFailure;
+}
+
+}  // namespace fiore::apps

@@ -1,0 +1,910 @@
+#include "coordinator/mission/mission.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <sstream>
+
+#include "core/error.hpp"
+#include "core/log.hpp"
+#include "planner/base/stops.hpp"
+#include "planner/base/time_law.hpp"
+#include "planner/base/tracking.hpp"
+#include "planner/base/voronoi_roadmap.hpp"
+#include "robots/robot_description.hpp"
+#include "worlds/world.hpp"
+
+namespace fiore::coordinator {
+
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+using json = nlohmann::json;
+
+std::string fmt(double v, int precision = 2) {
+  std::ostringstream os;
+  os.setf(std::ios::fixed);
+  os.precision(precision);
+  os << v;
+  return os.str();
+}
+
+planner::Pose2 toPose2(const Pose2D& p) {
+  return {p.x, p.y, p.yaw};
+}
+
+enum class FollowResult { kArrived, kBlocked, kDiverged, kTimeout };
+const char* toString(FollowResult r) {
+  switch (r) {
+    case FollowResult::kArrived: return "arrived";
+    case FollowResult::kBlocked: return "blocked";
+    case FollowResult::kDiverged: return "tracking error too large";
+    case FollowResult::kTimeout: return "did not settle in time";
+  }
+  return "?";
+}
+
+struct LegResult {
+  bool ok = false;
+  std::string reason;
+};
+
+}  // namespace
+
+struct Mission::Impl {
+  RobotInterface& robot;
+  const robots::RobotDescription& desc;
+  worlds::LoadedWorld known;  // truth.flowers cleared
+  worlds::FloorMap map;       // the mission's copy (obstacles it detects are added)
+  Journal& journal;
+  const Referee* referee;
+  MissionOptions opt;
+  MissionHooks hooks;
+
+  planner::RoadmapOptions roadmapOptions;
+  std::unique_ptr<planner::VoronoiRoadmap> roadmap;
+  std::unique_ptr<Localizer> localizer;
+  std::unique_ptr<Harvester> harvester;
+  planner::TrackingOptions tracking;
+  planner::PlatformFootprint footprint;
+  double armOffsetX = 0;
+  double cruise = 0.5;
+
+  std::vector<StopTask> stops;                  // in visiting order
+  std::map<std::string, std::string> stopDone;  // key -> "visited" / "skipped: ..."
+  std::map<std::string, PlantRecord> plants;
+  std::map<std::string, std::vector<std::string>> stopsOfPlant;
+  std::vector<std::vector<Vec2>> addedObstacles;
+
+  std::int64_t mission = 0;
+  int session = 1;
+  double simOffset = 0;
+  std::chrono::steady_clock::time_point wallStart = std::chrono::steady_clock::now();
+  double lastLaser = -1e9, lastPoseRecord = -1e9, lastProgress = -1e9;
+  std::string state = "init";
+  bool haveOdom = false;
+  Odometry lastOdom;
+  double odomDistance = 0;
+  int harvested = 0, attempted = 0, failed = 0;
+  int recharges = 0, replans = 0;
+  int laserCorrections = 0, laserAccepted = 0;
+  double stopSecondsSum = 0;
+  int stopsTimed = 0;
+  // Battery consumption measurement since the last charge.
+  double socRef = -1, timeRef = 0;
+  std::vector<std::string> overlays;
+  std::vector<std::pair<std::string, std::string>> skipped;
+
+  Impl(RobotInterface& r, const robots::RobotDescription& d, const worlds::LoadedWorld& w,
+       Journal& j, const Referee* ref, MissionOptions o, MissionHooks h)
+      : robot(r),
+        desc(d),
+        known(w),
+        journal(j),
+        referee(ref),
+        opt(std::move(o)),
+        hooks(std::move(h)) {
+    // No ground truth steers the mission: the flowers of the world files are gone from here on.
+    known.data.truth.flowers.clear();
+    for (auto& p : known.data.truth.plants)
+      p.flowerIds.clear();
+    map = known.data.floorMap;
+    if (!(opt.controlPeriod > 0 && opt.laserPeriod > 0 && opt.posePeriod > 0 &&
+          opt.approachSpeed > 0 && opt.positionTolerance > 0 && opt.maxLegAttempts >= 1 &&
+          opt.lowBattery >= 0 && opt.lowBattery < opt.resumeBattery && opt.resumeBattery <= 1 &&
+          opt.batterySafety >= 1 && opt.maxPlants >= 0))
+      throw Error(ErrorCode::kInvalidArgument, "mission", "options",
+                  "periods, speeds and tolerances must be > 0, maxLegAttempts >= 1, "
+                  "0 <= lowBattery < resumeBattery <= 1, batterySafety >= 1, maxPlants >= 0");
+    footprint = planner::footprintOf(desc);
+    roadmapOptions.footprint = footprint;
+    roadmap = std::make_unique<planner::VoronoiRoadmap>(map, roadmapOptions);
+    localizer = std::make_unique<Localizer>(map, opt.X_Base_Laser, opt.localizer);
+    tracking.mecanum = desc.mecanum;
+    tracking.limits = desc.base;
+    cruise = opt.cruiseSpeed > 0 ? opt.cruiseSpeed : desc.base.cruiseSpeed;
+    armOffsetX = desc.X_Base_ArmBase.translation().x();
+    harvester = std::make_unique<Harvester>(robot, desc, known, opt.harvest,
+                                            [this] { return localizer->estimate(); });
+    buildPlan();
+  }
+
+  // ------------------------------------------------------------------ plan
+  void buildPlan() {
+    std::vector<StopTask> all = planStops(*roadmap, known.data, armOffsetX);
+    const std::vector<int> order = orderStops(all, map, armOffsetX);
+    std::vector<std::string> plantOrder;
+    for (int i : order) {
+      const auto& s = all[i];
+      if (std::find(plantOrder.begin(), plantOrder.end(), s.plantId) == plantOrder.end())
+        plantOrder.push_back(s.plantId);
+    }
+    if (opt.maxPlants > 0 && static_cast<int>(plantOrder.size()) > opt.maxPlants)
+      plantOrder.resize(opt.maxPlants);
+    const std::set<std::string> keep(plantOrder.begin(), plantOrder.end());
+    for (int i : order)
+      if (keep.count(all[i].plantId)) stops.push_back(all[i]);
+    for (std::size_t k = 0; k < stops.size(); ++k) {
+      stopsOfPlant[stops[k].plantId].push_back(stops[k].key);
+      if (!plants.count(stops[k].plantId)) {
+        PlantRecord r;
+        r.plantId = stops[k].plantId;
+        r.order = static_cast<int>(plants.size());
+        plants[r.plantId] = r;
+      }
+    }
+  }
+
+  // ------------------------------------------------------------------ time, journal
+  double now() const { return robot.clock().now() + simOffset; }
+  double wall() const {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - wallStart).count();
+  }
+
+  int plantsDone() const {
+    int n = 0;
+    for (const auto& [id, r] : plants)
+      n += r.status == "visited" || r.status == "skipped";
+    return n;
+  }
+
+  void progress() {
+    if (!hooks.progress) return;
+    MissionProgress p;
+    p.state = state;
+    p.stopsTotal = static_cast<int>(stops.size());
+    p.stopsDone = static_cast<int>(stopDone.size());
+    p.plantsTotal = static_cast<int>(plants.size());
+    p.plantsDone = plantsDone();
+    p.harvested = harvested;
+    p.attempted = attempted;
+    p.failed = failed;
+    p.simTime = now();
+    p.wallTime = wall();
+    p.battery = robot.battery().battery().stateOfCharge;
+    hooks.progress(p);
+  }
+
+  void recordPose() {
+    PoseSample s;
+    s.simTime = now();
+    s.estimate = localizer->estimate();
+    if (referee) {
+      s.hasTruth = true;
+      s.truth = referee->trueBasePose();
+    }
+    s.odomDistance = odomDistance;
+    s.battery = robot.battery().battery().stateOfCharge;
+    const Eigen::Matrix3d P = localizer->covariance();
+    s.positionSigma = std::sqrt(std::max(0.0, P(0, 0) + P(1, 1)));
+    journal.recordPose(mission, s);
+    lastPoseRecord = s.simTime;
+  }
+
+  void transition(const std::string& name, int block, const StopTask* stop,
+                  const std::string& detail = "") {
+    state = name;
+    JournalEvent e;
+    e.simTime = now();
+    e.state = name;
+    e.block = block;
+    e.plantId = stop ? stop->plantId : "";
+    e.detail = detail.empty() && stop ? json{{"stop", stop->key}}.dump() : detail;
+    journal.recordEvent(mission, e);
+    log::debug("mission: " + name + (stop ? " " + stop->key : "") +
+               (detail.empty() ? "" : " " + detail));
+    recordPose();
+    if (hooks.onTransition) hooks.onTransition(name, stop);
+    progress();
+  }
+
+  void note(const std::string& name, const StopTask* stop, const json& detail) {
+    JournalEvent e;
+    e.simTime = now();
+    e.state = name;
+    e.plantId = stop ? stop->plantId : "";
+    json d = detail;
+    if (stop) d["stop"] = stop->key;
+    e.detail = d.dump();
+    journal.recordEvent(mission, e);
+    log::info("mission: " + name + " " + e.detail);
+  }
+
+  // ------------------------------------------------------------------ localization
+  void predict() {
+    const Odometry od = robot.base().odometry();
+    if (haveOdom)
+      odomDistance += std::hypot(od.pose.x - lastOdom.pose.x, od.pose.y - lastOdom.pose.y);
+    lastOdom = od;
+    haveOdom = true;
+    localizer->predict(od);
+  }
+
+  // Laser correction when due; returns true when one was made (unexplained points fresh).
+  bool correctIfDue(bool force = false) {
+    const double t = robot.clock().now();
+    if (!force && t - lastLaser < opt.laserPeriod - 1e-9) return false;
+    lastLaser = t;
+    const LocalizationUpdate u = localizer->correct(robot.laser().scan());
+    ++laserCorrections;
+    laserAccepted += u.accepted;
+    return true;
+  }
+
+  Vec2 velocityMap() const {
+    const Pose2D e = localizer->estimate();
+    const double c = std::cos(e.yaw), s = std::sin(e.yaw);
+    const Twist2D& tw = lastOdom.twist;
+    return Vec2(c * tw.vx - s * tw.vy, s * tw.vx + c * tw.vy);
+  }
+
+  void tick() {
+    robot.clock().sleep(opt.controlPeriod);
+    predict();
+    if (now() - lastPoseRecord >= opt.posePeriod) {
+      recordPose();
+      progress();
+    }
+  }
+
+  void stopBase() {
+    robot.base().stop();
+    // Let it come to rest while keeping the filter fed.
+    for (int k = 0; k < 3; ++k)
+      tick();
+  }
+
+  // ------------------------------------------------------------------ base motion
+  // Follows a polyline at a held heading with the tracking law closed around the estimate.
+  FollowResult follow(const std::vector<Vec2>& points, double heading, double speed,
+                      bool corridorCheck, std::optional<CorridorBlock>* block = nullptr) {
+    planner::TimeLawOptions tl;
+    tl.cruiseSpeed = speed;
+    tl.maxAcceleration = desc.base.maxAcceleration;
+    tl.heading = planner::HeadingMode::kHold;
+    tl.heldHeading = heading;
+    tl.maxYawRate = desc.base.maxYawRate;
+    const planner::BaseTrajectory traj(points, tl);
+    return track([&](double t) { return traj.sample(std::min(t, traj.duration())); },
+                 traj.duration(), corridorCheck ? &points : nullptr, block);
+  }
+
+  // Rotation in place at the current position to `yaw` (trapezoid on the yaw angle).
+  FollowResult rotateTo(double yaw) {
+    const Pose2D e = localizer->estimate();
+    const double d = planner::wrapAngle(yaw - e.yaw);
+    const double rate = 0.6 * desc.base.maxYawRate;
+    const planner::TrapezoidalProfile prof(std::abs(d), rate, desc.base.maxYawAcceleration);
+    const double sign = d >= 0 ? 1.0 : -1.0;
+    return track(
+        [&](double t) {
+          planner::TrajectorySample s;
+          const double tc = std::min(t, prof.duration());
+          s.t = tc;
+          s.pose = {e.x, e.y, e.yaw + sign * prof.s(tc)};
+          s.yawRate = sign * prof.sd(tc);
+          s.yawAcceleration = sign * prof.sdd(tc);
+          return s;
+        },
+        prof.duration(), nullptr, nullptr);
+  }
+
+  template <class Ref>
+  FollowResult track(const Ref& reference, double duration, const std::vector<Vec2>* corridor,
+                     std::optional<CorridorBlock>* block) {
+    double t = 0;
+    predict();
+    correctIfDue(true);
+    while (true) {
+      const planner::TrajectorySample ref = reference(t);
+      if (correctIfDue() && corridor) {
+        const Pose2D now2 = localizer->estimate();
+        auto b = corridorBlocked(localizer->unexplainedPoints(), *corridor, Vec2(now2.x, now2.y),
+                                 opt.corridor, addedObstacles);
+        if (b) {
+          stopBase();
+          if (block) *block = b;
+          return FollowResult::kBlocked;
+        }
+      }
+      const Pose2D e = localizer->estimate();
+      const double err = std::hypot(ref.pose.x - e.x, ref.pose.y - e.y);
+      const double yawErr = std::abs(planner::wrapAngle(ref.pose.theta - e.yaw));
+      if (err > opt.maxTrackingError) {
+        stopBase();
+        return FollowResult::kDiverged;
+      }
+      if (t >= duration && err < opt.positionTolerance && yawErr < opt.headingTolerance) {
+        stopBase();
+        return FollowResult::kArrived;
+      }
+      if (t > duration + opt.settleTimeout) {
+        stopBase();
+        return FollowResult::kTimeout;
+      }
+      const planner::TrackingCommand cmd =
+          planner::trackingControl(ref, toPose2(e), velocityMap(), tracking);
+      robot.base().commandWheelSpeeds(std::vector<double>(cmd.wheels.begin(), cmd.wheels.end()));
+      tick();
+      t += opt.controlPeriod;
+    }
+  }
+
+  bool canRotateHere(double toYaw) const {
+    const Pose2D e = localizer->estimate();
+    const double d = planner::wrapAngle(toYaw - e.yaw);
+    const int n = std::max(2, static_cast<int>(std::ceil(std::abs(d) / (5.0 * kPi / 180.0))));
+    for (int k = 0; k <= n; ++k) {
+      const planner::Pose2 X{e.x, e.y, e.yaw + d * k / n};
+      if (roadmap->footprintClearance(X) <= 0.02) return false;
+    }
+    return true;
+  }
+
+  void addObstacle(const CorridorBlock& b, const StopTask* stop) {
+    worlds::MapPolygon poly;
+    poly.name = "detected_obstacle_" + std::to_string(addedObstacles.size() + 1);
+    poly.kind = "obstacle";
+    poly.vertices = b.polygon;
+    map.obstacles.push_back(poly);
+    // Points on its faces are known from now on (a little margin for the range noise).
+    std::vector<Vec2> grown = b.polygon;
+    for (auto& v : grown)
+      v += 0.14 * (v - b.center).normalized();  // about 0.1 m on each side of the box
+    addedObstacles.push_back(grown);
+    const auto t0 = std::chrono::steady_clock::now();
+    roadmap = std::make_unique<planner::VoronoiRoadmap>(map, roadmapOptions);
+    const double ms =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    json d{{"obstacle", poly.name},    {"points", b.points},
+           {"ahead_m", b.alongPath},   {"center", {b.center.x(), b.center.y()}},
+           {"polygon", json::array()}, {"roadmap_rebuild_ms", ms}};
+    for (const auto& v : b.polygon)
+      d["polygon"].push_back({v.x(), v.y()});
+    note("obstacle_detected", stop, d);
+    journal.recordMetric(mission, "base.roadmap_rebuild_ms", ms, now());
+  }
+
+  // Gets off a pose the roadmap cannot start from (e.g. after a resume next to a bed): straight
+  // sideways to the roadmap line of this column.
+  void escapeIfNeeded(const StopTask* stop) {
+    const Pose2D e = localizer->estimate();
+    const std::string why = roadmap->checkPoint(Vec2(e.x, e.y));
+    if (why.empty()) return;
+    const auto& g = roadmap->grid();
+    const int i = static_cast<int>(std::floor((e.x - g.origin().x()) / g.resolution()));
+    int best = -1;
+    double bestD = 1e9;
+    for (int j = 0; j < g.height(); ++j) {
+      if (!g.inside(i, j)) continue;
+      const int c = g.index(i, j);
+      if (!roadmap->onRoadmap(c)) continue;
+      const double d = std::abs(g.cellCenter(c).y() - e.y);
+      if (d < bestD) {
+        bestD = d;
+        best = c;
+      }
+    }
+    if (best < 0 || bestD > 1.5) return;
+    const Vec2 target(e.x, g.cellCenter(best).y());
+    note("escape", stop, {{"why", why}, {"to", {target.x(), target.y()}}});
+    follow({Vec2(e.x, e.y), target}, e.yaw, opt.approachSpeed, false);
+  }
+
+  // Drives to goal (position and heading) along the roadmap, re-planning around what it finds.
+  LegResult driveLeg(const planner::Pose2& goal, const StopTask* stop) {
+    std::string last;
+    escapeIfNeeded(stop);
+    for (int attempt = 0; attempt < opt.maxLegAttempts; ++attempt) {
+      const Pose2D e = localizer->estimate();
+      double heading = e.yaw;
+      bool turnAtGoal = false;
+      const bool needTurn = opt.turnToTravelDirection &&
+                            std::abs(planner::wrapAngle(goal.theta - e.yaw)) > opt.headingTolerance;
+      if (needTurn) {
+        if (canRotateHere(goal.theta)) {
+          const FollowResult r = rotateTo(goal.theta);
+          if (r != FollowResult::kArrived) {
+            last = std::string("turn: ") + toString(r);
+            continue;
+          }
+          heading = goal.theta;
+        } else {
+          turnAtGoal = true;
+        }
+      } else if (!opt.turnToTravelDirection) {
+        heading = goal.theta;
+      }
+      const Pose2D s = localizer->estimate();
+      planner::PlanOptions po;
+      po.heading = heading;
+      planner::BasePath path;
+      try {
+        path = roadmap->plan(Vec2(s.x, s.y), goal.position(), po);
+      } catch (const Error& err) {
+        if (err.code() != ErrorCode::kNoSolution) throw;
+        return {false, "unreachable: " + err.reason()};
+      }
+      std::optional<CorridorBlock> block;
+      const FollowResult r = follow(path.points, heading, cruise, true, &block);
+      if (r == FollowResult::kBlocked && block) {
+        ++replans;
+        addObstacle(*block, stop);
+        last = "blocked";
+        continue;
+      }
+      if (r != FollowResult::kArrived) {
+        ++replans;
+        last = toString(r);
+        note("leg_retry", stop, {{"attempt", attempt + 1}, {"why", last}});
+        continue;
+      }
+      if (turnAtGoal) {
+        if (!canRotateHere(goal.theta))
+          return {false, "cannot turn to heading " + fmt(goal.theta) + " at the stop"};
+        const FollowResult rt = rotateTo(goal.theta);
+        if (rt != FollowResult::kArrived) {
+          last = std::string("turn: ") + toString(rt);
+          continue;
+        }
+      }
+      return {true, ""};
+    }
+    return {false, "gave up after " + std::to_string(opt.maxLegAttempts) +
+                       " attempts (last: " + last + ")"};
+  }
+
+  // ------------------------------------------------------------------ battery
+  double socPerSecond() const {
+    const double soc = robot.battery().battery().stateOfCharge;
+    const double dt = robot.clock().now() - timeRef;
+    if (socRef >= 0 && dt > 30.0 && socRef - soc > 1e-6) return (socRef - soc) / dt;
+    return opt.priorSocPerSecond;
+  }
+
+  void resetConsumption() {
+    socRef = robot.battery().battery().stateOfCharge;
+    timeRef = robot.clock().now();
+  }
+
+  double pathLengthToDock(const planner::Pose2& from) const {
+    const Vec2 dock = map.X_MapDock.translation().head<2>();
+    try {
+      return roadmap->plan(from.position(), dock).length;
+    } catch (const Error&) {
+      return 1.5 * (from.position() - dock).norm();
+    }
+  }
+
+  // Before a stop: enough charge for it and the way home from it?
+  void checkBattery(const StopTask& next) {
+    const double soc = robot.battery().battery().stateOfCharge;
+    const double rate = socPerSecond();
+    const double stopSeconds = stopsTimed > 0 ? stopSecondsSum / stopsTimed : 60.0;
+    const double need =
+        returnChargeNeeded(pathLengthToDock(next.X_MapStop), 0.0, rate, cruise, opt.batterySafety) +
+        opt.batterySafety * rate * stopSeconds;
+    if (soc - need >= opt.lowBattery) return;
+    note("battery_low", &next,
+         {{"state_of_charge", soc},
+          {"needed", need},
+          {"reserve", opt.lowBattery},
+          {"soc_per_second", rate}});
+    recharge(&next);
+  }
+
+  void recharge(const StopTask* next) {
+    transition("return_to_charge", 21, next);
+    const LegResult r = driveLeg(dockPose(), nullptr);
+    if (!r.ok) {
+      note("charge_failed", next, {{"why", "cannot reach the dock: " + r.reason}});
+      return;
+    }
+    transition("charging", 0, nullptr);
+    const double t0 = robot.clock().now();
+    bool charging = false;
+    while (robot.clock().now() - t0 < opt.chargeTimeout) {
+      robot.clock().sleep(2.0);
+      predict();
+      const BatteryState b = robot.battery().battery();
+      charging = charging || b.charging;
+      if (b.stateOfCharge >= opt.resumeBattery) break;
+      if (!charging && robot.clock().now() - t0 > 10.0) break;
+      if (now() - lastPoseRecord >= 30.0) {
+        recordPose();
+        progress();
+      }
+    }
+    ++recharges;
+    journal.putValue(mission, "recharges", std::to_string(recharges));
+    const double soc = robot.battery().battery().stateOfCharge;
+    note(charging ? "charged" : "charge_failed", nullptr,
+         {{"state_of_charge", soc},
+          {"seconds", robot.clock().now() - t0},
+          {"why", charging ? "" : "the dock does not charge"}});
+    resetConsumption();
+    transition("resume_after_charge", 2, next);
+  }
+
+  planner::Pose2 dockPose() const {
+    const Vec3 t = map.X_MapDock.translation();
+    const Vec3 x = map.X_MapDock.linear().col(0);
+    return {t.x(), t.y(), std::atan2(x.y(), x.x())};
+  }
+
+  // ------------------------------------------------------------------ plants and flowers
+  void finishStop(const StopTask& s, const std::string& status, const std::string& reason,
+                  double t0) {
+    stopDone[s.key] = status == "visited" ? "visited" : "skipped: " + reason;
+    journal.putValue(mission, "stop:" + s.key, stopDone[s.key]);
+    if (status != "visited") skipped.emplace_back(s.key, reason);
+    PlantRecord& r = plants[s.plantId];
+    r.leftSim = now();
+    bool all = true, anyVisited = false;
+    for (const auto& k : stopsOfPlant[s.plantId]) {
+      const auto it = stopDone.find(k);
+      if (it == stopDone.end())
+        all = false;
+      else if (it->second == "visited")
+        anyVisited = true;
+    }
+    if (status != "visited" && r.reason.empty()) r.reason = s.key + ": " + reason;
+    r.status = all ? (anyVisited ? "visited" : "skipped") : "visiting";
+    journal.recordPlant(mission, r);
+    if (referee) {
+      // Scoring side only (a resumed twin puts these back into the box); never read here.
+      journal.recordContacts(mission, referee->contacts());
+      json inBox = json::array();
+      for (const auto& f : referee->flowers())
+        if (f.status == "in_box") inBox.push_back(f.id);
+      journal.putValue(mission, "referee_in_box", inBox.dump());
+    }
+    stopSecondsSum += robot.clock().now() - t0;
+    ++stopsTimed;
+  }
+
+  std::string labelFor(const StopTask& s, const std::string& harvesterLabel) const {
+    const auto h = harvesterLabel.find('#');
+    return s.key + "/s" + std::to_string(session) + "#" +
+           (h == std::string::npos ? harvesterLabel : harvesterLabel.substr(h + 1));
+  }
+
+  void recordAttempt(const StopTask& s, const FlowerAttempt& a) {
+    FlowerRecord r;
+    r.label = labelFor(s, a.label);
+    r.plantId = s.plantId;
+    r.p_Map = a.p_Map_Flower;
+    r.hasCutPoint = a.p_Map_Cut.squaredNorm() > 0;
+    r.cutPoint_Map = a.p_Map_Cut;
+    r.believedRipe = a.believedRipe;
+    r.confidence = a.confidence;
+    r.result = a.result;
+    r.reason = a.reason;
+    r.attempts = a.attempts;
+    r.startSim = a.startTime + simOffset;
+    r.endSim = a.endTime + simOffset;
+    r.armSeconds = std::max(0.0, a.endTime - a.startTime);
+    r.perceptionMs = a.perceptionMs;
+    r.planningMs = a.planningMs;
+    if (referee) {
+      for (const auto& c : referee->contacts())
+        if (c.firstTime >= a.startTime - 1e-6 && c.firstTime <= a.endTime + 1e-6) {
+          ++r.contacts;
+          r.maxContactForce = std::max(r.maxContactForce, c.maxForce);
+        }
+      r.judged = true;
+      const Vec3 p = r.hasCutPoint ? a.p_Map_Cut : a.p_Map_Flower;
+      r.trueId = referee->flowerNear(a.p_Map_Flower, 0.08);
+      if (r.trueId.empty()) r.trueId = referee->flowerNear(p, 0.08);
+      for (const auto& f : referee->flowers())
+        if (f.id == r.trueId) {
+          r.trueType = f.type;
+          r.trueRipe = f.ripe;
+          r.trueStatus = f.status;
+        }
+    }
+    journal.recordFlower(mission, r);
+    for (const auto& o : a.overlays)
+      overlays.push_back(o);
+    if (a.attempts > 0) ++attempted;
+    if (a.result == "harvested") ++harvested;
+    if (a.result == "failed") ++failed;
+    progress();
+  }
+
+  void visitStop(const StopTask& s) {
+    const double t0 = robot.clock().now();
+    PlantRecord& rec = plants[s.plantId];
+    rec.status = "visiting";
+    if (rec.arrivedSim == 0) rec.arrivedSim = now();
+    journal.recordPlant(mission, rec);
+    if (!s.skipReason.empty()) {
+      transition("stop_skipped", 19, &s, json{{"stop", s.key}, {"why", s.skipReason}}.dump());
+      finishStop(s, "skipped", s.skipReason, t0);
+      return;
+    }
+    transition("drive_to_stop", 2, &s);
+    const double tDrive = robot.clock().now();
+    const LegResult leg = driveLeg(s.X_MapStop, &s);
+    rec.driveSeconds += robot.clock().now() - tDrive;
+    if (!leg.ok) {
+      transition("stop_skipped", 19, &s, json{{"stop", s.key}, {"why", leg.reason}}.dump());
+      finishStop(s, "skipped", leg.reason, t0);
+      return;
+    }
+    rec.hasStop = true;
+    rec.stop = localizer->estimate();
+    transition("survey", 3, &s);
+    const double tSurvey = robot.clock().now();
+    PlantSurvey sv;
+    try {
+      sv = harvester->survey(s.plantId, s.side);
+    } catch (const Error& e) {
+      sv.failure = e.what();
+    }
+    rec.surveySeconds += robot.clock().now() - tSurvey;
+    rec.viewpoints += sv.views;
+    rec.flowersDetected += static_cast<int>(sv.p_Map_Candidates.size());
+    note("survey_result", &s,
+         {{"views", sv.views},
+          {"detections", sv.detections},
+          {"candidates", sv.p_Map_Candidates.size()},
+          {"failure", sv.failure}});
+    if (!sv.failure.empty() && sv.views == 0) {
+      safeArm();
+      transition("stop_skipped", 19, &s,
+                 json{{"stop", s.key}, {"why", "survey failed: " + sv.failure}}.dump());
+      finishStop(s, "skipped", "survey failed: " + sv.failure, t0);
+      return;
+    }
+    if (!sv.flowersSeen) {
+      transition("no_flowers", 6, &s);
+      finishStop(s, "visited", "", t0);
+      return;
+    }
+    // Lateral approach (block 8).
+    transition("lateral_approach", 8, &s);
+    const double tApproach = robot.clock().now();
+    const Pose2D e = localizer->estimate();
+    const planner::Pose2 start{e.x, e.y, s.X_MapStop.theta};
+    bool approached = false;
+    std::vector<Vec2> back;
+    try {
+      const planner::LateralApproach la = planner::lateralApproach(map, footprint, start, s.side);
+      std::vector<Vec2> pts{start.position(), la.X_MapApproach.position()};
+      const FollowResult r = follow(pts, s.X_MapStop.theta, opt.approachSpeed, false);
+      approached = r == FollowResult::kArrived;
+      rec.approached = rec.approached || approached;
+      rec.approachDistance = la.travel;
+      back = {Vec2(localizer->estimate().x, localizer->estimate().y), start.position()};
+      if (!approached) note("approach_incomplete", &s, {{"why", toString(r)}});
+    } catch (const Error& err) {
+      note("approach_failed", &s, {{"why", err.reason()}});
+    }
+    rec.driveSeconds += robot.clock().now() - tApproach;
+    // Harvest (blocks 7, 9-18).
+    transition("harvest", 7, &s);
+    try {
+      harvester->harvest(s.plantId, s.side, [&](const FlowerAttempt& a) { recordAttempt(s, a); });
+    } catch (const Error& err) {
+      note("harvest_error", &s, {{"why", err.what()}});
+      safeArm();
+    }
+    // Retreat to the aisle line.
+    if (!back.empty()) {
+      transition("retreat", 8, &s);
+      const double tRetreat = robot.clock().now();
+      const FollowResult r = follow(back, s.X_MapStop.theta, opt.approachSpeed, false);
+      if (r != FollowResult::kArrived) note("retreat_incomplete", &s, {{"why", toString(r)}});
+      rec.driveSeconds += robot.clock().now() - tRetreat;
+    }
+    finishStop(s, "visited", "", t0);
+  }
+
+  void safeArm() {
+    try {
+      harvester->safeState();
+    } catch (const Error& e) {
+      note("safe_state_error", nullptr, {{"why", e.what()}});
+      robot.arm().stop();
+      robot.gripper().open();
+      robot.cutter().open();
+    }
+  }
+
+  // ------------------------------------------------------------------ run
+  void start() {
+    MissionInfo info;
+    info.worldName = known.data.name;
+    info.worldSeed = known.data.seed;
+    info.configJson = opt.configJson;
+    info.backend = opt.backend;
+    Eigen::Matrix3d P = Eigen::Matrix3d::Zero();
+    if (opt.resume) {
+      const auto id = journal.resumableMission();
+      if (!id)
+        throw Error(ErrorCode::kInvalidArgument, journal.path(), "--resume",
+                    "the journal holds no running mission to resume");
+      mission = *id;
+      const ResumeState rs = journal.resumeMission(mission);
+      session = journal.currentSession(mission);
+      simOffset = rs.lastSimTime;
+      for (const auto& [k, v] : rs.values)
+        if (k.rfind("stop:", 0) == 0) stopDone[k.substr(5)] = v;
+      if (rs.values.count("recharges")) recharges = std::stoi(rs.values.at("recharges"));
+      for (const auto& [id2, pr] : rs.plants)
+        if (plants.count(id2)) {
+          PlantRecord keep = pr;
+          keep.order = plants[id2].order;
+          plants[id2] = keep;
+        }
+      for (const auto& f : rs.flowers) {
+        if (f.attempts > 0) ++attempted;
+        if (f.result == "harvested") ++harvested;
+        if (f.result == "failed") ++failed;
+      }
+      Pose2D est = rs.lastPose ? rs.lastPose->estimate : Pose2D{};
+      if (!rs.lastPose) {
+        const auto d = dockPose();
+        est = {d.x, d.y, d.theta};
+      }
+      odomDistance = rs.lastPose ? rs.lastPose->odomDistance : 0;
+      P.diagonal() << 0.05 * 0.05, 0.05 * 0.05, 0.03 * 0.03;
+      localizer->reset(est, P);
+      transition("resume", 1, nullptr,
+                 json{{"session", session},
+                      {"stops_done", stopDone.size()},
+                      {"sim_offset", simOffset},
+                      {"estimate", {est.x, est.y, est.yaw}}}
+                     .dump());
+    } else {
+      mission = journal.beginMission(info);
+      const auto d = dockPose();
+      P.diagonal() << 0.02 * 0.02, 0.02 * 0.02, 0.01 * 0.01;
+      localizer->reset({d.x, d.y, d.theta}, P);
+      json plan = json::array();
+      for (const auto& s : stops)
+        plan.push_back({{"stop", s.key},
+                        {"pose", {s.X_MapStop.x, s.X_MapStop.y, s.X_MapStop.theta}},
+                        {"side", s.side},
+                        {"skip", s.skipReason}});
+      journal.putValue(mission, "plan", plan.dump());
+      for (const auto& [id, r] : plants)
+        journal.recordPlant(mission, r);
+      transition("start", 1, nullptr,
+                 json{{"stops", stops.size()}, {"plants", plants.size()}}.dump());
+    }
+    predict();
+    for (int k = 0; k < 3; ++k) {
+      robot.clock().sleep(opt.laserPeriod);
+      predict();
+      correctIfDue(true);
+    }
+    resetConsumption();
+  }
+
+  MissionResult run() {
+    start();
+    for (const auto& s : stops) {
+      if (stopDone.count(s.key)) continue;
+      if (s.skipReason.empty()) checkBattery(s);
+      try {
+        visitStop(s);
+      } catch (const Error& e) {
+        // A step that failed beyond its own recovery: record, make safe, go on.
+        note("stop_error", &s, {{"why", e.what()}});
+        robot.base().stop();
+        safeArm();
+        if (!stopDone.count(s.key))
+          finishStop(s, "skipped", std::string("error: ") + e.what(), robot.clock().now());
+      }
+    }
+    // Back to the dock (21) and a safe state (22).
+    transition("return_to_dock", 21, nullptr);
+    LegResult home = driveLeg(dockPose(), nullptr);
+    if (!home.ok) note("return_failed", nullptr, {{"why", home.reason}});
+    safeArm();
+    robot.base().stop();
+    robot.gripper().open();
+    robot.cutter().open();
+    robot.clock().sleep(0.5);
+    predict();
+    const Pose2D e = localizer->estimate();
+    const auto d = dockPose();
+    MissionResult res;
+    res.mission = mission;
+    res.atDock = std::hypot(e.x - d.x, e.y - d.y) < 0.15;
+    if (referee) {
+      const Pose2D tr = referee->trueBasePose();
+      res.atDock = std::hypot(tr.x - d.x, tr.y - d.y) < 0.15;
+    }
+    const HarvestStats hs = harvester->stats();
+    auto metric = [&](const std::string& n, double v) {
+      journal.recordMetric(mission, n, v, now());
+    };
+    metric("planner.arm_plans", hs.plans);
+    metric("planner.arm_plan_failures", hs.planFailures);
+    metric("planner.arm_plan_timeouts", hs.planTimeouts);
+    metric("planner.arm_replans", hs.replans);
+    metric("planner.arm_planning_ms_total", hs.planningMs);
+    metric("perception.captures", hs.captures);
+    metric("perception.frame_drops", hs.frameDrops);
+    metric("perception.ms_total", hs.perceptionMs);
+    metric("perception.reobservations", hs.reobservations);
+    metric("harvest.regrasps", hs.regrasps);
+    metric("harvest.cut_retries", hs.cutRetries);
+    metric("harvest.arm_seconds", hs.armSeconds);
+    metric("base.replans", replans);
+    metric("base.obstacles_detected", static_cast<double>(addedObstacles.size()));
+    metric("base.recharges", recharges);
+    metric("localization.corrections", laserCorrections);
+    metric("localization.accepted_fraction",
+           laserCorrections > 0 ? static_cast<double>(laserAccepted) / laserCorrections : 0.0);
+    res.status = res.atDock ? "finished" : "finished away from the dock: " + home.reason;
+    transition("done", 22, nullptr,
+               json{{"at_dock", res.atDock}, {"harvested_believed", harvested}}.dump());
+    for (const auto& [k, v] : stopDone)
+      (v == "visited" ? res.stopsVisited : res.stopsSkipped)++;
+    res.harvestedBelieved = harvested;
+    res.attempted = attempted;
+    res.recharges = recharges;
+    res.replans = replans;
+    res.obstaclesAdded = static_cast<int>(addedObstacles.size());
+    res.simSeconds = now();
+    res.wallSeconds = wall();
+    res.overlays = overlays;
+    res.harvest = hs;
+    res.skipped = skipped;
+    if (referee) journal.recordContacts(mission, referee->contacts());
+    journal.finishMission(mission, "finished",
+                          json{{"at_dock", res.atDock},
+                               {"stops_visited", res.stopsVisited},
+                               {"stops_skipped", res.stopsSkipped},
+                               {"harvested_believed", harvested},
+                               {"recharges", recharges},
+                               {"replans", replans}}
+                              .dump());
+    return res;
+  }
+};
+
+Mission::Mission(RobotInterface& robot, const robots::RobotDescription& description,
+                 const worlds::LoadedWorld& world, Journal& journal, const Referee* referee,
+                 MissionOptions options, MissionHooks hooks)
+    : impl_(std::make_unique<Impl>(robot, description, world, journal, referee, std::move(options),
+                                   std::move(hooks))) {}
+
+Mission::~Mission() = default;
+
+MissionResult Mission::run() {
+  return impl_->run();
+}
+
+const std::vector<StopTask>& Mission::plan() const {
+  return impl_->stops;
+}
+
+}  // namespace fiore::coordinator

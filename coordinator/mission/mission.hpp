@@ -1,0 +1,131 @@
+#pragma once
+// The picking mission: the state machine of the thesis' chapter 2 flow chart (blocks 1-22),
+// against core's RobotInterface only (never the twin).
+//
+//   start (1) -> for each plant stop, serpentine along the aisles:
+//     drive along the roadmap path (2): time law + tracking controller closed around the
+//       Localizer's estimate (odometry predicted every control step, laser corrections at
+//       ~7 Hz); the laser's unexplained points inside the path corridor mean a blocked aisle:
+//       the obstacle goes into the mission's copy of the floor map, the roadmap is rebuilt and
+//       the leg re-planned; an unreachable stop is skipped with its reason;
+//     survey (3-5): the camera looks at the plant from >= 2 viewpoints;
+//     flowers seen? (6) -> lateral approach (8) -> harvest each (7, 9-18) -> retreat;
+//     next plant (19), next row (20);
+//   battery low (the charge needed to get back to the dock from the next stop, measured
+//     consumption, safety factor) -> return to the dock, recharge, resume where it stopped;
+//   return to the dock (21), safe state (arm home, gripper and cutter open, base stopped) (22).
+//
+// Every transition, stop, flower outcome and pose is written to the Journal as it happens;
+// run() on a journal holding a running mission (MissionOptions::resume) continues it with the
+// unvisited stops only. No ground truth steers it: the world it is given has its flowers
+// removed before anything sees it; the optional Referee is asked only to score.
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "coordinator/harvest/harvester.hpp"
+#include "coordinator/journal/journal.hpp"
+#include "coordinator/journal/referee.hpp"
+#include "coordinator/localization/localizer.hpp"
+#include "coordinator/mission/mission_plan.hpp"
+#include "core/geometry.hpp"
+#include "core/robot_interface.hpp"
+
+namespace fiore::robots {
+struct RobotDescription;
+}
+namespace fiore::worlds {
+struct LoadedWorld;
+}
+
+namespace fiore::coordinator {
+
+struct MissionOptions {
+  int maxPlants = 0;    // 0 = every plant of the world; else the first N plants in visiting order
+  bool resume = false;  // continue the journal's running mission (error when there is none)
+  std::string backend = "twin";
+  std::string configJson = "{}";  // journaled with the mission
+  Pose X_Base_Laser = Pose(Eigen::Translation3d(0.42, 0.0, 0.30));
+
+  // ---- base control
+  double controlPeriod = 0.05;        // s, tracking controller + odometry prediction
+  double laserPeriod = 0.15;          // s between laser corrections (~7 Hz)
+  double posePeriod = 1.0;            // s between journaled pose samples
+  double cruiseSpeed = 0.0;           // m/s; <= 0: the robot description's cruise speed
+  double approachSpeed = 0.25;        // m/s for the lateral approach and retreat
+  double positionTolerance = 0.03;    // m at the end of a leg
+  double headingTolerance = 0.03;     // rad
+  double settleTimeout = 6.0;         // s after the time law ends
+  double maxTrackingError = 0.6;      // m: beyond it the leg is aborted and re-planned
+  int maxLegAttempts = 4;             // re-plans per leg (blocked aisle, divergence, timeout)
+  bool turnToTravelDirection = true;  // heading 0 / pi along the aisle (laser sees ahead)
+
+  // ---- battery
+  double lowBattery = 0.20;             // state of charge to keep in reserve when back at the dock
+  double resumeBattery = 0.95;          // charge to this before resuming
+  double batterySafety = 2.0;           // factor on the estimated return charge
+  double priorSocPerSecond = 1.5e-4;    // consumption assumed until measured (1/s)
+  double chargeTimeout = 6.0 * 3600.0;  // s of robot time waiting at the dock
+
+  HarvestOptions harvest;
+  CorridorOptions corridor;
+  LocalizerOptions localizer;
+};
+
+struct MissionProgress {
+  std::string state;
+  int stopsDone = 0, stopsTotal = 0;
+  int plantsDone = 0, plantsTotal = 0;
+  int harvested = 0, attempted = 0, failed = 0;
+  double simTime = 0;   // mission sim seconds (over sessions)
+  double wallTime = 0;  // this session, s
+  double battery = 0;
+};
+
+struct MissionHooks {
+  // Called at every journaled transition (and at least once per simulated second of driving).
+  std::function<void(const MissionProgress&)> progress;
+  // Called at every transition with its state name and the stop it concerns (nullptr when
+  // none): apps uses it to inject twin-side faults at the right moment (a blocked aisle).
+  std::function<void(const std::string& state, const StopTask* stop)> onTransition;
+};
+
+struct MissionResult {
+  std::int64_t mission = 0;
+  std::string status;  // "finished" or "aborted: <why>"
+  bool atDock = false;
+  int stopsVisited = 0, stopsSkipped = 0;
+  int harvestedBelieved = 0, attempted = 0;
+  int recharges = 0, replans = 0, obstaclesAdded = 0;
+  double simSeconds = 0, wallSeconds = 0;
+  std::vector<std::string> overlays;
+  HarvestStats harvest;
+  std::vector<std::pair<std::string, std::string>> skipped;  // stop key, reason
+};
+
+class Mission {
+ public:
+  // world: the greenhouse (its truth.flowers are discarded here). Throws fiore::Error for bad
+  // options or an unusable map (kInvalidArgument), a resume without a running mission.
+  Mission(RobotInterface& robot, const robots::RobotDescription& description,
+          const worlds::LoadedWorld& world, Journal& journal, const Referee* referee,
+          MissionOptions options, MissionHooks hooks = {});
+  ~Mission();
+  Mission(const Mission&) = delete;
+  Mission& operator=(const Mission&) = delete;
+
+  // Runs to the end (always back at the dock in a safe state unless the robot fails).
+  MissionResult run();
+
+  // The visiting plan (after construction): stops in order, with skip reasons.
+  const std::vector<StopTask>& plan() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace fiore::coordinator

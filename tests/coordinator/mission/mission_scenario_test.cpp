@@ -1,0 +1,382 @@
+// End to end: `fiore run` on a small generated greenhouse (1 bed, 4 plants, about 6 flowers),
+// clean, under each fault class, with a low battery, and killed (-9) and resumed. The report is
+// compared against the world's ground truth (read here from the world files) and the journal,
+// never against hard-coded outcomes.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <fcntl.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <sstream>
+#include <thread>
+
+#include "coordinator/journal/journal.hpp"
+#include "worlds/spec.hpp"
+#include "worlds/world.hpp"
+
+extern char** environ;
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+using namespace fiore;
+
+namespace {
+
+fs::path scratch() {
+  static const fs::path d =
+      fs::temp_directory_path() / ("fiore_mission_test_" + std::to_string(::getpid()));
+  fs::create_directories(d);
+  return d;
+}
+
+// The world, generated once per process from tests/coordinator/mission/data/small_world.json.
+const fs::path& worldDir() {
+  static const fs::path d = [] {
+    const fs::path dir = scratch() / "world";
+    worlds::writeWorld(
+        worlds::generateWorld(worlds::parseSpecFile(FIORE_TEST_DATA_DIR "/small_world.json")),
+        dir.string());
+    return dir;
+  }();
+  return d;
+}
+
+pid_t spawn(const std::vector<std::string>& args, const fs::path& log) {
+  std::vector<char*> argv;
+  argv.push_back(const_cast<char*>(FIORE_BINARY));
+  for (const auto& a : args)
+    argv.push_back(const_cast<char*>(a.c_str()));
+  argv.push_back(nullptr);
+  posix_spawn_file_actions_t fa;
+  posix_spawn_file_actions_init(&fa);
+  posix_spawn_file_actions_addopen(&fa, 1, (log.string() + ".out").c_str(),
+                                   O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  posix_spawn_file_actions_addopen(&fa, 2, (log.string() + ".err").c_str(),
+                                   O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  pid_t pid = -1;
+  const int rc = posix_spawn(&pid, FIORE_BINARY, &fa, nullptr, argv.data(), environ);
+  posix_spawn_file_actions_destroy(&fa);
+  return rc == 0 ? pid : -1;
+}
+
+int waitExit(pid_t pid) {
+  int status = 0;
+  if (waitpid(pid, &status, 0) != pid) return -1;
+  return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+}
+
+std::string readText(const fs::path& p) {
+  std::ifstream f(p);
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
+struct MissionRun {
+  int exitCode = -1;
+  fs::path out;
+  json report;
+  std::string stderrText;
+};
+
+// Runs `fiore run` to the end (results cached by name: several tests share one run).
+const MissionRun& runMission(const std::string& name, const std::vector<std::string>& extra) {
+  static std::map<std::string, MissionRun> cache;
+  auto it = cache.find(name);
+  if (it != cache.end()) return it->second;
+  MissionRun r;
+  r.out = scratch() / name;
+  std::vector<std::string> args{
+      "run", "--world", worldDir().string(), "--out", r.out.string(), "--seed", "5", "--quiet"};
+  args.insert(args.end(), extra.begin(), extra.end());
+  fs::create_directories(r.out);
+  const pid_t pid = spawn(args, r.out / "fiore");
+  r.exitCode = pid > 0 ? waitExit(pid) : -1;
+  r.stderrText = readText(r.out / "fiore.err");
+  const std::string text = readText(r.out / "report.json");
+  if (!text.empty()) r.report = json::parse(text);
+  return cache.emplace(name, r).first->second;
+}
+
+struct Truth {
+  int plants = 0, flowers = 0, ripe = 0;
+};
+Truth truth() {
+  const auto data = worlds::loadWorld(worldDir().string()).data;
+  Truth t;
+  t.plants = static_cast<int>(data.truth.plants.size());
+  t.flowers = static_cast<int>(data.truth.flowers.size());
+  for (const auto& f : data.truth.flowers)
+    t.ripe += f.ripe;
+  return t;
+}
+
+coordinator::Journal openJournal(const MissionRun& r) {
+  coordinator::JournalOptions o;
+  o.readOnly = true;
+  return coordinator::Journal::open((r.out / "journal.sqlite").string(), o);
+}
+
+// The robot ends at the dock (the referee's true pose of the last sample) and finished.
+void expectEndedAtDock(const MissionRun& r) {
+  ASSERT_EQ(r.exitCode, 0) << r.stderrText;
+  ASSERT_TRUE(r.report.is_object()) << r.stderrText;
+  EXPECT_EQ(r.report["status"], "finished");
+  auto j = openJournal(r);
+  const auto id = j.missions().back().id;
+  const auto poses = j.poses(id);
+  ASSERT_FALSE(poses.empty());
+  ASSERT_TRUE(poses.back().hasTruth);
+  EXPECT_LT(std::hypot(poses.back().truth.x, poses.back().truth.y), 0.15);
+  const auto events = j.events(id);
+  ASSERT_FALSE(events.empty());
+  EXPECT_EQ(events.back().state, "done");
+  EXPECT_EQ(events.back().block, 22);
+}
+
+double metric(const json& report, const std::string& group, const std::string& name) {
+  const json& g = report.at(group);
+  return g.contains(name) ? g.at(name).at("last").get<double>() : -1.0;
+}
+
+int eventsNamed(const MissionRun& r, const std::string& state) {
+  auto j = openJournal(r);
+  int n = 0;
+  for (const auto& e : j.events(j.missions().back().id))
+    n += e.state == state;
+  return n;
+}
+
+// Judged figures that must hold in every run: never a wrong pick, counts consistent.
+void expectSound(const MissionRun& r) {
+  const Truth t = truth();
+  const json& rep = r.report;
+  EXPECT_EQ(rep["world_flowers"]["total"], t.flowers);
+  EXPECT_EQ(rep["world_flowers"]["ripe"], t.ripe);
+  EXPECT_EQ(rep["wrongly_picked"], 0) << rep["wrongly_picked_flowers"];
+  EXPECT_LE(rep["harvested"].get<int>(), t.flowers);
+  EXPECT_EQ(rep["harvested"].get<int>(), rep["referee_flowers_in_box"].get<int>());
+  for (const auto& f : rep["flowers"])
+    if (f["outcome"] == "harvested") {
+      EXPECT_TRUE(f["ripe"].get<bool>()) << f;
+    }
+}
+
+}  // namespace
+
+TEST(MissionScenario, SmallGreenhouseEndToEnd) {
+  const MissionRun& r = runMission("clean", {});
+  expectEndedAtDock(r);
+  expectSound(r);
+  const Truth t = truth();
+  ASSERT_GT(t.ripe, 0);
+  // Every plant visited (from both aisles), the box holds what the robot harvested.
+  EXPECT_EQ(r.report["plants"]["planned"], t.plants);
+  EXPECT_EQ(r.report["plants"]["visited"], t.plants);
+  EXPECT_GE(r.report["harvest_success"].get<double>(), 0.6) << r.report.dump(2);
+  EXPECT_GT(r.report["time_per_harvested_flower"]["arm"]["count"].get<int>(), 0);
+  // The localization held: error against the twin's truth stays small.
+  EXPECT_LT(r.report["localization_error"]["position_m"]["p95"].get<double>(), 0.08);
+  // The artefacts exist.
+  for (const char* f : {"journal.sqlite", "report.json", "report.txt", "run.png"})
+    EXPECT_TRUE(fs::exists(r.out / f)) << f;
+  EXPECT_NE(readText(r.out / "fiore.out").find("harvest"), std::string::npos);
+}
+
+// Several fault classes share one run (ctest runs every TEST in its own process, so a run per
+// class would multiply the suite's time); each class is checked for its own evidence of the
+// fault and of the recovery. Two plants (four stops) are enough to meet every fault.
+TEST(MissionScenario, ArmFaultsGraspSlipCutFailurePlannerTimeoutRecover) {
+  const MissionRun& r =
+      runMission("arm_faults", {"--max-plants", "3", "--fault", "grasp-slip:0.5", "--fault",
+                                "cut-failure:0.4", "--fault", "planner-timeout:3"});
+  expectEndedAtDock(r);
+  expectSound(r);
+  {
+    SCOPED_TRACE("grasp slip: a slipped flower is not in the box, the mission goes on");
+    const int believed = r.report["robot"]["harvested_believed"];
+    const int inBox = r.report["harvested"];
+    const auto& failed = r.report["robot"]["failed_by_reason"];
+    EXPECT_TRUE(believed > inBox || failed.contains("dropped") ||
+                r.report["knocked_off"].get<int>() > 0)
+        << r.report.dump(2);
+  }
+  {
+    SCOPED_TRACE("cut failure: the harvester cuts again");
+    EXPECT_GT(metric(r.report, "metrics", "harvest.cut_retries"), 0) << r.report["metrics"];
+  }
+  {
+    SCOPED_TRACE("planner timeout: exactly the forced ones, then re-planned");
+    EXPECT_GE(metric(r.report, "planner", "planner.arm_plan_timeouts"), 3) << r.report["planner"];
+    EXPECT_GT(metric(r.report, "planner", "planner.arm_replans"), 0) << r.report["planner"];
+  }
+  EXPECT_GT(r.report["robot"]["attempted"].get<int>(), 0);
+}
+
+TEST(MissionScenario, SensorFaultsFalsePositiveFrameDropOdometryDriftRecover) {
+  const MissionRun& r =
+      runMission("sensor_faults", {"--max-plants", "3", "--fault", "false-positive:0.5", "--fault",
+                                   "frame-drop:0.3", "--fault", "odometry-drift:0.1"});
+  expectEndedAtDock(r);
+  {
+    SCOPED_TRACE("false positive: painted blobs are never picked as flowers");
+    expectSound(r);
+  }
+  {
+    SCOPED_TRACE("frame drop: captures failed and the survey / close views went on");
+    EXPECT_GT(metric(r.report, "perception", "perception.frame_drops"), 0)
+        << r.report["perception"];
+    EXPECT_GT(r.report["plants"]["visited"].get<int>(), 0);
+  }
+  {
+    SCOPED_TRACE("odometry drift: 10 % wheel slip, the laser keeps the estimate on the truth");
+    EXPECT_GT(r.report["distance_driven"].get<double>(), 5.0);
+    EXPECT_LT(r.report["localization_error"]["position_m"]["p95"].get<double>(), 0.10);
+  }
+  EXPECT_GT(r.report["harvested"].get<int>(), 0);
+}
+
+TEST(MissionScenario, BlockedAisleIsDetectedAndReplanned) {
+  const MissionRun& r = runMission("blocked", {"--fault", "blocked-aisle"});
+  expectEndedAtDock(r);
+  expectSound(r);
+  EXPECT_GE(eventsNamed(r, "obstacle_detected"), 1);
+  EXPECT_GT(metric(r.report, "metrics", "base.replans"), 0);
+  // Stops were either visited or skipped with a reason; the plants behind the crate are
+  // reached from the other end or the other aisle.
+  for (const auto& s : r.report["plants"]["skipped_plants"])
+    EXPECT_FALSE(s["reason"].get<std::string>().empty());
+  EXPECT_GT(r.report["plants"]["visited"].get<int>(), 0);
+  // The truth never overlapped the crate: no bumper contact with it.
+  EXPECT_EQ(r.report["contacts"]["by_kind"].value("other", json::object()).value("count", 0), 0)
+      << r.report["contacts"];
+}
+
+TEST(MissionScenario, LowBatteryReturnsToChargeAndResumes) {
+  const fs::path cfg = scratch() / "battery.json";
+  std::ofstream(cfg) << R"({"battery": {"capacity_wh": 20.0, "initial_state_of_charge": 0.30},
+                            "low_battery": 0.25})";
+  const MissionRun& r = runMission("battery", {"--config", cfg.string(), "--max-plants", "2"});
+  expectEndedAtDock(r);
+  expectSound(r);
+  EXPECT_GE(eventsNamed(r, "charging"), 1);
+  EXPECT_GE(eventsNamed(r, "charged"), 1);
+  EXPECT_GE(eventsNamed(r, "resume_after_charge"), 1);
+  EXPECT_EQ(r.report["plants"]["visited"], 2);
+}
+
+TEST(MissionScenario, BadInputIsAClearError) {
+  const fs::path out = scratch() / "bad";
+  fs::create_directories(out);
+  auto runArgs = [&](const std::vector<std::string>& a, const std::string& tag) {
+    const pid_t pid = spawn(a, out / tag);
+    const int rc = waitExit(pid);
+    return std::make_pair(rc, readText(out / (tag + ".err")));
+  };
+  auto [rc1, e1] = runArgs({"run", "--world", "/nonexistent/world", "--out", out.string()}, "a");
+  EXPECT_EQ(rc1, 3);
+  EXPECT_NE(e1.find("/nonexistent/world"), std::string::npos) << e1;
+  auto [rc2, e2] = runArgs(
+      {"run", "--world", worldDir().string(), "--out", out.string(), "--fault", "warp"}, "b");
+  EXPECT_EQ(rc2, 3);
+  EXPECT_NE(e2.find("unknown fault 'warp'"), std::string::npos) << e2;
+  const fs::path spec = out / "bad_spec.json";
+  std::ofstream(spec) << R"({"name": "bad", "beds": {"count": 0}})";
+  auto [rc3, e3] = runArgs({"run", "--spec", spec.string(), "--out", out.string()}, "c");
+  EXPECT_EQ(rc3, 3);
+  EXPECT_NE(e3.find("beds.count"), std::string::npos) << e3;
+  auto [rc4, e4] = runArgs({"run", "--resume", "--out", (out / "nothing").string()}, "d");
+  EXPECT_EQ(rc4, 3);
+  EXPECT_NE(e4.find("resume"), std::string::npos) << e4;
+}
+
+TEST(MissionScenario, KillNineAndResume) {
+  const fs::path out = scratch() / "resume";
+  fs::create_directories(out);
+  const std::vector<std::string> args{
+      "run", "--world", worldDir().string(), "--out", out.string(), "--seed", "5", "--quiet"};
+  const pid_t pid = spawn(args, out / "first");
+  ASSERT_GT(pid, 0);
+  // Kill once the journal holds a flower outcome (or a finished stop) and the run is not over.
+  const fs::path jpath = out / "journal.sqlite";
+  std::set<std::string> doneBefore;
+  std::vector<coordinator::FlowerRecord> flowersBefore;
+  bool killed = false;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::minutes(5);
+  while (std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    int status = 0;
+    if (waitpid(pid, &status, WNOHANG) == pid) break;  // finished before we could kill it
+    if (!fs::exists(jpath)) continue;
+    try {
+      coordinator::JournalOptions o;
+      o.readOnly = true;
+      auto j = coordinator::Journal::open(jpath.string(), o);
+      const auto ms = j.missions();
+      if (ms.empty()) continue;
+      const auto rs = j.resumeState(ms.back().id);
+      bool outcome = false;
+      for (const auto& f : rs.flowers)
+        outcome = outcome || f.result == "harvested";
+      if (!outcome) continue;
+      kill(pid, SIGKILL);
+      waitExit(pid);
+      killed = true;
+      // What the journal holds after the kill.
+      auto j2 = coordinator::Journal::open(jpath.string(), o);
+      const auto rs2 = j2.resumeState(ms.back().id);
+      for (const auto& [k, v] : rs2.values)
+        if (k.rfind("stop:", 0) == 0) doneBefore.insert(k.substr(5));
+      flowersBefore = rs2.flowers;
+      break;
+    } catch (const std::exception&) {
+      continue;  // the journal may be mid-creation
+    }
+  }
+  ASSERT_TRUE(killed) << "the mission ended before an outcome was journaled";
+  ASSERT_FALSE(flowersBefore.empty());
+  const pid_t pid2 = spawn({"run", "--resume", "--out", out.string(), "--quiet"}, out / "second");
+  ASSERT_EQ(waitExit(pid2), 0) << readText(out / "second.err");
+  const json rep = json::parse(readText(out / "report.json"));
+  EXPECT_EQ(rep["sessions"], 2);
+  EXPECT_EQ(rep["status"], "finished");
+  EXPECT_EQ(rep["wrongly_picked"], 0);
+  coordinator::JournalOptions o;
+  o.readOnly = true;
+  auto j = coordinator::Journal::open(jpath.string(), o);
+  const auto id = j.missions().back().id;
+  // No stop finished before the kill was driven to again in the second session.
+  for (const auto& e : j.events(id)) {
+    if (e.session != 2 || e.state != "drive_to_stop") continue;
+    const std::string stop = json::parse(e.detail).value("stop", "");
+    EXPECT_EQ(doneBefore.count(stop), 0u) << stop << " visited twice";
+  }
+  // No recorded outcome lost; no real flower harvested twice.
+  const auto rs = j.resumeState(id);
+  std::set<std::string> labels;
+  for (const auto& f : rs.flowers)
+    labels.insert(f.label);
+  for (const auto& f : flowersBefore)
+    EXPECT_EQ(labels.count(f.label), 1u) << f.label;
+  std::set<std::string> harvestedIds;
+  int harvestedRecords = 0;
+  for (const auto& f : rs.flowers)
+    if (f.result == "harvested" && !f.trueId.empty()) {
+      ++harvestedRecords;
+      EXPECT_TRUE(harvestedIds.insert(f.trueId).second) << f.trueId << " harvested twice";
+    }
+  // The box holds the flowers of both sessions (restored ones included).
+  EXPECT_GE(rep["harvested"].get<int>(), 1);
+  EXPECT_LE(rep["harvested"].get<int>(), harvestedRecords);
+  // Every plant visited over the two sessions.
+  EXPECT_EQ(rep["plants"]["visited"], truth().plants);
+}
