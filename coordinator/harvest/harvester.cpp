@@ -156,9 +156,11 @@ struct Harvester::Impl {
     if (opt.surveyViewpoints < 1 || opt.maxReobserve < 0 || opt.maxReplan < 0 ||
         opt.maxRegrasp < 0 || opt.maxCutRetries < 0 || !(opt.stepTimeout > 0) ||
         !(opt.planningTime > 0) || !(opt.velocityScaling > 0 && opt.velocityScaling <= 1) ||
-        !(opt.accelerationScaling > 0 && opt.accelerationScaling <= 1))
+        !(opt.accelerationScaling > 0 && opt.accelerationScaling <= 1) ||
+        opt.preGraspCandidates < 1 || !(std::abs(opt.graspDepth) <= 0.05))
       throw Error(ErrorCode::kInvalidArgument, kSrc, "options",
-                  "viewpoints >= 1, retries >= 0, timeouts > 0, scalings in (0, 1]");
+                  "viewpoints >= 1, retries >= 0, timeouts > 0, scalings in (0, 1], "
+                  "preGraspCandidates >= 1, |graspDepth| <= 0.05 m");
     forcedLeft = opt.forcedPlannerTimeouts;
     pedParams.cut_from_flower = opt.cutFromFlower;
     model = std::make_shared<const Model>(R.model);
@@ -307,12 +309,13 @@ struct Harvester::Impl {
   std::string moveTo(const planner::PlanGoal& goal, const planner::AllowedCollisions& allowed,
                      double* planningMs) {
     std::string reason;
+    double planningTime = opt.planningTime;
     for (int attempt = 0; attempt <= opt.maxReplan; ++attempt) {
       planner::MotionPlanRequest req;
       req.start_state = state();
       req.goal = goal;
       req.planner_id = opt.plannerId;
-      req.allowed_planning_time = opt.planningTime;
+      req.allowed_planning_time = planningTime;
       req.max_velocity_scaling_factor = opt.velocityScaling;
       req.max_acceleration_scaling_factor = opt.accelerationScaling;
       req.allowed = allowed;
@@ -345,6 +348,7 @@ struct Harvester::Impl {
         case planner::PlanErrorCode::kTimedOut:
           ++st.planTimeouts;
           reason = "plan_timeout";
+          planningTime *= 2;  // a narrow passage: the re-plan gets twice the time (wall only)
           break;
         case planner::PlanErrorCode::kNoIkSolution: reason = "no_ik"; break;
         default: reason = "plan_failed"; break;
@@ -385,11 +389,13 @@ struct Harvester::Impl {
   }
 
   // Straight line of the tool to X_MapGoal (thesis 4.4.1-4.4.2), executed. "" or the reason.
+  // With `from`: planned from that state and not executed (a feasibility check).
   std::string straightTo(const Pose& X_MapGoal, const planner::AllowedCollisions& allowed,
-                         double* planningMs, bool retryWithLeaves) {
+                         double* planningMs, bool retryWithLeaves,
+                         const planner::RobotState* from = nullptr) {
     for (int pass = 0; pass < 2; ++pass) {
       planner::CartesianApproachRequest req;
-      req.start_state = state();
+      req.start_state = from ? *from : state();
       req.X_MapGoal = X_MapGoal;
       req.allowed = allowed;
       if (pass == 1) {
@@ -408,6 +414,7 @@ struct Harvester::Impl {
       if (planningMs) *planningMs += ms;
       if (r.error_code == planner::PlanErrorCode::kSuccess ||
           (r.error_code == planner::PlanErrorCode::kTimedOut && r.final_position_error < 0.004)) {
+        if (from) return "";
         if (!execute(r.trajectory)) return "timeout";
         return "";
       }
@@ -765,8 +772,9 @@ struct Harvester::Impl {
     return c;
   }
 
+  // firstView > 0: a second look after the jaws missed (other viewpoints than the first's).
   void attemptFlower(FlowerAttempt& a, const Vec3& p0, const std::string& object, int side,
-                     std::vector<Target>& targets, std::vector<Vec3>& handled) {
+                     std::vector<Target>& targets, std::vector<Vec3>& handled, int firstView = 0) {
     a.result = "failed";
     Vec3 p = p0;
     std::optional<Close> cv;
@@ -774,7 +782,7 @@ struct Harvester::Impl {
     std::string why;
     // 1. Close view at eta, re-observed from other viewpoints when the flower or its peduncle is
     //    not seen.
-    for (int view = 0; view <= opt.maxReobserve + 1; ++view) {
+    for (int view = firstView; view <= firstView + opt.maxReobserve + 1; ++view) {
       if (view > 0) ++st.reobservations;
       cv = closeView(p, side, view, a, &why);
       if (!cv) continue;
@@ -868,29 +876,44 @@ struct Harvester::Impl {
       if (grasp > 0) ++st.regrasps;
       ++a.attempts;
       ++st.attempted;
-      const std::string r = graspAndCut(a, cut, axis, viewDir, object);
+      // A re-grasp after a miss reaches deeper, then shallower: the jaws missed the peduncle in
+      // the approach direction (the close view's depth error), nothing else changed.
+      static constexpr double kRegraspDepth[] = {0.0, 0.012, -0.012};
+      const std::string r =
+          graspAndCut(a, cut, axis, viewDir, object, opt.graspDepth + kRegraspDepth[grasp % 3]);
       if (r.empty()) {
         a.result = "harvested";
         a.reason.clear();
         return;
       }
       a.reason = r;
-      if (r != "grasp_missed") return;
-      // Re-grasp: the jaws missed; back at the pre-grasp, try again from a refreshed view.
+      if (r != "grasp_missed") break;
+    }
+    // The jaws kept missing: the cut point is off. Look again from other viewpoints (a new
+    // peduncle estimate) and grasp once more. (Doing the same after cut_failed measured no
+    // better: the second look rarely confirms the flower.)
+    if (firstView == 0 && a.reason == "grasp_missed") {
+      log::debug("harvest: " + a.label + " missed: looking again from other viewpoints");
+      attemptFlower(a, a.p_Map_Flower, object, side, targets, handled, opt.maxReobserve + 2);
     }
   }
 
   // One grasp-cut-drop cycle. "" on success, else the reason.
   std::string graspAndCut(FlowerAttempt& a, const Vec3& cut, const Vec3& axis, const Vec3& viewDir,
-                          const std::string& object) {
+                          const std::string& object, double depth) {
     const double dPre = 0.08;
     const planner::RobotState s0 = state();
     const Pose X_MapArm = X_Map_ArmBase();
     const Vec3 shoulder = X_MapArm.translation();
     planner::AllowedCollisions leaves = leavesOf(a.plantId);
     planner::AllowedCollisions none;
-    std::optional<Eigen::VectorXd> qPre;
-    Pose X_Grasp = Pose::Identity();
+    struct PreCand {
+      Eigen::VectorXd q;
+      Pose X_Grasp;
+      int pass;
+      double cost;
+    };
+    std::vector<PreCand> pres;
     bool anyIk = false;
     const Eigen::VectorXd qNow = armOf(s0);
     const Vec3 u = (cut - shoulder).normalized();
@@ -899,9 +922,19 @@ struct Harvester::Impl {
     planner::AllowedCollisions targetLeaves = targetOnly;
     for (const auto& e : leaves.entries())
       targetLeaves.allow(e.first, e.second);
-    for (int pass = 0; pass < 2 && !qPre; ++pass) {
-      double bestCost = std::numeric_limits<double>::infinity();
-      int feasible = 0;
+    // Pass 2: the other perceived flowers passable too (4 cm spheres about their visible
+    // surface, larger than the blooms; a brushed bloom yields like a leaf).
+    planner::AllowedCollisions targetLeavesFlowers = targetLeaves;
+    targetLeavesFlowers.allowPrefix("*", "perceived/");
+    planner::AllowedCollisions leavesFlowers = leaves;
+    leavesFlowers.allowPrefix("*", "perceived/");
+    const planner::AllowedCollisions* passAllowed[] = {&targetOnly, &targetLeaves,
+                                                       &targetLeavesFlowers};
+    const planner::AllowedCollisions* moveAllowed[] = {&none, &leaves, &leavesFlowers};
+    for (int pass = 0; pass < 3; ++pass) {
+      if (pass == 2 && !pres.empty()) break;
+      std::vector<PreCand> found;
+      int backward = 0, noIk = 0, noBranch = 0;
       for (int k = 0; k < 12; ++k) {
         const double roll = -180.0 + 30.0 * k;
         Pose G;
@@ -911,42 +944,90 @@ struct Harvester::Impl {
           continue;
         }
         const Vec3 z = G.linear().col(2);
-        if (z.dot(u) < -0.3) continue;  // toward the robot: the arm would reach around it
+        if (z.dot(u) < -0.3) {  // toward the robot: the arm would reach around it
+          ++backward;
+          continue;
+        }
+        G = Eigen::Translation3d(depth * z) * G;
         const Pose P = Eigen::Translation3d(-dPre * z) * G;
         const auto gs = kin.inverse(X_MapArm.inverse() * G);
         const auto ps = kin.inverse(X_MapArm.inverse() * P);
-        if (gs.empty() || ps.empty()) continue;
+        if (gs.empty() || ps.empty()) {
+          ++noIk;
+          continue;
+        }
         anyIk = true;
         std::vector<Eigen::VectorXd> pre, grs;
         std::vector<bool> usable;
         for (const auto& sol : ps) {
           pre.push_back(sol.q);
-          usable.push_back(!inCollision(withArm(s0, sol.q), pass == 0 ? targetOnly : targetLeaves));
+          usable.push_back(!inCollision(withArm(s0, sol.q), *passAllowed[pass]));
         }
         for (const auto& sol : gs)
           grs.push_back(sol.q);
         const BranchChoice b = chooseBranch(pre, usable, grs);
-        if (b.pre < 0 || b.distance > 1.0) continue;
-        ++feasible;
-        const Eigen::VectorXd& q = pre[static_cast<std::size_t>(b.pre)];
-        // Cheapest: short joint motion from here, approach moving away from the robot.
-        const double cost = moveTime(q, qNow) - 0.5 * z.dot(u);
-        if (cost < bestCost) {
-          bestCost = cost;
-          qPre = q;
-          X_Grasp = G;
+        if (b.pre < 0 || b.distance > 1.0) {
+          ++noBranch;
+          continue;
         }
+        const Eigen::VectorXd& q = pre[static_cast<std::size_t>(b.pre)];
+        bool known = false;
+        for (const auto& c : pres)
+          known = known || (c.q - q).norm() < 1e-3;
+        if (known) continue;
+        // Cheapest: short joint motion from here, approach moving away from the robot.
+        found.push_back({q, G, pass, moveTime(q, qNow) - 0.5 * z.dot(u)});
       }
+      std::stable_sort(found.begin(), found.end(),
+                       [](const PreCand& x, const PreCand& y) { return x.cost < y.cost; });
       log::debug("harvest: " + a.label + " grasp pass " + std::to_string(pass) + ": " +
-                 std::to_string(feasible) + " feasible approach directions");
+                 std::to_string(found.size()) + " feasible approach directions (rejected: " +
+                 std::to_string(backward) + " toward the robot, " + std::to_string(noIk) +
+                 " no IK, " + std::to_string(noBranch) + " no free pre-grasp on the branch)");
+      for (auto& c : found)
+        pres.push_back(std::move(c));
     }
-    if (!qPre) return anyIk ? "plan_failed" : "no_ik";
+    if (pres.empty()) return anyIk ? "plan_failed" : "no_ik";
     robot.gripper().open();
-    std::string r = moveToJoints(*qPre, {}, &a.planningMs);
-    if (!r.empty()) return r;
-    // 3. Straight approach to the grasp.
     planner::AllowedCollisions target;
     if (scene->findObject(object)) target = planner::graspAllowedCollisions(*scene, {object});
+    // Candidates whose straight approach is blocked (stem, tub, other flowers) are dropped
+    // before the arm moves: checked from the candidate's pre-grasp.
+    {
+      std::vector<PreCand> open;
+      std::string blocked;
+      for (auto& c : pres) {
+        const planner::RobotState from = withArm(s0, c.q);
+        const std::string why =
+            straightTo(c.X_Grasp, target, &a.planningMs, opt.allowLeafContactOnApproach, &from);
+        if (why.empty())
+          open.push_back(std::move(c));
+        else
+          blocked = why;
+      }
+      log::debug("harvest: " + a.label + " " + std::to_string(open.size()) + " of " +
+                 std::to_string(pres.size()) + " approach directions clear");
+      if (open.empty()) return blocked;
+      pres = std::move(open);
+    }
+    std::string r;
+    Pose X_Grasp = Pose::Identity();
+    const int maxReplan = opt.maxReplan;
+    for (std::size_t i = 0; i < pres.size() && static_cast<int>(i) < opt.preGraspCandidates; ++i) {
+      // One plan per candidate (plus the leaves re-plan of the last): a pocket the planner cannot
+      // reach in time is better left for another approach direction than retried.
+      opt.maxReplan =
+          i + 1 < pres.size() && static_cast<int>(i) + 1 < opt.preGraspCandidates ? 0 : maxReplan;
+      r = moveToJoints(pres[i].q, *moveAllowed[pres[i].pass], &a.planningMs);
+      opt.maxReplan = maxReplan;
+      if (r.empty()) {
+        X_Grasp = pres[i].X_Grasp;
+        break;
+      }
+      if (r == "timeout") return r;
+    }
+    if (!r.empty()) return r;
+    // 3. Straight approach to the grasp.
     r = straightTo(X_Grasp, target, &a.planningMs, opt.allowLeafContactOnApproach);
     if (!r.empty()) return r;
     // 4. Grasp.
@@ -981,6 +1062,10 @@ struct Harvester::Impl {
       robot.clock().sleep(0.05);
       cutOk = robot.cutter().cutCount() > before;
       robot.cutter().open();
+      // A blade stopped short of its closed stop (stalled on the severed stub) reports the cut
+      // only once it is opened: count again before calling the cut failed.
+      robot.clock().sleep(0.02);
+      cutOk = cutOk || robot.cutter().cutCount() > before;
       if (!cutOk) robot.clock().sleep(0.15);
     }
     if (!cutOk) {

@@ -44,6 +44,14 @@ struct HarvestOptions {
   // When the close views see a ripe bloom but never its peduncle: estimate the axis from the
   // stem (map geometry) toward the flower at the world's middle peduncle elevation.
   bool peduncleFallback = true;
+  // m: the grasp frame (tool0, the jaw tips; jaws span tool z -0.045 .. +0.010) lies this far
+  // beyond the cut point along the approach. 0.02 (peduncle mid-jaw) measured worse: the open
+  // blade, reaching 0.04 past the tips, then hits the stem on short peduncles. A re-grasp after
+  // a miss adds +0.012, then -0.012 m.
+  double graspDepth = 0.0;
+  // Pre-grasp candidates (approach directions whose straight approach is clear) tried in turn
+  // when planning to one fails (>= 1).
+  int preGraspCandidates = 3;
   // Kept for the published contract; NOT honoured yet: OMPL's RNG is process-wide and can only
   // be seeded before its first use, so runs are not bit-reproducible.
   unsigned seed = 1;

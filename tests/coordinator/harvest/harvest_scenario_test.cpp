@@ -3,8 +3,11 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <ompl/util/RandomNumbers.h>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
+#include <limits>
 #include <memory>
 
 #include "coordinator/harvest/harvester.hpp"
@@ -20,6 +23,14 @@
 
 namespace fiore::coordinator {
 namespace {
+
+// OMPL's RNG is process-wide and can be seeded once, before any planner exists: seeded at static
+// initialization so a run is repeatable (FIORE_HARVEST_OMPL_SEED overrides the seed).
+const bool kOmplSeeded = [] {
+  const char* e = std::getenv("FIORE_HARVEST_OMPL_SEED");
+  ompl::RNG::setSeed(e ? static_cast<std::uint_fast32_t>(std::strtoul(e, nullptr, 10)) : 7u);
+  return true;
+}();
 
 const robots::RobotDescription& description() {
   static const robots::RobotDescription r = robots::loadRobotDescription();
@@ -270,8 +281,12 @@ TEST(HarvestScenario, HarvestsRipeFlowersWithPerceptionInTheLoop) {
       inBox, ripe, 100.0 * inBox / std::max(1, ripe), seconds / std::max(1, inBox));
   ASSERT_GE(ripe, 3);
   EXPECT_EQ(wrong, 0);
-  // Measured 33-100 % per plant (50 % typical, see the printed line; issue #7's goal is 95 %):
-  // the floor guards against regressions, not the goal.
+  // Measured over OMPL seeds 1-6 (two runs each): 89-92 % in total, 50-100 % per run (the
+  // misses: a cut flower falling out during the carry, a planner timeout on seed 23's top
+  // flower; issue #7's goal is 95 %). Was 33-67 % before the blocked-approach pre-check,
+  // the second look after a miss and the late cut count. The floor guards against regressions
+  // with a margin below the worst run (planning times are wall clock, so a loaded CI machine
+  // times out more plans than a quiet one).
   EXPECT_GE(inBox * 3, ripe);
   // What the harvester believes it harvested is in the box (no false claims beyond one).
   EXPECT_LE(harvested, inBox + 1);
@@ -327,6 +342,26 @@ TEST(HarvestScenario, HarvestsWithoutASurveyAndWritesOverlays) {
       overlays += std::filesystem::exists(p);
   EXPECT_GT(overlays, 0);
   std::filesystem::remove_all(rc.options.overlayDir);
+}
+
+TEST(HarvestScenario, RejectsBadGraspOptions) {
+  const auto& R = description();
+  const worlds::LoadedWorld& world = smallWorld(11);
+  const worlds::LoadedWorld known = robotView(world);
+  twin::Twin tw(R, world, {});
+  twin::TwinRobot robot(tw);
+  auto estimate = [&]() { return tw.basePose(); };
+  for (int k = 0; k < 3; ++k) {
+    HarvestOptions o;
+    if (k == 0) o.preGraspCandidates = 0;
+    if (k == 1) o.graspDepth = 0.2;
+    if (k == 2) o.graspDepth = std::numeric_limits<double>::quiet_NaN();
+    EXPECT_THROW(Harvester(robot, R, known, o, estimate), Error) << k;
+  }
+  HarvestOptions ok;
+  ok.graspDepth = -0.01;
+  ok.preGraspCandidates = 1;
+  EXPECT_NO_THROW(Harvester(robot, R, known, ok, estimate));
 }
 
 }  // namespace
