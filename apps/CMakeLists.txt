@@ -25,6 +25,8 @@ target_sources(fiore PRIVATE perception_commands.cpp)
 target_link_libraries(fiore PRIVATE fiore::apps_perception_eval)
 # fiore run: the picking mission (coordinator) on a backend (apps/backends.cpp)
 target_sources(fiore PRIVATE run_commands.cpp backends.cpp twin_referee.cpp)
+# mission.* of `fiore serve` (server/mission_control.hpp) on the same machinery
+target_sources(fiore PRIVATE mission_service.cpp)
 target_link_libraries(fiore PRIVATE fiore::coordinator_mission fiore::coordinator_journal)
 # fiore twin ros-emulate (hardware/ros_emulator, built only when the ROS 1 packages are present)
 target_sources(fiore PRIVATE ros_commands.cpp)

@@ -201,6 +201,8 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::Range(0.001, 3600.0));
   serveCmd->add_flag("--default-world", serveOpt.defaultWorld, "Load the embedded default world");
+  serveCmd->add_option("--missions-dir", serveOpt.missionsDir, "mission.start output (no out_dir)")
+      ->capture_default_str();
   CallOptions callOpt;
   auto* callCmd = app.add_subcommand("call", "Send one JSON-RPC request to a running fiore serve");
   callCmd->add_option("method", callOpt.method, "Method name, e.g. server.info")->required();

@@ -89,7 +89,11 @@ class Progress {
 
 }  // namespace
 
-int runMission(const RunOptions& in) {
+int runMission(const RunOptions& options) {
+  return executeMission(options).atDock ? kExitOk : kExitFailure;
+}
+
+RunOutcome executeMission(const RunOptions& in) {
   RunOptions o = in;
   coordinator::FaultPlan faults = coordinator::parseFaults(o.faults);
   coordinator::MissionConfig cfg;
@@ -209,7 +213,11 @@ int runMission(const RunOptions& in) {
   }
   Progress progress(o.progress);
   coordinator::MissionHooks hooks;
-  hooks.progress = [&](const coordinator::MissionProgress& p) { progress.update(p); };
+  hooks.progress = [&](const coordinator::MissionProgress& p) {
+    progress.update(p);
+    if (o.onProgress) o.onProgress(p);
+  };
+  hooks.cancelRequested = o.cancelRequested;
   hooks.onTransition = [&](const std::string& s, const coordinator::StopTask* stop) {
     backend->onTransition(s, stop);
   };
@@ -234,12 +242,29 @@ int runMission(const RunOptions& in) {
   const std::string text = coordinator::reportText(report);
   writeText((out / "report.txt").string(), text);
   coordinator::renderRunPng(report, world.data, (out / "run.png").string());
-  std::fputs(text.c_str(), stdout);
-  for (const auto& s : backend->injected())
-    std::printf("  injected  %s\n", s.c_str());
-  std::printf("  written   %s (journal.sqlite, report.json, report.txt, run.png%s)\n",
-              o.outDir.c_str(), o.overlays ? ", overlays/" : "");
-  return res.atDock ? kExitOk : kExitFailure;
+  if (o.printSummary) {
+    std::fputs(text.c_str(), stdout);
+    for (const auto& s : backend->injected())
+      std::printf("  injected  %s\n", s.c_str());
+    std::printf("  written   %s (journal.sqlite, report.json, report.txt, run.png%s)\n",
+                o.outDir.c_str(), o.overlays ? ", overlays/" : "");
+  }
+  RunOutcome outcome;
+  outcome.mission = res.mission;
+  outcome.status = res.status;
+  outcome.atDock = res.atDock;
+  outcome.cancelled = res.cancelled;
+  outcome.stopsVisited = res.stopsVisited;
+  outcome.stopsSkipped = res.stopsSkipped;
+  outcome.harvestedBelieved = res.harvestedBelieved;
+  outcome.attempted = res.attempted;
+  outcome.simSeconds = res.simSeconds;
+  outcome.wallSeconds = res.wallSeconds;
+  outcome.worldDir = worldDir;
+  outcome.reportJsonPath = fs::absolute(out / "report.json").string();
+  outcome.reportTextPath = fs::absolute(out / "report.txt").string();
+  outcome.reportText = text;
+  return outcome;
 }
 
 }  // namespace fiore::apps

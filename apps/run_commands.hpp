@@ -2,9 +2,14 @@
 // `fiore run`: the picking mission on a robot backend (the twin by default). Parsing lives in
 // main.cpp; this takes plain options.
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
+
+namespace fiore::coordinator {
+struct MissionProgress;
+}
 
 namespace fiore::apps {
 
@@ -20,7 +25,24 @@ struct RunOptions {
   std::string backend = "twin";
   bool progress = true;  // live progress on stderr
   bool overlays = true;  // close-view overlay PNGs
+  // In-process callers (the server's mission service, apps/mission_service.hpp):
+  bool printSummary = true;  // the report text and the file list on stdout
+  std::function<void(const coordinator::MissionProgress&)> onProgress;  // every transition
+  std::function<bool()> cancelRequested;  // polled by the mission at its step boundaries
 };
+
+// What a finished (or cancelled) mission left behind.
+struct RunOutcome {
+  std::int64_t mission = 0;  // journal id
+  std::string status;        // coordinator::MissionResult::status
+  bool atDock = false, cancelled = false;
+  int stopsVisited = 0, stopsSkipped = 0, harvestedBelieved = 0, attempted = 0;
+  double simSeconds = 0, wallSeconds = 0;
+  std::string worldDir, reportJsonPath, reportTextPath, reportText;
+};
+
+// runMission without the exit code: throws fiore::Error for bad input.
+RunOutcome executeMission(const RunOptions& options);
 
 // Runs the mission to the end; prints the summary on stdout. Exit: 0 when the mission finished
 // at the dock, 1 when it ended away from it; fiore::Error for bad input (caller maps codes).

@@ -13,6 +13,7 @@
 #include <nlohmann/json.hpp>
 
 #include "apps/exit_codes.hpp"
+#include "apps/mission_service.hpp"
 #include "core/error.hpp"
 #include "server/server.hpp"
 
@@ -21,6 +22,9 @@ namespace fiore::apps {
 int serve(const ServeOptions& o) {
   server::ServiceOptions so;
   so.loadDefaultWorld = o.defaultWorld;
+  MissionServiceOptions mso;
+  mso.baseDir = o.missionsDir;
+  so.missions = std::make_shared<MissionService>(mso);
   server::Service service(so);
   server::ServerOptions opt;
   opt.unixSocket = !o.noUnix;

@@ -17,6 +17,7 @@ struct ServeOptions {
   std::size_t maxQueuedPerConnection = 64;
   double requestTimeout = 30.0;
   bool defaultWorld = false;  // load the embedded default world before accepting clients
+  std::string missionsDir = "out/missions";  // mission.start without out_dir writes below it
 };
 // Runs until SIGINT / SIGTERM; returns an exit code.
 int serve(const ServeOptions& options);

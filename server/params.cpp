@@ -526,6 +526,36 @@ DetectParams decodeDetect(const json& params, std::size_t maxPixels) {
   return d;
 }
 
+MissionStartParams decodeMissionStart(const json& params) {
+  const Field p(params, "params");
+  p.object({"source", "spec", "dir", "seed", "max_plants", "faults", "out_dir"});
+  MissionStartParams m;
+  if (p.has("source") + p.has("spec") + p.has("dir") > 1) p.fail("give one of source, spec or dir");
+  if (const auto s = p.opt("source")) s->choice({"default"});
+  if (const auto s = p.opt("spec")) {
+    if (!s->raw().is_object()) s->fail("expected a greenhouse spec object");
+    m.specText = s->raw().dump();
+  }
+  if (const auto d = p.opt("dir")) m.directory = d->string(4096);
+  if (const auto s = p.opt("seed"))
+    m.seed = static_cast<std::uint64_t>(s->integer(0, std::int64_t{1} << 53));
+  if (const auto n = p.opt("max_plants")) m.maxPlants = static_cast<int>(n->integer(0, 100000));
+  if (const auto f = p.opt("faults")) {
+    const std::size_t n = f->array(0, 64);
+    for (std::size_t i = 0; i < n; ++i)
+      m.faults.push_back(f->at(i).string(256));
+  }
+  if (const auto o = p.opt("out_dir")) m.outDir = o->string(4096);
+  return m;
+}
+
+std::string decodeMissionId(const json& params) {
+  const Field p(params, "params");
+  p.object({"id"});
+  if (const auto id = p.opt("id")) return id->string(128);
+  return "";
+}
+
 json decodeCancel(const json& params) {
   const Field p(params, "params");
   p.object({"id"});

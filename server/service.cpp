@@ -23,6 +23,7 @@
 #include "robots/robot_description.hpp"
 #include "server/detail/params.hpp"
 #include "server/detail/service_core.hpp"
+#include "server/mission_control.hpp"
 #include "worlds/reach.hpp"
 #include "worlds/spec.hpp"
 #include "worlds/world.hpp"
@@ -84,6 +85,48 @@ json vecJson(const Eigen::VectorXd& v) {
 
 double yawOf(const Pose& X) {
   return std::atan2(X.linear()(1, 0), X.linear()(0, 0));
+}
+
+json missionStatusJson(const MissionStatus& s) {
+  json out{{"id", s.id},
+           {"state", s.state},
+           {"phase", s.phase},
+           {"finished", s.finished},
+           {"cancel_requested", s.cancelRequested},
+           {"plants", {{"done", s.plantsDone}, {"total", s.plantsTotal}}},
+           {"stops", {{"done", s.stopsDone}, {"total", s.stopsTotal}}},
+           {"harvested", s.harvested},
+           {"attempted", s.attempted},
+           {"failed", s.failed},
+           {"sim_time", s.simTime},
+           {"wall_time", s.wallTime},
+           {"battery", s.battery},
+           {"out_dir", s.outDir}};
+  if (s.finished && s.state != "failed") {
+    out["result"] = {{"status", s.resultStatus},        {"at_dock", s.atDock},
+                     {"stops_visited", s.stopsVisited}, {"stops_skipped", s.stopsSkipped},
+                     {"harvested", s.harvested},        {"attempted", s.attempted},
+                     {"sim_seconds", s.simTime},        {"wall_seconds", s.wallTime},
+                     {"report_json", s.reportJsonPath}, {"report_text", s.reportTextPath}};
+  }
+  if (!s.error.empty()) out["error"] = s.error;
+  return out;
+}
+
+RpcError noMissionControl(const std::string& method) {
+  return rpc::domainError(kMoveItFailure, "FAILURE",
+                          method +
+                              ": this server runs no missions (it was built without a robot "
+                              "backend; `fiore serve` provides one)",
+                          json{{"reason", "no_mission_control"}});
+}
+
+RpcError unknownMission(const std::string& id) {
+  if (id.empty())
+    return rpc::domainError(kMoveItFailure, "FAILURE", "no mission has been started on this server",
+                            json{{"reason", "no_mission"}});
+  return RpcError(rpc::kInvalidParams, "params.id: no mission '" + id + "' on this server",
+                  json{{"field", "params.id"}});
 }
 
 }  // namespace
@@ -779,6 +822,47 @@ void ServiceCore::registerBuiltins() {
           {"limiting_obstacle", a.limitingObstacle}};
     }
     return out;
+  });
+
+  // -- missions (server/mission_control.hpp) ----------------------------------------------------
+  const std::shared_ptr<MissionControl> missions = options_.missions;
+  registerMethod("mission.start", [missions](const json& params, const CallContext&) {
+    const MissionStartParams p = decodeMissionStart(params);
+    if (!missions) throw noMissionControl("mission.start");
+    MissionStartRequest r;
+    r.worldDir = p.directory;
+    r.specJson = p.specText;
+    r.seed = p.seed;
+    r.maxPlants = p.maxPlants;
+    r.faults = p.faults;
+    r.outDir = p.outDir;
+    std::string id;
+    try {
+      id = missions->start(r);
+    } catch (const MissionBusy& e) {
+      throw rpc::domainError(kMoveItFailure, "FAILURE", e.what(),
+                             json{{"reason", "mission_running"}, {"running", e.runningId}});
+    } catch (const fiore::Error& e) {
+      throw translate(e, "params");
+    }
+    const auto s = missions->status(id);
+    json out{{"id", id}};
+    if (s) out["status"] = missionStatusJson(*s);
+    return out;
+  });
+  registerMethod("mission.status", [missions](const json& params, const CallContext&) {
+    const std::string id = decodeMissionId(params);
+    if (!missions) throw noMissionControl("mission.status");
+    const auto s = missions->status(id);
+    if (!s) throw unknownMission(id);
+    return missionStatusJson(*s);
+  });
+  registerMethod("mission.cancel", [missions](const json& params, const CallContext&) {
+    const std::string id = decodeMissionId(params);
+    if (!missions) throw noMissionControl("mission.cancel");
+    const auto s = missions->cancel(id);
+    if (!s) throw unknownMission(id);
+    return missionStatusJson(*s);
   });
 
   // -- perception

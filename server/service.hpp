@@ -11,12 +11,17 @@
 
 namespace fiore::server {
 
+class MissionControl;  // server/mission_control.hpp
+
 struct ServiceOptions {
   std::string robotDirectory;              // "" = robots::defaultRobotDirectory()
   bool loadDefaultWorld = false;           // generate and load the embedded default world at start
   double maxPlanningTime = 60.0;           // s, upper bound of plan.arm allowed_planning_time
   std::size_t maxCollisionStates = 10000;  // per collision.check request
   std::size_t maxImagePixels = std::size_t{1} << 24;  // per perception.detect image
+  // mission.start / mission.status / mission.cancel run on it; null: they answer a domain
+  // error (-32010, data.reason "no_mission_control").
+  std::shared_ptr<MissionControl> missions;
 };
 
 namespace detail {

@@ -219,6 +219,17 @@ struct Mission::Impl {
     recordPose();
     if (hooks.onTransition) hooks.onTransition(name, stop);
     progress();
+    cancelNow();
+  }
+
+  // MissionHooks::cancelRequested, latched: true from the first time it says so.
+  bool cancelled = false;
+  bool cancelNow() {
+    if (!cancelled && hooks.cancelRequested && hooks.cancelRequested()) {
+      cancelled = true;
+      note("cancel_requested", nullptr, json::object());
+    }
+    return cancelled;
   }
 
   void note(const std::string& name, const StopTask* stop, const json& detail) {
@@ -533,6 +544,7 @@ struct Mission::Impl {
       charging = charging || b.charging;
       if (b.stateOfCharge >= opt.resumeBattery) break;
       if (!charging && robot.clock().now() - t0 > 10.0) break;
+      if (cancelNow()) break;
       if (now() - lastPoseRecord >= 30.0) {
         recordPose();
         progress();
@@ -657,6 +669,10 @@ struct Mission::Impl {
     }
     rec.hasStop = true;
     rec.stop = localizer->estimate();
+    if (cancelNow()) {
+      finishStop(s, "skipped", "mission cancelled", t0);
+      return;
+    }
     transition("survey", 3, &s);
     const double tSurvey = robot.clock().now();
     PlantSurvey sv;
@@ -685,6 +701,11 @@ struct Mission::Impl {
       finishStop(s, "visited", "", t0);
       return;
     }
+    if (cancelNow()) {
+      safeArm();
+      finishStop(s, "skipped", "mission cancelled", t0);
+      return;
+    }
     // Lateral approach (block 8).
     transition("lateral_approach", 8, &s);
     const double tApproach = robot.clock().now();
@@ -705,13 +726,18 @@ struct Mission::Impl {
       note("approach_failed", &s, {{"why", err.reason()}});
     }
     rec.driveSeconds += robot.clock().now() - tApproach;
-    // Harvest (blocks 7, 9-18).
-    transition("harvest", 7, &s);
-    try {
-      harvester->harvest(s.plantId, s.side, [&](const FlowerAttempt& a) { recordAttempt(s, a); });
-    } catch (const Error& err) {
-      note("harvest_error", &s, {{"why", err.what()}});
+    // Harvest (blocks 7, 9-18), unless cancelled during the approach.
+    const bool skipHarvest = cancelNow();
+    if (skipHarvest) {
       safeArm();
+    } else {
+      transition("harvest", 7, &s);
+      try {
+        harvester->harvest(s.plantId, s.side, [&](const FlowerAttempt& a) { recordAttempt(s, a); });
+      } catch (const Error& err) {
+        note("harvest_error", &s, {{"why", err.what()}});
+        safeArm();
+      }
     }
     // Retreat to the aisle line.
     if (!back.empty()) {
@@ -721,7 +747,10 @@ struct Mission::Impl {
       if (r != FollowResult::kArrived) note("retreat_incomplete", &s, {{"why", toString(r)}});
       rec.driveSeconds += robot.clock().now() - tRetreat;
     }
-    finishStop(s, "visited", "", t0);
+    if (skipHarvest)
+      finishStop(s, "skipped", "mission cancelled", t0);
+    else
+      finishStop(s, "visited", "", t0);
   }
 
   void safeArm() {
@@ -810,6 +839,7 @@ struct Mission::Impl {
     start();
     for (const auto& s : stops) {
       if (stopDone.count(s.key)) continue;
+      if (cancelNow()) break;
       if (s.skipReason.empty()) checkBattery(s);
       try {
         visitStop(s);
@@ -863,7 +893,9 @@ struct Mission::Impl {
     metric("localization.corrections", laserCorrections);
     metric("localization.accepted_fraction",
            laserCorrections > 0 ? static_cast<double>(laserAccepted) / laserCorrections : 0.0);
-    res.status = res.atDock ? "finished" : "finished away from the dock: " + home.reason;
+    res.cancelled = cancelled;
+    const std::string ended = cancelled ? "cancelled" : "finished";
+    res.status = res.atDock ? ended : ended + " away from the dock: " + home.reason;
     transition("done", 22, nullptr,
                json{{"at_dock", res.atDock}, {"harvested_believed", harvested}}.dump());
     for (const auto& [k, v] : stopDone)
@@ -879,8 +911,9 @@ struct Mission::Impl {
     res.harvest = hs;
     res.skipped = skipped;
     if (referee) journal.recordContacts(mission, referee->contacts());
-    journal.finishMission(mission, "finished",
+    journal.finishMission(mission, ended,
                           json{{"at_dock", res.atDock},
+                               {"cancelled", cancelled},
                                {"stops_visited", res.stopsVisited},
                                {"stops_skipped", res.stopsSkipped},
                                {"harvested_believed", harvested},

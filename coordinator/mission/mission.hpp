@@ -91,12 +91,18 @@ struct MissionHooks {
   // Called at every transition with its state name and the stop it concerns (nullptr when
   // none): apps uses it to inject twin-side faults at the right moment (a blocked aisle).
   std::function<void(const std::string& state, const StopTask* stop)> onTransition;
+  // Polled at every transition and step boundary (before a stop, before its survey, approach
+  // and harvest, while charging): once it returns true the mission starts nothing new, retreats
+  // from the bed if it approached it, returns to the dock and puts the robot in its safe state
+  // (MissionResult::cancelled, journal status "cancelled"). A harvest under way finishes first.
+  std::function<bool()> cancelRequested;
 };
 
 struct MissionResult {
   std::int64_t mission = 0;
-  std::string status;  // "finished" or "aborted: <why>"
+  std::string status;  // "finished", "cancelled" or "... away from the dock: <why>"
   bool atDock = false;
+  bool cancelled = false;  // MissionHooks::cancelRequested stopped it early
   int stopsVisited = 0, stopsSkipped = 0;
   int harvestedBelieved = 0, attempted = 0;
   int recharges = 0, replans = 0, obstaclesAdded = 0;

@@ -210,4 +210,17 @@ DetectParams decodeDetect(const json& params, std::size_t maxPixels);
 
 json decodeCancel(const json& params);  // the id to cancel
 
+// mission.start: the world as world.load ({} default, {spec}, {dir}) plus the run's settings.
+struct MissionStartParams {
+  std::string directory;  // dir
+  std::string specText;   // spec (re-serialized JSON)
+  std::optional<std::uint64_t> seed;
+  int maxPlants = 0;
+  std::vector<std::string> faults;
+  std::string outDir;
+};
+MissionStartParams decodeMissionStart(const json& params);
+// mission.status / mission.cancel: {id?} ("" = the most recent mission).
+std::string decodeMissionId(const json& params);
+
 }  // namespace fiore::server::detail

@@ -13,7 +13,7 @@ if(Python3_FOUND)
   add_test(NAME server.python_client
     COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/python_client_test.py
             $<TARGET_FILE:fiore> ${CMAKE_SOURCE_DIR}/server/clients/python)
-  set_tests_properties(server.python_client PROPERTIES LABELS "unit;server" TIMEOUT 180)
+  set_tests_properties(server.python_client PROPERTIES LABELS "unit;server" TIMEOUT 300)
 endif()
 
 # libFuzzer over framing + JSON-RPC envelope + parameter decoding, built with clang by a script

@@ -73,6 +73,51 @@ try:
     print(ex.stdout + ex.stderr)
     check(ex.returncode == 0 and "arm plan:" in ex.stdout, "example_plan_approach.py")
 
+    # Missions (mission.start / status / cancel) on a tiny greenhouse, one plant: ~10 s each.
+    import json
+    spec_path = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "coordinator",
+                             "mission", "data", "small_world.json")
+    with open(spec_path) as f:
+        spec = json.load(f)
+
+    def wait_mission(c, mid, limit=90.0):
+        end = time.time() + limit
+        while time.time() < end:
+            st = c.call("mission.status", id=mid)
+            if st["finished"]:
+                return st
+            time.sleep(0.25)
+        return c.call("mission.status", id=mid)
+
+    with FioreClient(sock) as c:
+        t_m = time.time()
+        m1 = c.call("mission.start", spec=spec, max_plants=1, out_dir=os.path.join(tmp, "m1"))
+        try:
+            c.call("mission.start", spec=spec, out_dir=os.path.join(tmp, "mx"))
+            check(False, "second mission.start refused while one runs")
+        except FioreError as e:
+            check(e.code == -32010 and e.data.get("reason") == "mission_running",
+                  "second mission.start refused while one runs: " + e.message)
+        st = wait_mission(c, m1["id"])
+        res = st.get("result", {})
+        check(st["state"] == "finished" and res.get("at_dock") and st["plants"]["done"] == 1
+              and st["plants"]["total"] == 1 and os.path.exists(res.get("report_json", "")),
+              "mission m1 finished at the dock in %.1f s: %s" % (time.time() - t_m, res))
+        # Cancel: a two-plant mission stopped as soon as it runs; it still returns to the dock.
+        t_m = time.time()
+        m2 = c.call("mission.start", spec=spec, max_plants=2, out_dir=os.path.join(tmp, "m2"))
+        while time.time() - t_m < 60 and c.call("mission.status", id=m2["id"])["state"] != "running":
+            time.sleep(0.1)
+        cs = c.call("mission.cancel", id=m2["id"])
+        check(cs["cancel_requested"] and cs["state"] in ("cancelling", "cancelled"),
+              "mission.cancel accepted: " + cs["state"])
+        st = wait_mission(c, m2["id"])
+        res = st.get("result", {})
+        check(st["state"] == "cancelled" and res.get("status") == "cancelled"
+              and res.get("at_dock") and st["plants"]["done"] < 2,
+              "mission m2 cancelled, back at the dock in %.1f s: %s (plants %s)"
+              % (time.time() - t_m, res.get("status"), st["plants"]))
+
     t0 = time.time()
     proc.send_signal(signal.SIGTERM)
     rc = proc.wait(timeout=30)

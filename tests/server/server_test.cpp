@@ -8,6 +8,7 @@
 #include <cmath>
 #include <filesystem>
 #include <limits>
+#include <mutex>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <set>
@@ -20,6 +21,7 @@
 #include "server/detail/framing.hpp"
 #include "server/detail/params.hpp"
 #include "server/detail/service_core.hpp"
+#include "server/mission_control.hpp"
 #include "server/server.hpp"
 #include "tests/server/test_client.hpp"
 #include "worlds/spec.hpp"
@@ -782,6 +784,233 @@ TEST(Server, ShutdownWithRequestsInFlight) {
   EXPECT_TRUE(q.contains("result")) << q;  // finished within the grace period
   EXPECT_EQ(errorCode(w), rpc::kShuttingDown) << w;
   EXPECT_FALSE(fs::exists(s.path));  // socket file removed
+}
+
+// ---- missions (server/mission_control.hpp) --------------------------------------------------
+
+// The server's side of the contract: a scripted MissionControl whose missions run until the test
+// finishes them. Validation the real one does (faults, dirs) is mimicked for one fault name.
+class FakeMissions final : public MissionControl {
+ public:
+  std::string start(const MissionStartRequest& r) override {
+    std::lock_guard lock(m);
+    for (std::size_t i = 0; i < r.faults.size(); ++i)
+      if (r.faults[i] == "no-such-fault")
+        throw Error(ErrorCode::kInvalidArgument, "mission.start",
+                    "faults[" + std::to_string(i) + "]", "unknown fault 'no-such-fault'");
+    if (!missions.empty() && !missions.back().finished)
+      throw MissionBusy("mission '" + missions.back().id + "' is still running",
+                        missions.back().id);
+    requests.push_back(r);
+    MissionStatus s;
+    s.id = "f" + std::to_string(missions.size() + 1);
+    s.state = "running";
+    s.phase = "survey";
+    s.plantsDone = 1, s.plantsTotal = std::max(1, r.maxPlants);
+    s.harvested = 2, s.attempted = 3;
+    s.simTime = 42.5, s.wallTime = 1.25, s.battery = 0.75;
+    s.outDir = r.outDir.empty() ? "/tmp/fake" : r.outDir;
+    missions.push_back(s);
+    return s.id;
+  }
+  std::optional<MissionStatus> status(const std::string& id) const override {
+    std::lock_guard lock(m);
+    const auto* s = find(id);
+    return s ? std::optional<MissionStatus>(*s) : std::nullopt;
+  }
+  std::optional<MissionStatus> cancel(const std::string& id) override {
+    std::lock_guard lock(m);
+    auto* s = const_cast<MissionStatus*>(find(id));
+    if (!s) return std::nullopt;
+    if (!s->finished) s->cancelRequested = true, s->state = "cancelling";
+    return *s;
+  }
+  // The running mission ends (cancelled when that was requested).
+  void finish() {
+    std::lock_guard lock(m);
+    auto& s = missions.back();
+    s.finished = true;
+    s.state = s.cancelRequested ? "cancelled" : "finished";
+    s.resultStatus = s.state;
+    s.atDock = true;
+    s.stopsVisited = 2;
+    s.reportJsonPath = s.outDir + "/report.json";
+  }
+  std::size_t started() const {
+    std::lock_guard lock(m);
+    return requests.size();
+  }
+
+  mutable std::mutex m;
+  std::vector<MissionStartRequest> requests;
+  std::vector<MissionStatus> missions;
+
+ private:
+  const MissionStatus* find(const std::string& id) const {
+    if (missions.empty()) return nullptr;
+    if (id.empty()) return &missions.back();
+    for (const auto& s : missions)
+      if (s.id == id) return &s;
+    return nullptr;
+  }
+};
+
+struct MissionServer {
+  std::shared_ptr<FakeMissions> fake = std::make_shared<FakeMissions>();
+  std::unique_ptr<Service> service;
+  std::unique_ptr<Server> server;
+  std::string path;
+  MissionServer() {
+    ServiceOptions so;
+    so.missions = fake;
+    service = std::make_unique<Service>(so);
+    ServerOptions o;
+    static std::atomic<int> n{0};
+    o.socketPath = (scratchDir() / ("mission" + std::to_string(n++) + ".sock")).string();
+    o.workers = 2;
+    server = std::make_unique<Server>(*service, o);
+    server->start();
+    path = server->socketPath();
+  }
+};
+
+TEST(Mission, StartStatusCancelAgainstTheContract) {
+  MissionServer s;
+  Client c(s.path);
+  // Nothing started yet: a domain error, not a crash or an empty status.
+  const json none = c.call("mission.status");
+  EXPECT_EQ(errorCode(none), rpc::kDomainError) << none;
+  EXPECT_EQ(none["error"]["data"]["reason"], "no_mission");
+
+  const json spec = {{"name", "tiny"}, {"beds", {{"count", 1}, {"plantsPerBed", 2}}}};
+  const json started = c.call("mission.start", {{"spec", spec},
+                                                {"seed", 7},
+                                                {"max_plants", 1},
+                                                {"faults", {"grasp-slip:0.5", "frame-drop"}},
+                                                {"out_dir", "/tmp/x"}});
+  ASSERT_TRUE(started.contains("result")) << started;
+  EXPECT_EQ(started["result"]["id"], "f1");
+  EXPECT_EQ(started["result"]["status"]["state"], "running");
+  ASSERT_EQ(s.fake->started(), 1u);
+  const MissionStartRequest& r = s.fake->requests[0];
+  EXPECT_EQ(json::parse(r.specJson), spec);
+  EXPECT_TRUE(r.worldDir.empty());
+  ASSERT_TRUE(r.seed.has_value());
+  EXPECT_EQ(*r.seed, 7u);
+  EXPECT_EQ(r.maxPlants, 1);
+  EXPECT_EQ(r.faults, (std::vector<std::string>{"grasp-slip:0.5", "frame-drop"}));
+  EXPECT_EQ(r.outDir, "/tmp/x");
+
+  // status: every figure of the MissionStatus on the wire, by id and as "the latest".
+  for (const json& params : {json::object(), json{{"id", "f1"}}}) {
+    const json st = c.call("mission.status", params);
+    ASSERT_TRUE(st.contains("result")) << st;
+    const json& v = st["result"];
+    EXPECT_EQ(v["id"], "f1");
+    EXPECT_EQ(v["state"], "running");
+    EXPECT_EQ(v["phase"], "survey");
+    EXPECT_FALSE(v["finished"].get<bool>());
+    EXPECT_EQ(v["plants"]["done"], 1);
+    EXPECT_EQ(v["plants"]["total"], 1);
+    EXPECT_EQ(v["harvested"], 2);
+    EXPECT_EQ(v["attempted"], 3);
+    EXPECT_DOUBLE_EQ(v["sim_time"].get<double>(), 42.5);
+    EXPECT_DOUBLE_EQ(v["wall_time"].get<double>(), 1.25);
+    EXPECT_DOUBLE_EQ(v["battery"].get<double>(), 0.75);
+    EXPECT_EQ(v["out_dir"], "/tmp/x");
+    EXPECT_FALSE(v.contains("result"));  // only once finished
+  }
+  const json unknown = c.call("mission.status", {{"id", "nope"}});
+  EXPECT_EQ(errorCode(unknown), rpc::kInvalidParams);
+  EXPECT_EQ(unknown["error"]["data"]["field"], "params.id");
+
+  // One mission at a time: a clear domain error naming the running one; nothing started.
+  const json second = c.call("mission.start");
+  EXPECT_EQ(errorCode(second), rpc::kDomainError) << second;
+  EXPECT_EQ(second["error"]["data"]["reason"], "mission_running");
+  EXPECT_EQ(second["error"]["data"]["running"], "f1");
+  EXPECT_NE(errorMessage(second).find("f1"), std::string::npos);
+  EXPECT_EQ(s.fake->started(), 1u);
+
+  // cancel: requested at once, the mission ends on its own (at its next step boundary).
+  const json cancelled = c.call("mission.cancel", {{"id", "f1"}});
+  ASSERT_TRUE(cancelled.contains("result")) << cancelled;
+  EXPECT_TRUE(cancelled["result"]["cancel_requested"].get<bool>());
+  EXPECT_EQ(cancelled["result"]["state"], "cancelling");
+  EXPECT_EQ(errorCode(c.call("mission.cancel", {{"id", "f9"}})), rpc::kInvalidParams);
+  s.fake->finish();
+  const json done = c.call("mission.status");
+  ASSERT_TRUE(done.contains("result")) << done;
+  EXPECT_EQ(done["result"]["state"], "cancelled");
+  EXPECT_TRUE(done["result"]["finished"].get<bool>());
+  EXPECT_EQ(done["result"]["result"]["status"], "cancelled");
+  EXPECT_TRUE(done["result"]["result"]["at_dock"].get<bool>());
+  EXPECT_EQ(done["result"]["result"]["stops_visited"], 2);
+  EXPECT_EQ(done["result"]["result"]["report_json"], "/tmp/x/report.json");
+
+  // Once it has ended the next one may start; the default world and no faults by default.
+  const json next = c.call("mission.start", {{"dir", scratchDir().string()}});
+  ASSERT_TRUE(next.contains("result")) << next;
+  EXPECT_EQ(next["result"]["id"], "f2");
+  EXPECT_EQ(s.fake->requests[1].worldDir, scratchDir().string());
+  EXPECT_TRUE(s.fake->requests[1].specJson.empty());
+  EXPECT_TRUE(s.fake->requests[1].faults.empty());
+  EXPECT_EQ(s.fake->requests[1].maxPlants, 0);
+  EXPECT_EQ(c.call("mission.status")["result"]["id"], "f2");
+  EXPECT_EQ(c.call("mission.status", {{"id", "f1"}})["result"]["state"], "cancelled");
+  s.fake->finish();
+}
+
+TEST(Mission, BadParamsRejectedPrecisely) {
+  MissionServer s;
+  Client c(s.path);
+  struct Case {
+    const char* method;
+    json params;
+    const char* field;
+  };
+  const std::vector<Case> cases = {
+      {"mission.start", {{"max_plants", -1}}, "params.max_plants"},
+      {"mission.start", {{"max_plants", 1.5}}, "params.max_plants"},
+      {"mission.start", {{"max_plants", "2"}}, "params.max_plants"},
+      {"mission.start", {{"seed", -3}}, "params.seed"},
+      {"mission.start", {{"faults", "grasp-slip"}}, "params.faults"},
+      {"mission.start", {{"faults", {1}}}, "params.faults[0]"},
+      {"mission.start", {{"faults", {"ok", ""}}}, "params.faults[1]"},
+      {"mission.start", {{"faults", json::array({"no-such-fault"})}}, "params.faults[0]"},
+      {"mission.start", {{"spec", 3}}, "params.spec"},
+      {"mission.start", {{"spec", json::object()}, {"dir", "/tmp"}}, "params"},
+      {"mission.start", {{"source", "random"}}, "params.source"},
+      {"mission.start", {{"out_dir", ""}}, "params.out_dir"},
+      {"mission.start", {{"maxPlants", 1}}, "params.maxPlants"},
+      {"mission.status", {{"id", 5}}, "params.id"},
+      {"mission.status", {{"mission", "f1"}}, "params.mission"},
+      {"mission.cancel", {{"id", ""}}, "params.id"},
+      {"mission.cancel", {{"id", json::array()}}, "params.id"},
+  };
+  for (const auto& k : cases) {
+    const json r = c.call(k.method, k.params);
+    EXPECT_EQ(errorCode(r), rpc::kInvalidParams) << k.method << " " << k.params << " -> " << r;
+    EXPECT_EQ(r["error"]["data"]["field"], k.field) << k.method << " " << k.params << " -> " << r;
+    EXPECT_EQ(errorMessage(r).rfind(k.field, 0), 0u) << errorMessage(r);
+  }
+  // The "faults" array bound: 65 entries is too many.
+  const json many = c.call("mission.start", {{"faults", std::vector<std::string>(65, "x")}});
+  EXPECT_EQ(errorCode(many), rpc::kInvalidParams);
+  EXPECT_EQ(s.fake->started(), 0u);  // nothing reached the mission control
+}
+
+TEST(Mission, WithoutMissionControlTheMethodsSaySo) {
+  auto s = startServer();  // the shared service has no MissionControl
+  Client c(s.path);
+  for (const char* m : {"mission.start", "mission.status", "mission.cancel"}) {
+    const json r = c.call(m);
+    EXPECT_EQ(errorCode(r), rpc::kDomainError) << m << " " << r;
+    EXPECT_EQ(r["error"]["data"]["reason"], "no_mission_control") << r;
+    EXPECT_NE(errorMessage(r).find("runs no missions"), std::string::npos) << r;
+  }
+  // Bad params are still reported as such first.
+  EXPECT_EQ(errorCode(c.call("mission.start", {{"max_plants", -1}})), rpc::kInvalidParams);
 }
 
 }  // namespace

@@ -41,6 +41,10 @@ void decode(const std::string& method, const rpc::json& p) {
     decodeDetect(p, 1 << 20);
   else if (method == "cancel")
     decodeCancel(p);
+  else if (method == "mission.start")
+    decodeMissionStart(p);
+  else if (method == "mission.status" || method == "mission.cancel")
+    decodeMissionId(p);
   else
     decodeNoParams(p);
 }
@@ -58,6 +62,8 @@ const char* const kMethods[] = {"world.load",
                                 "plan.base",
                                 "perception.detect",
                                 "cancel",
+                                "mission.start",
+                                "mission.status",
                                 "server.info"};
 
 }  // namespace
