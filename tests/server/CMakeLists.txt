@@ -35,7 +35,7 @@ endif()
 # is off. The full-tree sanitizer build remains `cmake --preset asan` (see the top of this file).
 option(FIORE_SANITIZED_SERVER_TESTS "Also build and run the server tests under ASan + UBSan" ON)
 if(FIORE_SANITIZED_SERVER_TESTS)
-  set(FIORE_SANITIZE_FLAGS -g -fsanitize=address,undefined -fno-sanitize-recover=undefined
+  set(FIORE_SANITIZE_FLAGS -g1 -fsanitize=address,undefined -fno-sanitize-recover=undefined
                            -fno-omit-frame-pointer)
   set(server_dir ${CMAKE_SOURCE_DIR}/server)
   add_library(fiore_server_sanitized STATIC

@@ -215,8 +215,10 @@ TEST(MissionScenario, ArmFaultsGraspSlipCutFailurePlannerTimeoutRecover) {
     EXPECT_GT(metric(r.report, "metrics", "harvest.cut_retries"), 0) << r.report["metrics"];
   }
   {
-    SCOPED_TRACE("planner timeout: exactly the forced ones, then re-planned");
-    EXPECT_GE(metric(r.report, "planner", "planner.arm_plan_timeouts"), 3) << r.report["planner"];
+    // The first three plans get 0.1 ms each; one whose direct edge is free still succeeds in
+    // that time (OMPL tries the goal at once), so not every forced plan times out.
+    SCOPED_TRACE("planner timeout: the forced plans time out, then re-planned");
+    EXPECT_GE(metric(r.report, "planner", "planner.arm_plan_timeouts"), 1) << r.report["planner"];
     EXPECT_GT(metric(r.report, "planner", "planner.arm_replans"), 0) << r.report["planner"];
   }
   EXPECT_GT(r.report["robot"]["attempted"].get<int>(), 0);
