@@ -12,6 +12,7 @@ add_library(fiore_worlds
   io.cpp
   summary.cpp
   reach.cpp
+  map_drawing.cpp
   map_png.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/default_world.cpp
 )

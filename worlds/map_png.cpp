@@ -7,58 +7,21 @@
 #include <opencv2/imgproc.hpp>
 
 #include "core/error.hpp"
+#include "worlds/map_drawing.hpp"
 #include "worlds/world.hpp"
 
 namespace fiore::worlds {
 
 namespace {
 
-cv::Scalar rgb(int r, int g, int b) {
-  return cv::Scalar(b, g, r);
-}
+using namespace drawing;
+using View = MapView;
 
-const cv::Scalar kSoil = rgb(150, 120, 88);
-const cv::Scalar kWall = rgb(70, 70, 75);
-const cv::Scalar kCatwalk = rgb(185, 185, 180);
-const cv::Scalar kTub = rgb(140, 190, 235);
-const cv::Scalar kCanopy = rgb(70, 140, 60);
-const cv::Scalar kPlant = rgb(25, 90, 25);
 const cv::Scalar kPeduncle = rgb(60, 150, 40);
 const cv::Scalar kMaleOpen = rgb(255, 220, 0);
 const cv::Scalar kMaleClosed = rgb(205, 215, 110);
 const cv::Scalar kFemale = rgb(255, 120, 0);
 const cv::Scalar kRipe = rgb(220, 0, 0);
-const cv::Scalar kDock = rgb(40, 75, 180);
-const cv::Scalar kObstacle = rgb(200, 110, 40);
-const cv::Scalar kText = rgb(20, 20, 20);
-
-struct View {
-  double ppm;
-  double x0, y1;  // map coordinates of the image's top-left corner
-  int ox, oy;     // pixel offset of the map area
-  cv::Point px(const Vec2& p) const {
-    return cv::Point(ox + static_cast<int>(std::lround((p.x() - x0) * ppm)),
-                     oy + static_cast<int>(std::lround((y1 - p.y()) * ppm)));
-  }
-  cv::Point px(double x, double y) const { return px(Vec2(x, y)); }
-};
-
-std::vector<cv::Point> poly(const View& v, const std::vector<Vec2>& pts) {
-  std::vector<cv::Point> out;
-  for (const auto& p : pts)
-    out.push_back(v.px(p));
-  return out;
-}
-
-void fillPoly(cv::Mat& img, const View& v, const std::vector<Vec2>& pts, const cv::Scalar& c) {
-  const std::vector<std::vector<cv::Point>> ps{poly(v, pts)};
-  cv::fillPoly(img, ps, c, cv::LINE_AA);
-}
-
-void text(cv::Mat& img, const std::string& s, cv::Point at, double scale = 0.45,
-          const cv::Scalar& c = kText, int thick = 1) {
-  cv::putText(img, s, at, cv::FONT_HERSHEY_SIMPLEX, scale, c, thick, cv::LINE_AA);
-}
 
 }  // namespace
 
@@ -85,41 +48,7 @@ void renderMapPng(const WorldData& w, const std::string& path, double ppm) {
                 "image would exceed 64 Mpixel");
   cv::Mat img(height, width, CV_8UC3, cv::Scalar(245, 245, 245));
 
-  // Floor, catwalks, canopy, tubs, walls, dock, obstacles: back to front.
-  fillPoly(img, v,
-           {m.boundsMin, Vec2(m.boundsMax.x(), m.boundsMin.y()), m.boundsMax,
-            Vec2(m.boundsMin.x(), m.boundsMax.y())},
-           kSoil);
-  for (const auto& r : m.regions)
-    fillPoly(img, v, r.vertices, kCatwalk);
-  for (const auto& a : m.aisles) {  // dashed centrelines: where the base drives by default
-    for (double x = a.xMin + 0.2; x < a.xMax - 0.2; x += 0.5)
-      cv::line(img, v.px(x, a.yCenter), v.px(std::min(x + 0.25, a.xMax - 0.2), a.yCenter),
-               rgb(255, 255, 255), 1, cv::LINE_AA);
-    char label[16];  // snprintf: GCC 12 -Wrestrict misfires on "A" + std::to_string here
-    std::snprintf(label, sizeof label, "A%d", a.index);
-    text(img, label, v.px(a.xMax - 0.9, a.yCenter + 0.08), 0.4, rgb(60, 60, 60));
-  }
-  {
-    cv::Mat overlay = img.clone();
-    for (const auto& o : m.obstacles)
-      if (o.kind == "canopy") fillPoly(overlay, v, o.vertices, kCanopy);
-    cv::addWeighted(overlay, 0.35, img, 0.65, 0.0, img);
-  }
-  for (const auto& o : m.obstacles) {
-    if (o.kind == "tub")
-      fillPoly(img, v, o.vertices, kTub);
-    else if (o.kind == "wall")
-      fillPoly(img, v, o.vertices, kWall);
-    else if (o.kind == "dock")
-      fillPoly(img, v, o.vertices, kDock);
-    else if (o.kind == "obstacle") {
-      fillPoly(img, v, o.vertices, kObstacle);
-      const auto p = poly(v, o.vertices);
-      cv::line(img, p[0], p[2], kText, 1, cv::LINE_AA);
-      cv::line(img, p[1], p[3], kText, 1, cv::LINE_AA);
-    }
-  }
+  drawFloor(img, v, m);
   // Plants and flowers.
   const int plantR = std::max(2, static_cast<int>(std::lround(0.04 * ppm)));
   const int flowerR = std::max(3, static_cast<int>(std::lround(0.035 * ppm)));
@@ -150,9 +79,9 @@ void renderMapPng(const WorldData& w, const std::string& path, double ppm) {
                   0.2);
   cv::arrowedLine(img, v.px(d0), v.px(d0.x(), d0.y() + 0.7), rgb(0, 160, 0), 2, cv::LINE_AA, 0,
                   0.2);
-  text(img, "x", v.px(d0.x() + 0.75, d0.y() - 0.05), 0.45, rgb(220, 0, 0));
-  text(img, "y", v.px(d0.x() + 0.05, d0.y() + 0.75), 0.45, rgb(0, 160, 0));
-  text(img, "dock", v.px(d0.x() - 0.35, d0.y() - 0.45), 0.45, kDock, 1);
+  drawText(img, "x", v.px(d0.x() + 0.75, d0.y() - 0.05), 0.45, rgb(220, 0, 0));
+  drawText(img, "y", v.px(d0.x() + 0.05, d0.y() + 0.75), 0.45, rgb(0, 160, 0));
+  drawText(img, "dock", v.px(d0.x() - 0.35, d0.y() - 0.45), 0.45, kDock, 1);
 
   // Title.
   int nOpen = 0, nClosed = 0, nFemale = 0;
@@ -163,12 +92,12 @@ void renderMapPng(const WorldData& w, const std::string& path, double ppm) {
   char title[160];
   std::snprintf(title, sizeof title, "%s (seed %llu)", w.name.c_str(),
                 static_cast<unsigned long long>(w.seed));
-  text(img, title, cv::Point(8, 22), 0.55, kText, 1);
+  drawText(img, title, cv::Point(8, 22), 0.55, kText, 1);
   std::snprintf(title, sizeof title, "%zu plants, %zu flowers:", w.truth.plants.size(),
                 w.truth.flowers.size());
-  text(img, title, cv::Point(mapW + 12, height - 46), 0.42);
+  drawText(img, title, cv::Point(mapW + 12, height - 46), 0.42);
   std::snprintf(title, sizeof title, "%d open, %d closed, %d female", nOpen, nClosed, nFemale);
-  text(img, title, cv::Point(mapW + 12, height - 26), 0.42);
+  drawText(img, title, cv::Point(mapW + 12, height - 26), 0.42);
 
   // Scale bar: the largest of 0.5/1/2/5 m that fits in a fifth of the map width.
   double bar = 0.5;
@@ -179,12 +108,12 @@ void renderMapPng(const WorldData& w, const std::string& path, double ppm) {
   cv::rectangle(img, cv::Point(bx, by - 5), cv::Point(bx + bl, by), kText, 1);
   char sb[32];
   std::snprintf(sb, sizeof sb, "%g m", bar);
-  text(img, sb, cv::Point(bx + bl + 6, by), 0.45);
+  drawText(img, sb, cv::Point(bx + bl + 6, by), 0.45);
 
   // Legend.
   const int lx = mapW + 12;
   int ly = titleH + 20;
-  text(img, "Legend", cv::Point(lx, ly), 0.55, kText, 1);
+  drawText(img, "Legend", cv::Point(lx, ly), 0.55, kText, 1);
   ly += 10;
   auto swatch = [&](const cv::Scalar& c, const std::string& label, int shape) {
     ly += 22;
@@ -204,7 +133,7 @@ void renderMapPng(const WorldData& w, const std::string& path, double ppm) {
       cv::circle(img, p, 6, c, cv::FILLED, cv::LINE_AA);
       cv::circle(img, p, 6, rgb(60, 60, 60), 1, cv::LINE_AA);
     }
-    text(img, label, cv::Point(lx + 30, ly), 0.42);
+    drawText(img, label, cv::Point(lx + 30, ly), 0.42);
   };
   swatch(kSoil, "floor (soil)", 0);
   swatch(kCatwalk, "catwalk plates", 0);
@@ -218,22 +147,15 @@ void renderMapPng(const WorldData& w, const std::string& path, double ppm) {
   swatch(kDock, "dock station", 0);
   swatch(kObstacle, "extra obstacle", 0);
   ly += 26;
-  text(img, "- - aisle centreline", cv::Point(lx, ly), 0.42);
+  drawText(img, "- - aisle centreline", cv::Point(lx, ly), 0.42);
   ly += 20;
   char dims[96];
   std::snprintf(dims, sizeof dims, "%.1f x %.1f m, aisles %.2f m",
                 m.boundsMax.x() - m.boundsMin.x(), m.boundsMax.y() - m.boundsMin.y(),
                 w.spec.beds.aisleWidth);
-  text(img, dims, cv::Point(lx, ly), 0.4);
+  drawText(img, dims, cv::Point(lx, ly), 0.4);
 
-  bool ok = false;
-  try {
-    ok = cv::imwrite(path, img);
-  } catch (const cv::Exception& e) {
-    throw Error(ErrorCode::kInvalidArgument, path, "",
-                std::string("cannot write the PNG: ") + e.what());
-  }
-  if (!ok) throw Error(ErrorCode::kInvalidArgument, path, "", "cannot write the PNG");
+  writePng(img, path);
 }
 
 }  // namespace fiore::worlds

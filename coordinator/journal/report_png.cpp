@@ -1,5 +1,5 @@
-// Top-down PNG of a mission run, drawn with OpenCV in the conventions of worlds/map_png.cpp
-// (y up, the same floor colours, margin and scale bar), with the run on top: estimated and true
+// Top-down PNG of a mission run: the floor as worlds draws it (worlds/map_drawing.hpp), with
+// the run on top: estimated and true
 // robot paths, plant stops and every flower coloured by its outcome.
 #include <algorithm>
 #include <cmath>
@@ -11,6 +11,7 @@
 
 #include "coordinator/journal/report.hpp"
 #include "core/error.hpp"
+#include "worlds/map_drawing.hpp"
 
 namespace fiore::coordinator {
 
@@ -34,47 +35,15 @@ Rgb truePathColor() {
 
 namespace {
 
-cv::Scalar rgb(int r, int g, int b) {
-  return cv::Scalar(b, g, r);
-}
+using namespace worlds::drawing;
+using View = MapView;
+using worlds::drawing::rgb;
+
 cv::Scalar rgb(const Rgb& c) {
-  return rgb(c.r, c.g, c.b);
+  return worlds::drawing::rgb(c.r, c.g, c.b);
 }
 
-// Floor colours of worlds/map_png.cpp.
-const cv::Scalar kSoil = rgb(150, 120, 88);
-const cv::Scalar kWall = rgb(70, 70, 75);
-const cv::Scalar kCatwalk = rgb(185, 185, 180);
-const cv::Scalar kTub = rgb(140, 190, 235);
-const cv::Scalar kCanopy = rgb(70, 140, 60);
-const cv::Scalar kPlant = rgb(25, 90, 25);
-const cv::Scalar kDock = rgb(40, 75, 180);
-const cv::Scalar kObstacle = rgb(200, 110, 40);
-const cv::Scalar kText = rgb(20, 20, 20);
 const cv::Scalar kStop = rgb(255, 230, 0);
-
-struct View {
-  double ppm;
-  double x0, y1;
-  int ox, oy;
-  cv::Point px(double x, double y) const {
-    return cv::Point(ox + static_cast<int>(std::lround((x - x0) * ppm)),
-                     oy + static_cast<int>(std::lround((y1 - y) * ppm)));
-  }
-  cv::Point px(const Vec2& p) const { return px(p.x(), p.y()); }
-};
-
-void fillPoly(cv::Mat& img, const View& v, const std::vector<Vec2>& pts, const cv::Scalar& c) {
-  std::vector<cv::Point> ps;
-  for (const auto& p : pts)
-    ps.push_back(v.px(p));
-  cv::fillPoly(img, std::vector<std::vector<cv::Point>>{ps}, c, cv::LINE_AA);
-}
-
-void text(cv::Mat& img, const std::string& s, cv::Point at, double scale = 0.45,
-          const cv::Scalar& c = kText, int thick = 1) {
-  cv::putText(img, s, at, cv::FONT_HERSHEY_SIMPLEX, scale, c, thick, cv::LINE_AA);
-}
 
 // A flower marker: a dark rim (pass 0) under a filled disc (pass 1); all rims are drawn before
 // all discs so a neighbour's rim never covers a disc's centre, which keeps the exact outcome
@@ -148,24 +117,7 @@ void renderRunPng(const MissionReport& rep, const worlds::WorldData& w, const st
   cv::Mat img(height, width, CV_8UC3, cv::Scalar(245, 245, 245));
 
   // ------------------------------------------------------------ the floor (as worlds draws it)
-  fillPoly(img, v,
-           {m.boundsMin, Vec2(m.boundsMax.x(), m.boundsMin.y()), m.boundsMax,
-            Vec2(m.boundsMin.x(), m.boundsMax.y())},
-           kSoil);
-  for (const auto& r : m.regions)
-    fillPoly(img, v, r.vertices, kCatwalk);
-  {
-    cv::Mat overlay = img.clone();
-    for (const auto& o : m.obstacles)
-      if (o.kind == "canopy") fillPoly(overlay, v, o.vertices, kCanopy);
-    cv::addWeighted(overlay, 0.35, img, 0.65, 0.0, img);
-  }
-  for (const auto& o : m.obstacles) {
-    if (o.kind == "tub") fillPoly(img, v, o.vertices, kTub);
-    if (o.kind == "wall") fillPoly(img, v, o.vertices, kWall);
-    if (o.kind == "dock") fillPoly(img, v, o.vertices, kDock);
-    if (o.kind == "obstacle") fillPoly(img, v, o.vertices, kObstacle);
-  }
+  drawFloor(img, v, m);
   const int plantR = std::max(2, static_cast<int>(std::lround(0.04 * ppm)));
   for (const auto& p : w.truth.plants)
     cv::circle(img, v.px(p.base.x(), p.base.y()), plantR, kPlant, cv::FILLED, cv::LINE_AA);
@@ -173,7 +125,7 @@ void renderRunPng(const MissionReport& rep, const worlds::WorldData& w, const st
     const Vec2 d(m.X_MapDock.translation().x(), m.X_MapDock.translation().y());
     cv::rectangle(img, v.px(d.x() - 0.40, d.y() + 0.28), v.px(d.x() + 0.40, d.y() - 0.28), kDock, 2,
                   cv::LINE_AA);
-    text(img, "dock", v.px(d.x() - 0.35, d.y() - 0.45), 0.45, kDock);
+    drawText(img, "dock", v.px(d.x() - 0.35, d.y() - 0.45), 0.45, kDock);
   }
 
   // ------------------------------------------------------------ stops and paths
@@ -248,8 +200,8 @@ void renderRunPng(const MissionReport& rep, const worlds::WorldData& w, const st
       flowerMarker(img, p, flowerR, *outcome, pass);
 
   // ------------------------------------------------------------ title, scale bar, legend
-  text(img, title1, cv::Point(8, 20), 0.55);
-  text(img, title2, cv::Point(8, 42), 0.45);
+  drawText(img, title1, cv::Point(8, 20), 0.55);
+  drawText(img, title2, cv::Point(8, 42), 0.45);
 
   double bar = 0.5;
   for (double c : {1.0, 2.0, 5.0, 10.0})
@@ -258,17 +210,17 @@ void renderRunPng(const MissionReport& rep, const worlds::WorldData& w, const st
   cv::rectangle(img, cv::Point(bx, by - 5), cv::Point(bx + bl / 2, by), kText, cv::FILLED);
   cv::rectangle(img, cv::Point(bx, by - 5), cv::Point(bx + bl, by), kText, 1);
   std::snprintf(line, sizeof line, "%g m", bar);
-  text(img, line, cv::Point(bx + bl + 6, by), 0.45);
+  drawText(img, line, cv::Point(bx + bl + 6, by), 0.45);
 
   const int lx = mapW + 12;
   int ly = titleH + 14;
-  text(img, "Legend", cv::Point(lx, ly), 0.55);
+  drawText(img, "Legend", cv::Point(lx, ly), 0.55);
   ly += 8;
   auto entry = [&](const std::string& label, auto&& draw) {
     ly += 22;
     cv::rectangle(img, cv::Point(lx - 2, ly - 14), cv::Point(lx + 24, ly + 4), kSoil, cv::FILLED);
     draw(cv::Point(lx + 11, ly - 5));
-    text(img, label, cv::Point(lx + 32, ly), 0.42);
+    drawText(img, label, cv::Point(lx + 32, ly), 0.42);
   };
   const std::vector<std::pair<std::string, std::string>> outcomes =
       rep.judged
@@ -303,28 +255,21 @@ void renderRunPng(const MissionReport& rep, const worlds::WorldData& w, const st
   auto swatch = [&](const cv::Scalar& c, const std::string& label) {
     ly += 22;
     cv::rectangle(img, cv::Point(lx, ly - 12), cv::Point(lx + 22, ly + 2), c, cv::FILLED);
-    text(img, label, cv::Point(lx + 32, ly), 0.42);
+    drawText(img, label, cv::Point(lx + 32, ly), 0.42);
   };
   swatch(kTub, "hydroponic tubs");
   swatch(kCatwalk, "catwalk");
   swatch(kDock, "dock");
   if (rep.localizationError.count > 0) {
     ly += 26;
-    text(img, "localization error:", cv::Point(lx, ly), 0.42);
+    drawText(img, "localization error:", cv::Point(lx, ly), 0.42);
     ly += 20;
     std::snprintf(line, sizeof line, "mean %.3f m, max %.3f m", rep.localizationError.mean,
                   rep.localizationError.max);
-    text(img, line, cv::Point(lx, ly), 0.42);
+    drawText(img, line, cv::Point(lx, ly), 0.42);
   }
 
-  bool ok = false;
-  try {
-    ok = cv::imwrite(path, img);
-  } catch (const cv::Exception& e) {
-    throw Error(ErrorCode::kInvalidArgument, path, "",
-                std::string("cannot write the PNG: ") + e.what());
-  }
-  if (!ok) throw Error(ErrorCode::kInvalidArgument, path, "", "cannot write the PNG");
+  writePng(img, path);
 }
 
 }  // namespace fiore::coordinator
