@@ -1,20 +1,101 @@
 // Scene upload, per-frame poses, lighting from the world spec, depth noise.
 #include "twin/camera.hpp"
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <map>
 #include <tuple>
+#include <utility>
 
 #include "core/error.hpp"
 #include "twin/internal.hpp"
 
 namespace fiore::twin {
+namespace {
+
+// Standard normal CDF and its inverse by bisection (exact to ~1e-12; table build and the rare
+// tail samples only).
+double normalCdf(double x) {
+  return 0.5 * std::erfc(-x / std::sqrt(2.0));
+}
+double normalQuantile(double u) {
+  double lo = -40.0, hi = 40.0;
+  for (int i = 0; i < 48; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    (normalCdf(mid) < u ? lo : hi) = mid;
+  }
+  return 0.5 * (lo + hi);
+}
+
+// The depth noise generator: xoshiro256++ (one 64-bit draw per pixel: 24 bits decide the
+// dropout, 40 bits give the Gaussian) and the Gaussian by inverting the normal CDF: linear
+// interpolation in a 4096-cell table of quantiles, exact bisection in the two outermost cells
+// (probability 1/2048). About 2 ns per pixel where Box-Muller on mt19937_64 took ~20 ns;
+// its own seeded stream, so rendering never perturbs the physics noise.
+class DepthNoise {
+ public:
+  static constexpr int kCells = 4096;
+
+  explicit DepthNoise(std::uint64_t seed) {
+    for (auto& w : s_) {  // splitmix64 seeding
+      seed += 0x9E3779B97F4A7C15ull;
+      std::uint64_t z = seed;
+      z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+      z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+      w = z ^ (z >> 31);
+    }
+  }
+
+  std::uint64_t next() {
+    const std::uint64_t r = rotl(s_[0] + s_[3], 23) + s_[0];
+    const std::uint64_t t = s_[1] << 17;
+    s_[2] ^= s_[0];
+    s_[3] ^= s_[1];
+    s_[1] ^= s_[2];
+    s_[0] ^= s_[3];
+    s_[2] ^= t;
+    s_[3] = rotl(s_[3], 45);
+    return r;
+  }
+
+  // Dropout test on the draw's top 24 bits: probability threshold / 2^24.
+  static std::uint64_t dropoutThreshold(double p) {
+    return static_cast<std::uint64_t>(std::clamp(p, 0.0, 1.0) * 16777216.0);
+  }
+  static bool dropped(std::uint64_t r, std::uint64_t threshold) { return (r >> 40) < threshold; }
+
+  // Standard normal from the draw's low 40 bits.
+  static double gaussian(std::uint64_t r) {
+    const double u = (static_cast<double>(r & ((1ull << 40) - 1)) + 0.5) * 0x1p-40;  // (0, 1)
+    const double x = u * kCells;
+    const int k = static_cast<int>(x);
+    if (k <= 0 || k >= kCells - 1) return normalQuantile(u);
+    const auto& T = table();
+    return T[k] + (x - k) * (T[k + 1] - T[k]);
+  }
+
+ private:
+  static std::uint64_t rotl(std::uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
+  static const std::array<double, kCells + 1>& table() {
+    static const std::array<double, kCells + 1> t = [] {
+      std::array<double, kCells + 1> q{};
+      for (int k = 1; k < kCells; ++k)
+        q[k] = normalQuantile(static_cast<double>(k) / kCells);
+      return q;
+    }();
+    return t;
+  }
+  std::uint64_t s_[4];
+};
+
+}  // namespace
 
 struct TwinCamera::Impl {
   Twin& twin;
   std::unique_ptr<render::Renderer> r;
   CameraOptions opt;
-  Noise noise;
+  DepthNoise noise;
   std::vector<int> objectOfVisual;  // renderer object per twin visual item
   std::vector<char> dynamic;        // pose changes with time
   std::vector<std::string> names{""};
@@ -104,23 +185,34 @@ struct TwinCamera::Impl {
     posedAt = twin.stepCount();
   }
 
+  // Range gate, dropouts, sigma(z) = sigma0 + k z^2 Gaussian noise and quantisation.
   void applyNoise(render::Frame& f) {
     const auto& cam = twin.robot().camera;
     const auto& N = cam.depthNoise;
+    const float zMin = static_cast<float>(cam.depthMinRange),
+                zMax = static_cast<float>(cam.depthMaxRange);
+    const std::uint64_t drop = DepthNoise::dropoutThreshold(N.dropout);
+    const double q = N.quantizationStep, invQ = q > 0 ? 1.0 / q : 0.0;
     for (float& z : f.depth) {
       if (z <= 0) continue;
-      if (z < cam.depthMinRange || z > cam.depthMaxRange) {
+      if (z < zMin || z > zMax) {
         z = 0;
         continue;
       }
       if (!opt.depthNoise) continue;
-      if (N.dropout > 0 && noise.uniform01() < N.dropout) {
+      const std::uint64_t r = noise.next();
+      if (DepthNoise::dropped(r, drop)) {
         z = 0;
         continue;
       }
-      double v = z + N.sigmaAt(z) * noise.gaussian();
-      if (N.quantizationStep > 0) v = std::round(v / N.quantizationStep) * N.quantizationStep;
-      z = v > 0 ? static_cast<float>(v) : 0.0f;
+      double v = z + N.sigmaAt(z) * DepthNoise::gaussian(r);
+      if (v <= 0) {
+        z = 0;
+        continue;
+      }
+      // Nearest multiple of q (v > 0: truncation of v / q + 1/2 rounds).
+      if (q > 0) v = q * static_cast<double>(static_cast<std::int64_t>(v * invQ + 0.5));
+      z = static_cast<float>(v);
     }
   }
 };
@@ -220,8 +312,10 @@ void TwinCamera::capture(RgbdImage& img) {
   // Depth: clip a little beyond the valid range, then the range gate inside the noise model.
   renderView(img.X_Map_DepthOptical, img.depthIntrinsics, 0.05, cam.depthMaxRange + 1.0,
              I.depthFrame, false, true, false, true);
-  img.color.assign(I.colorFrame.rgb.begin(), I.colorFrame.rgb.end());
-  img.depth.assign(I.depthFrame.depth.begin(), I.depthFrame.depth.end());
+  // Hand the buffers over instead of copying them: the frames get the image's old ones, which
+  // the next capture refills (allocation-free when the caller keeps its image).
+  std::swap(img.color, I.colorFrame.rgb);
+  std::swap(img.depth, I.depthFrame.depth);
 }
 
 const std::vector<std::uint32_t>& TwinCamera::lastInstanceIds() const {

@@ -17,7 +17,7 @@ namespace fiore::twin {
 struct CameraOptions {
   bool depthNoise = true;   // sigma(z), dropouts and quantisation of the camera file
   std::uint64_t seed = 7;   // own stream: rendering never perturbs the physics noise
-  bool instanceIds = true;  // render ids with every capture (evaluation only; costs ~20 %)
+  bool instanceIds = true;  // render ids with every capture (evaluation only; costs ~15 %)
 };
 
 class TwinCamera {

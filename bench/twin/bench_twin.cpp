@@ -1,12 +1,17 @@
 // fiore_bench_twin: prints the twin's real-time factor on the default world (base and arm
 // moving; without rendering and with one RGB-D pair every 0.2 s of simulated time), the cost
-// per physics step, and the renderer's frame rates at the colour and depth resolutions.
-// Goals (issue): physics >= 100x real time; with the camera at 5 Hz >= 10x.
+// per physics step, the CPU time per capture, and the renderer's frame rates at the colour and
+// depth resolutions. Goals (issue #3): physics >= 100x real time; with the camera at 5 Hz
+// >= 10x, i.e. a frame pair plus 48 physics steps within 20 ms (capture <= ~17 ms CPU).
+// Every figure is given as wall clock and as CPU time: on a shared machine the wall-clock
+// ones inflate with the load (printed), CPU time much less.
 #include <time.h>
 #include <unistd.h>
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 
 #include "robots/robot_description.hpp"
@@ -44,6 +49,8 @@ struct Run {
   double wall = 0, sim = 0;
   double threadCpu = 0, processCpu = 0;
   int frames = 0;
+  double captureCpu = 0, captureWall = 0, captureCpuMax = 0;  // process CPU, all threads
+  fiore::Pose worstColor = fiore::Pose::Identity(), worstDepth = fiore::Pose::Identity();
 };
 
 Run simulate(fiore::twin::Twin& twin, fiore::twin::TwinCamera* cam, double simSeconds) {
@@ -58,7 +65,17 @@ Run simulate(fiore::twin::Twin& twin, fiore::twin::TwinCamera* cam, double simSe
     if (n % 24 == 0) command(twin, home, twin.time());  // 10 Hz command rate
     twin.step();
     if (cam && n % frameEvery == 0) {
+      const double q0 = cpuSeconds(CLOCK_PROCESS_CPUTIME_ID);
+      const auto w0 = Clock::now();
       cam->capture(image);
+      const double dc = cpuSeconds(CLOCK_PROCESS_CPUTIME_ID) - q0;
+      r.captureCpu += dc;
+      if (dc > r.captureCpuMax) {
+        r.captureCpuMax = dc;
+        r.worstColor = image.X_Map_ColorOptical;
+        r.worstDepth = image.X_Map_DepthOptical;
+      }
+      r.captureWall += secondsSince(w0);
       ++r.frames;
     }
   }
@@ -67,6 +84,19 @@ Run simulate(fiore::twin::Twin& twin, fiore::twin::TwinCamera* cam, double simSe
   r.processCpu = cpuSeconds(CLOCK_PROCESS_CPUTIME_ID) - p0;
   r.sim = steps * twin.options().timeStep;
   return r;
+}
+
+double loadAverage() {
+  double l = -1;
+  if (FILE* f = std::fopen("/proc/loadavg", "r")) {
+    if (std::fscanf(f, "%lf", &l) != 1) l = -1;
+    std::fclose(f);
+  }
+  return l;
+}
+
+const char* verdict(bool ok) {
+  return ok ? "met" : "NOT met";
 }
 
 }  // namespace
@@ -80,6 +110,7 @@ int main() {
   auto t0 = Clock::now();
   worlds::writeWorld(worlds::generateWorld(worlds::defaultSpec()), dir);
   const worlds::LoadedWorld world = worlds::loadWorld(dir);
+  std::filesystem::remove_all(dir);
   const double genLoad = secondsSince(t0);
   t0 = Clock::now();
   twin::Twin twin(robot, world);
@@ -87,16 +118,22 @@ int main() {
   const auto summary = worlds::summarize(world.data);
   std::printf("fiore_bench_twin: default world '%s': %d plants, %d flowers, %zu triangles\n",
               summary.name.c_str(), summary.plants, summary.flowers, summary.triangles);
+  std::printf(
+      "  machine: %ld cores, load average %.1f at start (wall-clock figures inflate "
+      "with it)\n",
+      ::sysconf(_SC_NPROCESSORS_ONLN), loadAverage());
   std::printf("  world generate+write+load   %8.3f s\n", genLoad);
   std::printf("  twin build (Bullet bodies)  %8.3f s\n", build);
 
   const Run warm = simulate(twin, nullptr, 1.0);
   (void)warm;
   const Run phys = simulate(twin, nullptr, 20.0);
-  std::printf("  physics only                %8.1f x real time  (%.1f us per 1/240 s step)\n",
-              phys.sim / phys.wall, 1e6 * phys.wall / (phys.sim * 240.0));
+  const double physRtf = phys.sim / phys.wall, physCpuRtf = phys.sim / phys.threadCpu;
+  std::printf("  physics only, arm + base moving:\n");
+  std::printf("    wall clock                %8.1f x real time  (%.1f us per 1/240 s step)\n",
+              physRtf, 1e6 * phys.wall / (phys.sim * 240.0));
   std::printf("    CPU time                  %8.1f x real time  (%.1f us CPU per step)\n",
-              phys.sim / phys.threadCpu, 1e6 * phys.threadCpu / (phys.sim * 240.0));
+              physCpuRtf, 1e6 * phys.threadCpu / (phys.sim * 240.0));
 
   t0 = Clock::now();
   twin::CameraOptions co;
@@ -111,30 +148,56 @@ int main() {
       cam.capture(warmup);
   }
   const Run withCam = simulate(twin, &cam, 10.0);
-  std::printf("  physics + RGB-D at 5 Hz     %8.1f x real time  (%d frame pairs)\n",
-              withCam.sim / withCam.wall, withCam.frames);
+  const double camRtf = withCam.sim / withCam.wall, camCpuRtf = withCam.sim / withCam.processCpu;
+  const double capCpu = 1e3 * withCam.captureCpu / withCam.frames;
   std::printf(
-      "    CPU time                  %8.1f x real time on one core (main thread %.1f x; "
-      "%.1f ms process CPU per frame pair incl. physics)\n",
-      withCam.sim / withCam.processCpu, withCam.sim / withCam.threadCpu,
-      1e3 * withCam.processCpu / withCam.frames);
+      "  physics + RGB-D pair every 0.2 s of sim time (%d pairs, colour %dx%d + depth "
+      "%dx%d):\n",
+      withCam.frames, robot.camera.color.width, robot.camera.color.height, robot.camera.depth.width,
+      robot.camera.depth.height);
+  std::printf("    wall clock                %8.1f x real time  (%.1f ms wall per capture)\n",
+              camRtf, 1e3 * withCam.captureWall / withCam.frames);
+  std::printf(
+      "    CPU time                  %8.1f x real time  (process CPU incl. llvmpipe's "
+      "threads; main thread alone %.1f x)\n",
+      camCpuRtf, withCam.sim / withCam.threadCpu);
+  std::printf(
+      "    CPU per capture           %8.1f ms mean, %.1f ms max over the run (%.1f ms per "
+      "pair with its 48 physics steps)\n",
+      capCpu, 1e3 * withCam.captureCpuMax, 1e3 * withCam.processCpu / withCam.frames);
 
-  // Renderer alone, from the robot's camera, at each stream's resolution.
+  // Renderer alone, from the robot's camera at home and from the run's most expensive view
+  // (looking down the aisle: most of the greenhouse in view), at each stream's resolution.
   twin::render::Frame f;
   const auto& camp = robot.camera;
-  for (int which = 0; which < 2; ++which) {
-    const bool color = which == 0;
-    const CameraIntrinsics K = color ? cam.colorIntrinsics() : cam.depthIntrinsics();
-    const Pose X = color ? twin.X_Map_ColorOptical() : twin.X_Map_DepthOptical();
-    const int n = color ? 40 : 80;
-    t0 = Clock::now();
-    for (int i = 0; i < n; ++i)
-      cam.renderView(X, K, 0.05, color ? camp.colorFar : camp.depthMaxRange + 1.0, f, color, !color,
-                     color, !color);
-    const double dt = secondsSince(t0);
-    std::printf("  render %-5s %4dx%-4d       %8.1f frames/s (%s)\n", color ? "color" : "depth",
-                K.width, K.height, n / dt,
-                color ? "RGB + instance ids" : "float depth + noise model");
+  struct Case {
+    const char* what;
+    bool color, ids;
+  };
+  for (int view = 0; view < 2; ++view) {
+    std::printf("  renderer alone, %s:\n", view == 0 ? "robot's camera at the end of the run"
+                                                     : "the run's most expensive view");
+    for (const Case& c :
+         {Case{"colour (RGB, as capture)", true, false}, Case{"colour + instance ids", true, true},
+          Case{"depth (float + noise model)", false, false}}) {
+      const CameraIntrinsics K = c.color ? cam.colorIntrinsics() : cam.depthIntrinsics();
+      const Pose X = view == 0 ? (c.color ? twin.X_Map_ColorOptical() : twin.X_Map_DepthOptical())
+                               : (c.color ? withCam.worstColor : withCam.worstDepth);
+      const int n = c.color ? 30 : 60;
+      const double farClip = c.color ? camp.colorFar : camp.depthMaxRange + 1.0;
+      cam.renderView(X, K, 0.05, farClip, f, c.color, !c.color, c.ids, !c.color);
+      t0 = Clock::now();
+      const double p0 = cpuSeconds(CLOCK_PROCESS_CPUTIME_ID),
+                   m0 = cpuSeconds(CLOCK_THREAD_CPUTIME_ID);
+      for (int i = 0; i < n; ++i)
+        cam.renderView(X, K, 0.05, farClip, f, c.color, !c.color, c.ids, !c.color);
+      const double dt = secondsSince(t0), dc = cpuSeconds(CLOCK_PROCESS_CPUTIME_ID) - p0,
+                   dm = cpuSeconds(CLOCK_THREAD_CPUTIME_ID) - m0;
+      std::printf(
+          "    %-28s %4dx%-4d %7.1f frames/s wall, %6.1f ms CPU per frame (%.1f ms main "
+          "thread)\n",
+          c.what, K.width, K.height, n / dt, 1e3 * dc / n, 1e3 * dm / n);
+    }
   }
   RgbdImage image;
   cam.capture(image);
@@ -142,12 +205,16 @@ int main() {
   const double pc0 = cpuSeconds(CLOCK_PROCESS_CPUTIME_ID);
   for (int i = 0; i < 20; ++i)
     cam.capture(image);
-  std::printf("  capture() colour+depth pair  %8.1f ms  (%.1f ms process CPU)\n",
+  std::printf("    capture() pair, home pose %8.1f ms wall, %.1f ms CPU\n",
               1e3 * secondsSince(t0) / 20, 1e3 * (cpuSeconds(CLOCK_PROCESS_CPUTIME_ID) - pc0) / 20);
-  const double rtfGoal = 100.0, camGoal = 10.0;
   std::printf("  robot contacts recorded: %zu pairs\n", twin.contacts().size());
-  std::printf("  goals: physics >= %.0fx: %s; with camera >= %.0fx: %s\n", rtfGoal,
-              phys.sim / phys.wall >= rtfGoal ? "met" : "NOT met", camGoal,
-              withCam.sim / withCam.wall >= camGoal ? "met" : "NOT met");
+  const double rtfGoal = 100.0, camGoal = 10.0, capGoal = 17.0;
+  std::printf("  goals: physics >= %.0fx real time: %s by wall clock, %s by CPU time\n", rtfGoal,
+              verdict(physRtf >= rtfGoal), verdict(physCpuRtf >= rtfGoal));
+  std::printf("         with the 5 Hz camera >= %.0fx: %s by wall clock, %s by CPU time\n", camGoal,
+              verdict(camRtf >= camGoal), verdict(camCpuRtf >= camGoal));
+  std::printf("         capture <= %.0f ms CPU per pair (mean over the run): %s\n", capGoal,
+              verdict(capCpu <= capGoal));
+  std::printf("  load average at the end: %.1f\n", loadAverage());
   return 0;
 }

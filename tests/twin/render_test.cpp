@@ -2,7 +2,10 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -78,6 +81,39 @@ TEST(OsmesaRenderer, DepthOfABoxFaceIsAnalytic) {
   EXPECT_EQ(f.ids[200 * 320 + 160], 0u);
 }
 
+// Back faces of closed meshes are culled, except when the camera may be inside: from inside a
+// room-sized box the far wall's inner face shows. Meshes added after a render (runtime
+// obstacles) are uploaded at the next one.
+TEST(OsmesaRenderer, InsideAClosedMeshItsInnerFacesShowAndLateMeshesAppear) {
+  auto r = render::makeOsmesaRenderer();
+  const int room = r->addObject(r->addMesh(render::boxMesh(Vec3(4, 4, 4))), Vec4(0, 1, 0, 1), 3);
+  r->setPose(room, Pose::Identity());  // the camera at its centre, looking along +z
+  render::View v;
+  v.intrinsics = intrinsics(160, 120, 100.0);
+  render::Frame f;
+  r->render(v, f, false, true, true);
+  const std::size_t c = static_cast<std::size_t>(60) * 160 + 80;
+  EXPECT_NEAR(f.depth[c], 2.0, 1e-4);
+  EXPECT_EQ(f.ids[c], 3u);
+  const int box =
+      r->addObject(r->addMesh(render::boxMesh(Vec3(0.2, 0.2, 0.2))), Vec4(1, 0, 0, 1), 4);
+  Pose X = Pose::Identity();
+  X.translation() = Vec3(0, 0, 1.0);
+  r->setPose(box, X);
+  r->render(v, f, false, true, true);
+  EXPECT_NEAR(f.depth[c], 0.9, 1e-4);
+  EXPECT_EQ(f.ids[c], 4u);
+  EXPECT_EQ(f.ids[5], 3u);  // the room around it
+  // Seen from outside, the room's near face hides everything inside.
+  X.translation() = Vec3(0, 0, 2.5);
+  r->setPose(room, X);
+  X.translation() = Vec3(0, 0, 2.5);
+  r->setPose(box, X);
+  r->render(v, f, false, true, true);
+  EXPECT_NEAR(f.depth[c], 0.5, 1e-4);
+  EXPECT_EQ(f.ids[c], 3u);
+}
+
 TEST(TwinCamera, FlowerCentresProjectIntoTheirInstanceMasks) {
   Twin twin(robotDescription(), smallWorld());
   TwinCamera cam(twin);
@@ -114,7 +150,10 @@ TEST(TwinCamera, DepthNoiseFollowsTheModel) {
   const std::size_t c = static_cast<std::size_t>(K.height / 2) * K.width + K.width / 2;
   EXPECT_NEAR(clean.depth[c], 1.5, 1e-4);
   double sum = 0, sum2 = 0;
-  int n = 0, drops = 0;
+  int n = 0, drops = 0, tail = 0;
+  const double sigma = camp.depthNoise.sigmaAt(1.5), q = camp.depthNoise.quantizationStep;
+  // Tail beyond 2 sigma, between two quantisation levels: Gaussian tails, not just the spread.
+  const double tailAt = (std::floor(2 * sigma / q) + 0.5) * q;
   for (std::size_t i = 0; i < clean.depth.size(); ++i) {
     if (std::abs(clean.depth[i] - 1.5) > 1e-3) continue;  // the wall facing the camera only
     if (noisy.depth[i] == 0) {
@@ -124,14 +163,17 @@ TEST(TwinCamera, DepthNoiseFollowsTheModel) {
     const double e = noisy.depth[i] - clean.depth[i];
     sum += e;
     sum2 += e * e;
+    tail += std::abs(e) > tailAt;
     ++n;
   }
   ASSERT_GT(n, 10000);
   const double sd = std::sqrt(sum2 / n - (sum / n) * (sum / n));
-  const double sigma = camp.depthNoise.sigmaAt(1.5);
   EXPECT_NEAR(sd, std::sqrt(sigma * sigma + std::pow(camp.depthNoise.quantizationStep, 2) / 12),
               0.15 * sigma);
   EXPECT_NEAR(static_cast<double>(drops) / (n + drops), camp.depthNoise.dropout, 0.005);
+  // P(|sigma g| > tailAt) = erfc(tailAt / (sigma sqrt 2)) for a standard normal g.
+  EXPECT_NEAR(static_cast<double>(tail) / n, std::erfc(tailAt / (sigma * std::sqrt(2.0))), 0.006);
+  EXPECT_NEAR(sum / n, 0.0, 0.1 * sigma);  // unbiased
 }
 
 TEST(TwinCamera, CaptureGivesBothStreamsAtTheirResolutions) {
@@ -156,6 +198,185 @@ TEST(TwinCamera, CaptureGivesBothStreamsAtTheirResolutions) {
   cv::Mat bgr;
   cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
   EXPECT_TRUE(cv::imwrite((dir / "home_color.png").string(), bgr));
+}
+
+// ---- The fast renderer against the images of the original one ----------------------------
+// tests/twin/data/render_reference_*.png were written by the first renderer (per-pixel normals
+// from screen-space derivatives, one draw per object, session 1) from the scene below; the
+// renderer of session 3 (flat normals per vertex, batched draws) must reproduce them.
+// Regenerate (only when the scene or the look is meant to change) with
+// FIORE_WRITE_RENDER_REFERENCE=1 fiore_tests_twin --gtest_filter='*MatchesTheReference*'.
+namespace reference {
+
+struct Scene {
+  std::unique_ptr<render::Renderer> r = render::makeOsmesaRenderer();
+  void add(const render::MeshData& m, const Vec4& rgba, std::uint32_t id, const Pose& X) {
+    const int o = r->addObject(r->addMesh(m), rgba, id);
+    r->setPose(o, X);
+  }
+};
+
+Pose at(double x, double y, double z, double rx = 0, double ry = 0, double rz = 0) {
+  Pose X = Pose::Identity();
+  X.linear() = (Eigen::AngleAxisd(rz, Vec3::UnitZ()) * Eigen::AngleAxisd(ry, Vec3::UnitY()) *
+                Eigen::AngleAxisd(rx, Vec3::UnitX()))
+                   .toRotationMatrix();
+  X.translation() = Vec3(x, y, z);
+  return X;
+}
+
+// An open, curved leaf: a fan of triangles bent along its length (single-sided surface).
+render::MeshData leaf(double length, double width) {
+  render::MeshData m;
+  const int n = 8;
+  for (int i = 0; i <= n; ++i) {
+    const double s = static_cast<double>(i) / n;
+    const double w = width * std::sin(M_PI * s) / 2;
+    const double bend = 0.25 * length * s * s;
+    for (double side : {-1.0, 1.0}) {
+      m.positions.push_back(static_cast<float>(length * s));
+      m.positions.push_back(static_cast<float>(side * w));
+      m.positions.push_back(static_cast<float>(-bend + 0.02 * side * s));
+    }
+  }
+  for (int i = 0; i < n; ++i) {
+    const std::uint32_t a = 2 * i, b = 2 * i + 1, c = 2 * i + 2, d = 2 * i + 3;
+    m.indices.insert(m.indices.end(), {a, b, d, a, d, c});
+  }
+  return m;
+}
+
+// A greenhouse corner in the map frame (z up): floor, wall, a gutter, a stem with leaves and
+// flowers, a box close to the camera (flash fall-off), a capsule crossing the frame edge.
+void build(Scene& s) {
+  s.add(render::boxMesh(Vec3(8, 8, 0.05)), Vec4(0.45, 0.33, 0.2, 1), 1, at(2, 0, -0.025));
+  s.add(render::boxMesh(Vec3(0.1, 8, 3)), Vec4(0.55, 0.58, 0.6, 1), 2, at(3.5, 0, 1.5));
+  s.add(render::boxMesh(Vec3(0.3, 3, 0.15)), Vec4(0.85, 0.87, 0.9, 1), 3,
+        at(1.8, 0.3, 0.7, 0, 0, 0.1));
+  s.add(render::cylinderMesh(0.012, 1.4), Vec4(0.2, 0.45, 0.15, 1), 4, at(1.6, -0.2, 1.4));
+  for (int k = 0; k < 5; ++k)
+    s.add(leaf(0.35, 0.12), Vec4(0.15 + 0.03 * k, 0.5, 0.12, 1), 10 + k,
+          at(1.6, -0.2, 0.9 + 0.22 * k, 0.3 * k, -0.4, 1.3 * k));
+  for (int k = 0; k < 3; ++k) {
+    s.add(render::sphereMesh(0.035), Vec4(0.95, 0.75, 0.1, 1), 20 + k,
+          at(1.45 + 0.05 * k, -0.05 - 0.12 * k, 1.1 + 0.25 * k));
+    s.add(render::capsuleMesh(0.02, 0.09), Vec4(0.3, 0.6, 0.2, 1), 30 + k,
+          at(1.45 + 0.05 * k, -0.05 - 0.12 * k, 1.02 + 0.25 * k, 0.4, 0.2, 0));
+  }
+  s.add(render::boxMesh(Vec3(0.12, 0.08, 0.1)), Vec4(0.7, 0.1, 0.1, 1), 40,
+        at(0.55, 0.12, 1.05, 0.3, 0.5, 0.7));
+  s.add(render::capsuleMesh(0.05, 1.2), Vec4(0.2, 0.3, 0.8, 1), 41,
+        at(1.2, 0.75, 1.2, 0.9, 0.0, 0.4));
+}
+
+render::View view(bool flash) {
+  render::View v;
+  v.intrinsics = intrinsics(640, 480, 520.0);
+  v.intrinsics.cx = 317.5;
+  v.intrinsics.cy = 243.0;
+  v.X_Map_Optical = lookAt(Vec3(0.1, -0.1, 1.25), Vec3(1.6, 0.0, 1.05));
+  v.nearClip = 0.05;
+  v.farClip = 6.0;
+  if (flash) {
+    v.lighting.ambient = 0.2;
+    v.lighting.sun = 0.25;
+    v.lighting.flash = 0.7;
+    v.lighting.flashRange = 0.6;
+  } else {
+    v.lighting.ambient = 0.3;
+    v.lighting.sun = 0.6;
+  }
+  return v;
+}
+
+std::string file(const std::string& what) {
+  return std::string(FIORE_TEST_DATA_DIR) + "/render_reference_" + what + ".png";
+}
+
+// Pixels with another id in their 3x3 neighbourhood (in either image): silhouette edges, where
+// a rasteriser may legitimately decide a pixel centre on the edge either way.
+std::vector<char> edges(const std::vector<std::uint32_t>& a, const std::vector<std::uint32_t>& b,
+                        int w, int h) {
+  std::vector<char> e(a.size(), 0);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      const std::size_t i = static_cast<std::size_t>(y) * w + x;
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+          const int u = std::clamp(x + dx, 0, w - 1), v = std::clamp(y + dy, 0, h - 1);
+          const std::size_t j = static_cast<std::size_t>(v) * w + u;
+          e[i] = e[i] || a[j] != a[i] || b[j] != b[i] || a[i] != b[i];
+        }
+    }
+  return e;
+}
+
+}  // namespace reference
+
+TEST(OsmesaRenderer, FastPathMatchesTheReferenceImages) {
+  for (bool flash : {true, false}) {
+    SCOPED_TRACE(flash ? "flash" : "daylight");
+    reference::Scene s;
+    reference::build(s);
+    const render::View v = reference::view(flash);
+    render::Frame f;
+    s.r->render(v, f, true, true, true);
+    const int W = f.width, H = f.height;
+    const std::string tag = flash ? "flash" : "daylight";
+    cv::Mat rgb(H, W, CV_8UC3, f.rgb.data()), bgr;
+    cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
+    cv::Mat ids(H, W, CV_16UC1), depth(H, W, CV_16UC1);  // depth in 0.1 mm
+    for (int i = 0; i < W * H; ++i) {
+      ids.at<std::uint16_t>(i) = static_cast<std::uint16_t>(f.ids[i]);
+      depth.at<std::uint16_t>(i) = static_cast<std::uint16_t>(std::lround(f.depth[i] * 1e4));
+    }
+    // Geometry does not depend on the lighting: one ids and one depth file.
+    if (std::getenv("FIORE_WRITE_RENDER_REFERENCE")) {
+      ASSERT_TRUE(cv::imwrite(reference::file(tag + "_color"), bgr));
+      ASSERT_TRUE(cv::imwrite(reference::file("ids"), ids));
+      ASSERT_TRUE(cv::imwrite(reference::file("depth"), depth));
+      continue;
+    }
+    const cv::Mat refBgr = cv::imread(reference::file(tag + "_color"), cv::IMREAD_COLOR);
+    const cv::Mat refIds = cv::imread(reference::file("ids"), cv::IMREAD_UNCHANGED);
+    const cv::Mat refDepth = cv::imread(reference::file("depth"), cv::IMREAD_UNCHANGED);
+    ASSERT_EQ(refBgr.cols, W);
+    ASSERT_EQ(refBgr.rows, H);
+    ASSERT_EQ(refIds.type(), CV_16UC1);
+    ASSERT_EQ(refDepth.type(), CV_16UC1);
+    std::vector<std::uint32_t> a(f.ids.begin(), f.ids.end()), b(a.size());
+    for (int i = 0; i < W * H; ++i)
+      b[i] = refIds.at<std::uint16_t>(i);
+    const std::vector<char> edge = reference::edges(a, b, W, H);
+    // Tolerance: away from silhouette edges the colour is within 2 levels per channel and the
+    // depth within 0.2 mm (the files' 0.1 mm steps); at most 0.2 % of the pixels have another
+    // id and at most 1 % another colour at all (measured: 0 ids, 0.2 % colour by 1 level).
+    int idDiff = 0, colorInner = 0, colorDiff = 0, depthInner = 0, edgeCount = 0;
+    double maxColor = 0, maxDepth = 0;
+    for (int i = 0; i < W * H; ++i) {
+      const cv::Vec3b p = bgr.at<cv::Vec3b>(i), q = refBgr.at<cv::Vec3b>(i);
+      const int dc =
+          std::max({std::abs(p[0] - q[0]), std::abs(p[1] - q[1]), std::abs(p[2] - q[2])});
+      const int dd = std::abs(depth.at<std::uint16_t>(i) - refDepth.at<std::uint16_t>(i));
+      idDiff += a[i] != b[i];
+      colorDiff += dc > 0;
+      edgeCount += edge[i];
+      if (edge[i]) continue;
+      colorInner += dc > 2;
+      depthInner += dd > 2;
+      maxColor = std::max<double>(maxColor, dc);
+      maxDepth = std::max<double>(maxDepth, dd * 1e-4);
+    }
+    EXPECT_EQ(colorInner, 0) << "max colour difference off edges " << maxColor;
+    EXPECT_EQ(depthInner, 0) << "max depth difference off edges " << maxDepth << " m";
+    EXPECT_LE(idDiff, W * H / 500) << idDiff << " pixels with another id";
+    EXPECT_LE(colorDiff, W * H / 100) << colorDiff << " pixels differ in colour at all";
+    EXPECT_LE(edgeCount, W * H / 10);  // the scene is not all edges (the test would be void)
+    std::printf(
+        "reference %s: ids differ at %d px, colour at %d px (%d off edges), max off "
+        "edges %.0f levels / %.5f m\n",
+        tag.c_str(), idDiff, colorDiff, colorInner, maxColor, maxDepth);
+  }
 }
 
 }  // namespace

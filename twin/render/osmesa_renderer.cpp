@@ -1,13 +1,28 @@
 // Headless renderer on OSMesa (Mesa llvmpipe) with a GL 4.5 core context and GLSL 330.
 // Off-screen framebuffer object: RGBA8 colour, R32UI instance ids, 32-bit float depth.
-// Normals come from screen-space derivatives, so meshes need positions only; both faces are
-// lit (leaves are open surfaces).
+// All meshes share one vertex and one index buffer, each triangle with its face normal on its
+// provoking vertex: the lighting that is constant over a face (ambient, sun, the side facing
+// the camera) is computed per vertex and passed flat; only the flash term, which falls off with
+// the distance to the camera, is evaluated per pixel. Depth-only passes use an empty fragment
+// shader. Both faces of open meshes are lit (leaves); closed meshes have their back faces
+// culled. One indirect multi-draw per pass, front to back, with each object's matrix, colour
+// and id as instanced attributes. The images equal those of the first version (normals from
+// screen-space derivatives, all lighting per pixel, one draw per object) within rounding:
+// tests/twin/render_test.cpp compares against that version's stored images.
 #define GL_GLEXT_PROTOTYPES 1
 #include <GL/gl.h>
 #include <GL/glext.h>
 #include <GL/osmesa.h>
 
+#if defined(__x86_64__) || defined(__i386__)
+#include <immintrin.h>
+#define FIORE_RENDER_SSSE3 1
+#endif
+
 #include <algorithm>
+#include <bit>
+#include <cmath>
+#include <cstddef>
 #include <cstring>
 #include <string>
 #include <vector>
@@ -18,42 +33,83 @@
 namespace fiore::twin::render {
 namespace {
 
+// Shared by the programs: the same expression (and `invariant`) gives the same depth in the
+// colour and the depth-only passes.
 const char* kVertexShader = R"(#version 330 core
 layout(location = 0) in vec3 position;
-uniform mat4 model;
+layout(location = 1) in vec3 normal;
+layout(location = 2) in mat4 model;  // per object (instanced attributes, locations 2-5)
+layout(location = 6) in vec4 color;
+layout(location = 7) in uint instanceId;
 uniform mat4 viewProj;
-out vec3 worldPos;
-void main() {
-  vec4 w = model * vec4(position, 1.0);
-  worldPos = w.xyz;
-  gl_Position = viewProj * w;
-}
-)";
-
-const char* kFragmentShader = R"(#version 330 core
-in vec3 worldPos;
-uniform vec4 color;
-uniform uint instanceId;
 uniform vec3 cameraPos;
 uniform vec3 sunDir;
 uniform float ambient;
 uniform float sun;
+out vec3 toCam;
+flat out vec3 faceNormal;
+flat out float faceLit;
+flat out vec4 objColor;
+flat out uint objId;
+invariant gl_Position;
+void main() {
+  objColor = color;
+  objId = instanceId;
+  vec4 w = model * vec4(position, 1.0);
+  vec3 n = mat3(model) * normal;
+  toCam = cameraPos - w.xyz;
+  // The camera sees one side of a plane: light that side (the face normal is on every vertex).
+  if (dot(n, toCam) < 0.0) n = -n;
+  faceNormal = n;
+  faceLit = ambient + sun * max(dot(n, -sunDir), 0.0);
+  gl_Position = viewProj * w;
+}
+)";
+
+const char* kDepthVertexShader = R"(#version 330 core
+layout(location = 0) in vec3 position;
+layout(location = 2) in mat4 model;
+uniform mat4 viewProj;
+invariant gl_Position;
+void main() {
+  gl_Position = viewProj * (model * vec4(position, 1.0));
+}
+)";
+
+// Flash variant: a point light at the camera, (range / d)^2 fall-off, Lambert on the face.
+const char* kFlashFragmentShader = R"(#version 330 core
+in vec3 toCam;
+flat in vec3 faceNormal;
+flat in float faceLit;
+flat in vec4 objColor;
+flat in uint objId;
 uniform float flash;
 uniform float flashRange;
 layout(location = 0) out vec4 fragColor;
 layout(location = 1) out uint fragId;
 void main() {
-  vec3 n = normalize(cross(dFdx(worldPos), dFdy(worldPos)));
-  vec3 toCam = cameraPos - worldPos;
-  float d = max(length(toCam), 1e-4);
-  vec3 v = toCam / d;
-  if (dot(n, v) < 0.0) n = -n;
-  float lit = ambient + sun * max(dot(n, -sunDir), 0.0);
-  float fall = min(1.0, (flashRange * flashRange) / (d * d));
-  lit += flash * max(dot(n, v), 0.0) * fall;
-  fragColor = vec4(min(color.rgb * lit, vec3(1.0)), 1.0);
-  fragId = instanceId;
+  float d2 = max(dot(toCam, toCam), 1e-8);
+  float fall = min(1.0, (flashRange * flashRange) / d2);
+  float lit = faceLit + flash * max(dot(faceNormal, toCam), 0.0) * inversesqrt(d2) * fall;
+  fragColor = vec4(min(objColor.rgb * lit, vec3(1.0)), 1.0);
+  fragId = objId;
 }
+)";
+
+const char* kFlatFragmentShader = R"(#version 330 core
+flat in float faceLit;
+flat in vec4 objColor;
+flat in uint objId;
+layout(location = 0) out vec4 fragColor;
+layout(location = 1) out uint fragId;
+void main() {
+  fragColor = vec4(min(objColor.rgb * faceLit, vec3(1.0)), 1.0);
+  fragId = objId;
+}
+)";
+
+const char* kDepthFragmentShader = R"(#version 330 core
+void main() {}
 )";
 
 GLuint compile(GLenum type, const char* src) {
@@ -70,12 +126,88 @@ GLuint compile(GLenum type, const char* src) {
   return s;
 }
 
+// A program and the uniform locations render() sets (-1 where a program lacks one).
+struct Program {
+  GLuint id = 0;
+  GLint model = -1, viewProj = -1, color = -1, instanceId = -1, cameraPos = -1, sunDir = -1,
+        ambient = -1, sun = -1, flash = -1, flashRange = -1;
+};
+
+Program link(const char* vsSrc, const char* fsSrc) {
+  const GLuint vs = compile(GL_VERTEX_SHADER, vsSrc);
+  const GLuint fs = compile(GL_FRAGMENT_SHADER, fsSrc);
+  Program p;
+  p.id = glCreateProgram();
+  glAttachShader(p.id, vs);
+  glAttachShader(p.id, fs);
+  glLinkProgram(p.id);
+  GLint ok = 0;
+  glGetProgramiv(p.id, GL_LINK_STATUS, &ok);
+  glDeleteShader(vs);
+  glDeleteShader(fs);
+  if (!ok) {
+    char log[2048] = {0};
+    glGetProgramInfoLog(p.id, sizeof log, nullptr, log);
+    throw Error(ErrorCode::kInternal, "osmesa renderer", "program", std::string("link: ") + log);
+  }
+  p.model = glGetUniformLocation(p.id, "model");
+  p.viewProj = glGetUniformLocation(p.id, "viewProj");
+  p.color = glGetUniformLocation(p.id, "color");
+  p.instanceId = glGetUniformLocation(p.id, "instanceId");
+  p.cameraPos = glGetUniformLocation(p.id, "cameraPos");
+  p.sunDir = glGetUniformLocation(p.id, "sunDir");
+  p.ambient = glGetUniformLocation(p.id, "ambient");
+  p.sun = glGetUniformLocation(p.id, "sun");
+  p.flash = glGetUniformLocation(p.id, "flash");
+  p.flashRange = glGetUniformLocation(p.id, "flashRange");
+  return p;
+}
+
+// A mesh: its vertices in the shared vertex buffer (from baseVertex) and ranges of the shared
+// index buffer. Flat shading takes a triangle's attributes from its provoking (last) vertex, so
+// every triangle gets a vertex of its own there, carrying its face normal; the other two are
+// shared, which lets llvmpipe's vertex cache shade about one vertex per triangle instead of
+// three. Back faces are culled: `outer` is a closed, consistently wound mesh's triangles turned
+// outward (none when the mesh is open); `both` holds every triangle in both windings (same
+// provoking vertex), so a culled draw shows each triangle once from either side. Open meshes
+// (leaves) always draw `both`; closed ones draw `outer` unless the camera may be inside them or
+// their near side may be clipped (then the inside shows).
 struct GpuMesh {
-  GLuint vao = 0, vbo = 0, ebo = 0;
-  GLsizei count = 0;
+  GLint baseVertex = 0;
+  GLuint outerFirst = 0, bothFirst = 0;  // in indices
+  GLsizei outerCount = 0, bothCount = 0;
   Vec3 centre = Vec3::Zero();  // bounding sphere, mesh frame (view-frustum culling)
   double radius = 0;
 };
+
+// True when every directed edge of the triangles occurs once and its reverse once: a closed
+// surface with consistent winding. *outward: the winding is counter-clockwise seen from
+// outside (positive signed volume).
+bool closedAndOriented(const MeshData& m, bool* outward) {
+  std::vector<std::pair<std::uint64_t, int>> edges;
+  edges.reserve(m.indices.size());
+  for (std::size_t t = 0; t < m.indices.size(); t += 3)
+    for (int k = 0; k < 3; ++k) {
+      const std::uint64_t a = m.indices[t + k], b = m.indices[t + (k + 1) % 3];
+      if (a == b) return false;
+      edges.emplace_back(a < b ? (a << 32 | b) : (b << 32 | a), a < b ? 1 : -1);
+    }
+  std::sort(edges.begin(), edges.end());
+  for (std::size_t i = 0; i < edges.size(); i += 2)
+    if (i + 1 >= edges.size() || edges[i].first != edges[i + 1].first ||
+        edges[i].second + edges[i + 1].second != 0 ||
+        (i + 2 < edges.size() && edges[i + 2].first == edges[i].first))
+      return false;
+  double volume = 0;
+  auto v = [&](std::uint32_t i) {
+    return Vec3(m.positions[3 * i], m.positions[3 * i + 1], m.positions[3 * i + 2]);
+  };
+  for (std::size_t t = 0; t < m.indices.size(); t += 3)
+    volume += v(m.indices[t]).dot(v(m.indices[t + 1]).cross(v(m.indices[t + 2])));
+  if (volume == 0) return false;
+  *outward = volume > 0;
+  return true;
+}
 
 struct Object {
   int mesh = 0;
@@ -91,6 +223,77 @@ void toGl(const Eigen::Matrix4d& m, float* out) {
     for (int r = 0; r < 4; ++r)
       out[4 * c + r] = static_cast<float>(m(r, c));
 }
+
+// RGBA rows (bottom-up, as glReadPixels gives them) to top-down RGB. Portable version: four
+// pixels per step through 64-bit words (little-endian: pixel bytes R G B A in memory order).
+void packRgbPortable(const std::uint8_t* rgba, int W, int H, std::uint8_t* rgb) {
+  static_assert(std::endian::native == std::endian::little, "byte packing assumes little-endian");
+  for (int r = 0; r < H; ++r) {
+    const std::uint8_t* src = rgba + static_cast<std::size_t>(H - 1 - r) * W * 4;
+    std::uint8_t* dst = rgb + static_cast<std::size_t>(r) * W * 3;
+    int x = 0;
+    for (; x + 4 <= W; x += 4) {
+      std::uint64_t a = 0, b = 0;
+      std::memcpy(&a, src + 4 * x, 8);
+      std::memcpy(&b, src + 4 * x + 8, 8);
+      const std::uint64_t lo = (a & 0xFFFFFFull) | ((a >> 8) & 0xFFFFFF000000ull) | (b << 48);
+      const auto hi =
+          static_cast<std::uint32_t>(((b >> 16) & 0xFFull) | ((b >> 24) & 0xFFFFFF00ull));
+      std::memcpy(dst + 3 * x, &lo, 8);
+      std::memcpy(dst + 3 * x + 8, &hi, 4);
+    }
+    for (; x < W; ++x)
+      for (int k = 0; k < 3; ++k)
+        dst[3 * x + k] = src[4 * x + k];
+  }
+}
+
+#ifdef FIORE_RENDER_SSSE3
+// SSSE3: one byte shuffle per four pixels (about 3x the portable version at 1280x720).
+__attribute__((target("ssse3"))) void packRgbSsse3(const std::uint8_t* rgba, int W, int H,
+                                                   std::uint8_t* rgb) {
+  const __m128i shuffle = _mm_setr_epi8(0, 1, 2, 4, 5, 6, 8, 9, 10, 12, 13, 14, -1, -1, -1, -1);
+  for (int r = 0; r < H; ++r) {
+    const std::uint8_t* src = rgba + static_cast<std::size_t>(H - 1 - r) * W * 4;
+    std::uint8_t* dst = rgb + static_cast<std::size_t>(r) * W * 3;
+    int x = 0;
+    // Each 16-byte store writes 12 pixel bytes and 4 that the next step overwrites; stop
+    // while the store stays inside the row.
+    for (; x + 6 <= W; x += 4) {
+      const __m128i v = _mm_loadu_si128(reinterpret_cast<const __m128i*>(src + 4 * x));
+      _mm_storeu_si128(reinterpret_cast<__m128i*>(dst + 3 * x), _mm_shuffle_epi8(v, shuffle));
+    }
+    for (; x < W; ++x)
+      for (int k = 0; k < 3; ++k)
+        dst[3 * x + k] = src[4 * x + k];
+  }
+}
+
+#endif
+
+void packRgb(const std::uint8_t* rgba, int W, int H, std::uint8_t* rgb) {
+#ifdef FIORE_RENDER_SSSE3
+  static const bool ssse3 = __builtin_cpu_supports("ssse3");
+  if (ssse3) {
+    packRgbSsse3(rgba, W, H, rgb);
+    return;
+  }
+#endif
+  packRgbPortable(rgba, W, H, rgb);
+}
+
+// Per-object vertex attributes (divisor 1) and the indirect draw command of GL 4.3.
+struct Instance {
+  float model[16];
+  float rgba[4];
+  std::uint32_t id;
+  std::uint32_t pad[3];
+};
+struct Command {
+  GLuint count, instanceCount, firstIndex;
+  GLint baseVertex;
+  GLuint baseInstance;
+};
 
 class OsmesaRenderer final : public Renderer {
  public:
@@ -117,38 +320,54 @@ class OsmesaRenderer final : public Renderer {
       throw Error(ErrorCode::kInternal, "osmesa renderer", "GL_RENDERER",
                   "glGetString returned NULL: libGL linked before libOSMesa?");
     description_ = reinterpret_cast<const char*>(r);
-    const GLuint vs = compile(GL_VERTEX_SHADER, kVertexShader);
-    const GLuint fs = compile(GL_FRAGMENT_SHADER, kFragmentShader);
-    program_ = glCreateProgram();
-    glAttachShader(program_, vs);
-    glAttachShader(program_, fs);
-    glLinkProgram(program_);
-    GLint ok = 0;
-    glGetProgramiv(program_, GL_LINK_STATUS, &ok);
-    if (!ok) throw Error(ErrorCode::kInternal, "osmesa renderer", "program", "link failed");
-    glDeleteShader(vs);
-    glDeleteShader(fs);
-    uModel_ = glGetUniformLocation(program_, "model");
-    uViewProj_ = glGetUniformLocation(program_, "viewProj");
-    uColor_ = glGetUniformLocation(program_, "color");
-    uId_ = glGetUniformLocation(program_, "instanceId");
-    uCamera_ = glGetUniformLocation(program_, "cameraPos");
-    uSunDir_ = glGetUniformLocation(program_, "sunDir");
-    uAmbient_ = glGetUniformLocation(program_, "ambient");
-    uSun_ = glGetUniformLocation(program_, "sun");
-    uFlash_ = glGetUniformLocation(program_, "flash");
-    uFlashRange_ = glGetUniformLocation(program_, "flashRange");
+    flashProgram_ = link(kVertexShader, kFlashFragmentShader);
+    flatProgram_ = link(kVertexShader, kFlatFragmentShader);
+    depthProgram_ = link(kDepthVertexShader, kDepthFragmentShader);
+    glGenVertexArrays(1, &vao_);
+    glBindVertexArray(vao_);
+    glGenBuffers(1, &vbo_);
+    glBindBuffer(GL_ARRAY_BUFFER, vbo_);
+    glEnableVertexAttribArray(0);
+    glVertexAttribPointer(0, 3, GL_FLOAT, GL_FALSE, 6 * sizeof(float), nullptr);
+    glEnableVertexAttribArray(1);
+    glVertexAttribPointer(1, 3, GL_FLOAT, GL_FALSE, 6 * sizeof(float),
+                          reinterpret_cast<const void*>(3 * sizeof(float)));
+    // Per-object attributes from the instance buffer, one record per draw (baseInstance).
+    glGenBuffers(1, &ebo_);
+    glGenBuffers(1, &instanceBuffer_);
+    glGenBuffers(1, &indirectBuffer_);
+    glBindBuffer(GL_ARRAY_BUFFER, instanceBuffer_);
+    const GLsizei stride = sizeof(Instance);
+    for (int c = 0; c < 4; ++c) {
+      glEnableVertexAttribArray(2 + c);
+      glVertexAttribPointer(
+          2 + c, 4, GL_FLOAT, GL_FALSE, stride,
+          reinterpret_cast<const void*>(offsetof(Instance, model) + 4 * c * sizeof(float)));
+      glVertexAttribDivisor(2 + c, 1);
+    }
+    glEnableVertexAttribArray(6);
+    glVertexAttribPointer(6, 4, GL_FLOAT, GL_FALSE, stride,
+                          reinterpret_cast<const void*>(offsetof(Instance, rgba)));
+    glVertexAttribDivisor(6, 1);
+    glEnableVertexAttribArray(7);
+    glVertexAttribIPointer(7, 1, GL_UNSIGNED_INT, stride,
+                           reinterpret_cast<const void*>(offsetof(Instance, id)));
+    glVertexAttribDivisor(7, 1);
+    glBindBuffer(GL_ARRAY_BUFFER, 0);
+    glBindVertexArray(0);
   }
 
   ~OsmesaRenderer() override {
-    makeCurrent();
-    for (auto& m : meshes_) {
-      glDeleteVertexArrays(1, &m.vao);
-      glDeleteBuffers(1, &m.vbo);
-      glDeleteBuffers(1, &m.ebo);
+    if (OSMesaMakeCurrent(ctx_, dummy_, GL_UNSIGNED_BYTE, 4, 4)) {
+      glDeleteVertexArrays(1, &vao_);
+      glDeleteBuffers(1, &vbo_);
+      glDeleteBuffers(1, &ebo_);
+      glDeleteBuffers(1, &instanceBuffer_);
+      glDeleteBuffers(1, &indirectBuffer_);
+      releaseTargets();
+      for (const Program* p : {&flashProgram_, &flatProgram_, &depthProgram_})
+        if (p->id) glDeleteProgram(p->id);
     }
-    releaseTargets();
-    if (program_) glDeleteProgram(program_);
     OSMesaDestroyContext(ctx_);
   }
 
@@ -160,22 +379,67 @@ class OsmesaRenderer final : public Renderer {
     for (auto i : mesh.indices)
       if (i >= nv)
         throw Error(ErrorCode::kInvalidArgument, "osmesa renderer", "mesh", "index out of range");
-    makeCurrent();
+    auto vertex = [&](std::uint32_t i) {
+      return Vec3(mesh.positions[3 * i], mesh.positions[3 * i + 1], mesh.positions[3 * i + 2]);
+    };
     GpuMesh g;
-    glGenVertexArrays(1, &g.vao);
-    glBindVertexArray(g.vao);
-    glGenBuffers(1, &g.vbo);
-    glBindBuffer(GL_ARRAY_BUFFER, g.vbo);
-    glBufferData(GL_ARRAY_BUFFER, mesh.positions.size() * sizeof(float), mesh.positions.data(),
-                 GL_STATIC_DRAW);
-    glGenBuffers(1, &g.ebo);
-    glBindBuffer(GL_ELEMENT_ARRAY_BUFFER, g.ebo);
-    glBufferData(GL_ELEMENT_ARRAY_BUFFER, mesh.indices.size() * sizeof(std::uint32_t),
-                 mesh.indices.data(), GL_STATIC_DRAW);
-    glEnableVertexAttribArray(0);
-    glVertexAttribPointer(0, 3, GL_FLOAT, GL_FALSE, 3 * sizeof(float), nullptr);
-    glBindVertexArray(0);
-    g.count = static_cast<GLsizei>(mesh.indices.size());
+    bool outward = true;
+    const bool closed = closedAndOriented(mesh, &outward);
+    // Vertices: the mesh's own (normal unset), then duplicates where a triangle finds all
+    // three of its vertices already provoking for others.
+    g.baseVertex = static_cast<GLint>(vertices_.size() / 6);
+    std::vector<float> local;
+    local.reserve(nv * 6 + mesh.indices.size() * 2);
+    for (std::size_t i = 0; i < nv; ++i)
+      local.insert(local.end(), {mesh.positions[3 * i], mesh.positions[3 * i + 1],
+                                 mesh.positions[3 * i + 2], 0.0f, 0.0f, 0.0f});
+    std::vector<char> owned(nv, 0);
+    std::vector<std::uint32_t> tris;  // provoking vertex last, wound outward when closed
+    tris.reserve(mesh.indices.size());
+    const bool flip = closed && !outward;
+    for (std::size_t t = 0; t < mesh.indices.size(); t += 3) {
+      std::uint32_t v[3] = {mesh.indices[t], mesh.indices[t + 1], mesh.indices[t + 2]};
+      if (flip) std::swap(v[1], v[2]);
+      const Vec3 a = vertex(v[0]), b = vertex(v[1]), c = vertex(v[2]);
+      const Vec3 cr = (b - a).cross(c - a);
+      // A degenerate triangle covers no pixel; any unit normal will do.
+      const Vec3 nrm = cr.norm() > 0 ? Vec3(cr.normalized()) : Vec3(Vec3::UnitZ());
+      // Rotate (keeps the winding) so that an unowned vertex comes last; else duplicate one.
+      int k = 2;
+      while (k >= 0 && owned[v[k]])
+        --k;
+      std::uint32_t tri[3];
+      if (k >= 0) {
+        tri[0] = v[(k + 1) % 3];
+        tri[1] = v[(k + 2) % 3];
+        tri[2] = v[k];
+        owned[v[k]] = 1;
+      } else {
+        tri[0] = v[0];
+        tri[1] = v[1];
+        tri[2] = static_cast<std::uint32_t>(local.size() / 6);
+        local.insert(local.end(),
+                     {local[6 * v[2]], local[6 * v[2] + 1], local[6 * v[2] + 2], 0.0f, 0.0f, 0.0f});
+        owned.push_back(1);
+      }
+      for (int j = 0; j < 3; ++j)
+        local[6 * tri[2] + 3 + j] = static_cast<float>(nrm[j]);
+      tris.insert(tris.end(), tri, tri + 3);
+    }
+    vertices_.insert(vertices_.end(), local.begin(), local.end());
+    const GLsizei count = static_cast<GLsizei>(tris.size());
+    // Indices laid out [outward][reversed] for a closed mesh, so `both` spans the two; the
+    // reversed copy swaps the first two vertices and keeps the provoking one.
+    g.bothFirst = static_cast<GLuint>(indices_.size());
+    g.bothCount = 2 * count;
+    if (closed) {
+      g.outerFirst = g.bothFirst;
+      g.outerCount = count;
+    }
+    indices_.insert(indices_.end(), tris.begin(), tris.end());
+    for (std::size_t t = 0; t < tris.size(); t += 3)
+      indices_.insert(indices_.end(), {tris[t + 1], tris[t], tris[t + 2]});
+    geometryDirty_ = true;
     Eigen::Vector3f lo = Eigen::Vector3f::Constant(1e30f), hi = -lo;
     for (std::size_t i = 0; i < nv; ++i) {
       const Eigen::Vector3f p(mesh.positions[3 * i], mesh.positions[3 * i + 1],
@@ -185,10 +449,7 @@ class OsmesaRenderer final : public Renderer {
     }
     g.centre = (0.5f * (lo + hi)).cast<double>();
     for (std::size_t i = 0; i < nv; ++i)
-      g.radius = std::max(g.radius, (Vec3(mesh.positions[3 * i], mesh.positions[3 * i + 1],
-                                          mesh.positions[3 * i + 2]) -
-                                     g.centre)
-                                        .norm());
+      g.radius = std::max(g.radius, (vertex(static_cast<std::uint32_t>(i)) - g.centre).norm());
     meshes_.push_back(g);
     return static_cast<int>(meshes_.size()) - 1;
   }
@@ -224,6 +485,7 @@ class OsmesaRenderer final : public Renderer {
                   "needs positive size, focal lengths and 0 < near < far");
     makeCurrent();
     ensureTargets(K.width, K.height);
+    uploadGeometry();
     const int W = K.width, H = K.height;
     const double n = view.nearClip, f = view.farClip;
     // Pinhole projection with (cx, cy) from the top-left corner onto GL's bottom-up window.
@@ -247,7 +509,9 @@ class OsmesaRenderer final : public Renderer {
     glViewport(0, 0, W, H);
     glEnable(GL_DEPTH_TEST);
     glDepthFunc(GL_LESS);
-    glDisable(GL_CULL_FACE);
+    glEnable(GL_CULL_FACE);  // see GpuMesh
+    glCullFace(GL_BACK);
+    glFrontFace(GL_CCW);
     // Only the attachments asked for are written (a depth-only pass writes no colour).
     const GLenum bufs[2] = {color ? GLenum(GL_COLOR_ATTACHMENT0) : GLenum(GL_NONE),
                             ids ? GLenum(GL_COLOR_ATTACHMENT1) : GLenum(GL_NONE)};
@@ -261,18 +525,24 @@ class OsmesaRenderer final : public Renderer {
     if (ids) glClearBufferuiv(GL_COLOR, 1, zero);
     glClearBufferfv(GL_DEPTH, 0, &one);
 
-    glUseProgram(program_);
-    glUniformMatrix4fv(uViewProj_, 1, GL_FALSE, vp);
-    const Vec3 c = view.X_Map_Optical.translation();
-    glUniform3f(uCamera_, static_cast<float>(c.x()), static_cast<float>(c.y()),
-                static_cast<float>(c.z()));
-    const Vec3 sd = view.lighting.sunDirection.normalized();
-    glUniform3f(uSunDir_, static_cast<float>(sd.x()), static_cast<float>(sd.y()),
-                static_cast<float>(sd.z()));
-    glUniform1f(uAmbient_, static_cast<float>(view.lighting.ambient));
-    glUniform1f(uSun_, static_cast<float>(view.lighting.sun));
-    glUniform1f(uFlash_, static_cast<float>(view.lighting.flash));
-    glUniform1f(uFlashRange_, static_cast<float>(view.lighting.flashRange));
+    const Lighting& L = view.lighting;
+    const Program& prog = !(color || ids) ? depthProgram_
+                          : L.flash > 0   ? flashProgram_
+                                          : flatProgram_;
+    glUseProgram(prog.id);
+    glUniformMatrix4fv(prog.viewProj, 1, GL_FALSE, vp);
+    if (&prog != &depthProgram_) {
+      const Vec3 c = view.X_Map_Optical.translation();
+      glUniform3f(prog.cameraPos, static_cast<float>(c.x()), static_cast<float>(c.y()),
+                  static_cast<float>(c.z()));
+      const Vec3 sd = L.sunDirection.normalized();
+      glUniform3f(prog.sunDir, static_cast<float>(sd.x()), static_cast<float>(sd.y()),
+                  static_cast<float>(sd.z()));
+      glUniform1f(prog.ambient, static_cast<float>(L.ambient));
+      glUniform1f(prog.sun, static_cast<float>(L.sun));
+      if (prog.flash >= 0) glUniform1f(prog.flash, static_cast<float>(L.flash));
+      if (prog.flashRange >= 0) glUniform1f(prog.flashRange, static_cast<float>(L.flashRange));
+    }
     // View-frustum culling with bounding spheres: the eye-in-hand camera sees a plant or two
     // up close; looking down an aisle it sees half the greenhouse.
     const Pose X_Opt_Map = view.X_Map_Optical.inverse();
@@ -294,14 +564,40 @@ class OsmesaRenderer final : public Renderer {
     // Front to back: llvmpipe tests depth before shading, so occluded floor and walls drawn
     // last cost little (the renderer is fill-bound at 1280x720).
     std::sort(order_.begin(), order_.end());
-    for (const auto& [z, i] : order_) {
-      const Object& o = objects_[static_cast<std::size_t>(i)];
+    // Closed meshes farther than this from the camera (beyond their bounding sphere) lie wholly
+    // beyond the near plane, camera outside: their back faces are hidden and culled.
+    const double nearReach = n * std::sqrt(1.0 + std::pow(std::max(K.cx, W - K.cx) / K.fx, 2) +
+                                           std::pow(std::max(K.cy, H - K.cy) / K.fy, 2));
+    const Vec3 eye = view.X_Map_Optical.translation();
+    // One multi-draw for all objects, in order: llvmpipe pays a state update per draw whose
+    // uniforms changed (~4 us), so each object's matrix, colour and id come from the instance
+    // buffer, and the draws differ only in their ranges.
+    instances_.resize(order_.size());
+    commands_.resize(order_.size());
+    for (std::size_t k = 0; k < order_.size(); ++k) {
+      const Object& o = objects_[static_cast<std::size_t>(order_[k].second)];
       const GpuMesh& m = meshes_[static_cast<std::size_t>(o.mesh)];
-      glUniformMatrix4fv(uModel_, 1, GL_FALSE, o.model);
-      glUniform4fv(uColor_, 1, o.rgba);
-      glUniform1ui(uId_, o.id);
-      glBindVertexArray(m.vao);
-      glDrawElements(GL_TRIANGLES, m.count, GL_UNSIGNED_INT, nullptr);
+      const bool outer = m.outerCount > 0 && (o.centre - eye).norm() > m.radius + nearReach;
+      Instance& in = instances_[k];
+      std::memcpy(in.model, o.model, sizeof in.model);
+      std::memcpy(in.rgba, o.rgba, sizeof in.rgba);
+      in.id = o.id;
+      commands_[k] = {static_cast<GLuint>(outer ? m.outerCount : m.bothCount), 1,
+                      outer ? m.outerFirst : m.bothFirst, m.baseVertex, static_cast<GLuint>(k)};
+    }
+    glBindVertexArray(vao_);
+    if (!commands_.empty()) {
+      glBindBuffer(GL_ARRAY_BUFFER, instanceBuffer_);
+      glBufferData(GL_ARRAY_BUFFER, static_cast<GLsizeiptr>(instances_.size() * sizeof(Instance)),
+                   instances_.data(), GL_STREAM_DRAW);
+      glBindBuffer(GL_ARRAY_BUFFER, 0);
+      glBindBuffer(GL_DRAW_INDIRECT_BUFFER, indirectBuffer_);
+      glBufferData(GL_DRAW_INDIRECT_BUFFER,
+                   static_cast<GLsizeiptr>(commands_.size() * sizeof(Command)), commands_.data(),
+                   GL_STREAM_DRAW);
+      glMultiDrawElementsIndirect(GL_TRIANGLES, GL_UNSIGNED_INT, nullptr,
+                                  static_cast<GLsizei>(commands_.size()), 0);
+      glBindBuffer(GL_DRAW_INDIRECT_BUFFER, 0);
     }
     glBindVertexArray(0);
 
@@ -316,15 +612,7 @@ class OsmesaRenderer final : public Renderer {
       glReadBuffer(GL_COLOR_ATTACHMENT0);
       glReadPixels(0, 0, W, H, GL_RGBA, GL_UNSIGNED_BYTE, scratch8_.data());
       frame.rgb.resize(np * 3);
-      for (int r = 0; r < H; ++r) {  // glReadPixels rows are bottom-up
-        const std::uint8_t* src = &scratch8_[static_cast<std::size_t>(H - 1 - r) * W * 4];
-        std::uint8_t* dst = &frame.rgb[static_cast<std::size_t>(r) * W * 3];
-        for (int x = 0; x < W; ++x) {
-          dst[3 * x] = src[4 * x];
-          dst[3 * x + 1] = src[4 * x + 1];
-          dst[3 * x + 2] = src[4 * x + 2];
-        }
-      }
+      packRgb(scratch8_.data(), W, H, frame.rgb.data());
     }
     if (ids) {
       scratch32_.resize(np);
@@ -340,13 +628,14 @@ class OsmesaRenderer final : public Renderer {
       scratchF_.resize(np);
       glReadPixels(0, 0, W, H, GL_DEPTH_COMPONENT, GL_FLOAT, scratchF_.data());
       frame.depth.resize(np);
+      // Window depth d in [0, 1] back to eye z: z = f n / (f - (f - n) d).
+      const double fn = f * n, fmn = f - n;
       for (int r = 0; r < H; ++r) {
         const float* src = &scratchF_[static_cast<std::size_t>(H - 1 - r) * W];
         float* dst = &frame.depth[static_cast<std::size_t>(r) * W];
         for (int x = 0; x < W; ++x) {
           const double d = src[x];
-          // Window depth d in [0, 1] back to eye z: z = f n / (f - (f - n) d).
-          dst[x] = d >= 1.0 ? 0.0f : static_cast<float>(f * n / (f - (f - n) * d));
+          dst[x] = d >= 1.0 ? 0.0f : static_cast<float>(fn / (f - fmn * d));
         }
       }
     }
@@ -361,6 +650,23 @@ class OsmesaRenderer final : public Renderer {
   void makeCurrent() {
     if (!OSMesaMakeCurrent(ctx_, dummy_, GL_UNSIGNED_BYTE, 4, 4))
       throw Error(ErrorCode::kInternal, "osmesa renderer", "context", "OSMesaMakeCurrent failed");
+  }
+
+  // The buffers grow when meshes are added (scene upload, runtime obstacles): one upload of
+  // each at the next render.
+  void uploadGeometry() {
+    if (!geometryDirty_) return;
+    glBindBuffer(GL_ARRAY_BUFFER, vbo_);
+    glBufferData(GL_ARRAY_BUFFER, static_cast<GLsizeiptr>(vertices_.size() * sizeof(float)),
+                 vertices_.data(), GL_STATIC_DRAW);
+    glBindBuffer(GL_ARRAY_BUFFER, 0);
+    glBindVertexArray(vao_);  // the element buffer binding is VAO state
+    glBindBuffer(GL_ELEMENT_ARRAY_BUFFER, ebo_);
+    glBufferData(GL_ELEMENT_ARRAY_BUFFER,
+                 static_cast<GLsizeiptr>(indices_.size() * sizeof(std::uint32_t)), indices_.data(),
+                 GL_STATIC_DRAW);
+    glBindVertexArray(0);
+    geometryDirty_ = false;
   }
 
   // One framebuffer per resolution, kept: colour and depth streams alternate every capture and
@@ -413,9 +719,13 @@ class OsmesaRenderer final : public Renderer {
   OSMesaContext ctx_ = nullptr;
   unsigned char dummy_[4 * 4 * 4] = {0};
   std::string description_;
-  GLuint program_ = 0;
-  GLint uModel_ = -1, uViewProj_ = -1, uColor_ = -1, uId_ = -1, uCamera_ = -1, uSunDir_ = -1,
-        uAmbient_ = -1, uSun_ = -1, uFlash_ = -1, uFlashRange_ = -1;
+  Program flashProgram_, flatProgram_, depthProgram_;
+  GLuint vao_ = 0, vbo_ = 0, ebo_ = 0, instanceBuffer_ = 0, indirectBuffer_ = 0;
+  std::vector<Instance> instances_;  // per draw, in draw order (reused)
+  std::vector<Command> commands_;
+  std::vector<float> vertices_;         // x y z nx ny nz (see GpuMesh)
+  std::vector<std::uint32_t> indices_;  // three per triangle, provoking vertex last
+  bool geometryDirty_ = false;
   std::vector<GpuMesh> meshes_;
   std::vector<Object> objects_;
   std::vector<std::pair<double, int>> order_;  // draw order scratch (reused)
