@@ -15,6 +15,7 @@ void usage() {
       "                       [--limit N] [--time-limit S] [--edge-resolution RAD] [--range R]\n"
       "                       [--recheck-resolution RAD] [--sphere-resolution M]\n"
       "                       [--cluster-resolution M] [--with-sphere-checker]\n"
+      "                       [--certify-resolution RAD (0: off)] [--no-direct]\n"
       "                       [--max-spheres N] [--seed N] [--no-baseline] [--verbose]\n");
 }
 
@@ -54,6 +55,10 @@ int main(int argc, char** argv) {
         o.sphereResolution = std::stod(value());
       else if (a == "--cluster-resolution")
         o.clusterResolution = std::stod(value());
+      else if (a == "--certify-resolution")
+        o.certifyResolution = std::stod(value());
+      else if (a == "--no-direct")
+        o.directConnect = false;
       else if (a == "--with-sphere-checker")
         o.withSphereChecker = true;
       else if (a == "--max-spheres")

@@ -44,6 +44,8 @@ struct Run {
   bool collided = false;  // planner returned a path that collides
   PlanErrorCode code = PlanErrorCode::kPlanningFailed;
   double planTime = 0, simplifyTime = 0;  // s
+  PlanProfile profile;                    // the planner's own stage times and query counts
+  double cpuTime = 0;                     // s, thread CPU time of plan() (load-independent)
   double initialLength = 0, simplifiedLength = 0;
   int initialWaypoints = 0, simplifiedWaypoints = 0;
 };
@@ -113,24 +115,6 @@ class SegmentChecker {
   QueryOptions qo_;
 };
 
-// The planner's own simplification (arm_planner.cpp, greedy shortcut: from each kept waypoint
-// jump to the farthest one reachable in a straight line), run here so that its time and the
-// initial path length can be reported apart from planning as the published tables do.
-std::vector<Eigen::VectorXd> shortcut(const std::vector<Eigen::VectorXd>& path, SegmentChecker& sc,
-                                      double res) {
-  if (path.size() < 3) return path;
-  std::vector<Eigen::VectorXd> kept{path.front()};
-  std::size_t i = 0;
-  while (i + 1 < path.size()) {
-    std::size_t j = path.size() - 1;
-    while (j > i + 1 && !sc.segmentFree(path[i], path[j], res))
-      --j;
-    kept.push_back(path[j]);
-    i = j;
-  }
-  return kept;
-}
-
 double pathLength(const std::vector<Eigen::VectorXd>& p) {
   double l = 0;
   for (std::size_t i = 1; i < p.size(); ++i)
@@ -151,6 +135,13 @@ double mean(const std::vector<double>& v) {
   for (double x : v)
     s += x;
   return s / static_cast<double>(v.size());
+}
+
+// CPU time of this thread (s): wall-clock times inflate with the machine's load, this does not.
+double threadCpuSeconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
 
 std::string sceneDirName(const std::string& s) {
@@ -228,6 +219,29 @@ void printTable(const PlannerSetup& p, const std::vector<std::string>& scenes) {
     std::printf("  %s x%d", c.c_str(), n);
   std::printf("\n  returned paths that collide (dense FCL re-check): %d%s\n", collided,
               collided ? "   <<<<<<<<<< FAILURE" : "");
+  // Where the solved problems' time went (the planner's own profile), medians.
+  std::vector<double> v[9];
+  int direct = 0, repairs = 0;
+  for (const Run& r : p.runs) {
+    if (!r.valid || !r.solved) continue;
+    const PlanProfile& f = r.profile;
+    const double x[9] = {f.validation, f.goals,       f.setup,
+                         f.direct,     f.solve,       f.simplify,
+                         f.certify,    f.parametrize, static_cast<double>(f.state_checks)};
+    for (int k = 0; k < 9; ++k)
+      v[k].push_back(x[k]);
+    direct += f.solved_direct;
+    repairs += f.repairs;
+  }
+  std::printf(
+      "  stage medians: validate %s, goals %s, setup %s, straight edge %s, solve %s, "
+      "simplify %s, certify %s, time-param %s; state checks %.0f (p95 %.0f); solved by the "
+      "straight edge %d; repaired shortcuts %d\n",
+      fmtUs(quantile(v[0], 0.5)).c_str(), fmtUs(quantile(v[1], 0.5)).c_str(),
+      fmtUs(quantile(v[2], 0.5)).c_str(), fmtUs(quantile(v[3], 0.5)).c_str(),
+      fmtUs(quantile(v[4], 0.5)).c_str(), fmtUs(quantile(v[5], 0.5)).c_str(),
+      fmtUs(quantile(v[6], 0.5)).c_str(), fmtUs(quantile(v[7], 0.5)).c_str(), quantile(v[8], 0.5),
+      quantile(v[8], 0.95), direct, repairs);
 }
 
 // OMPL's benchmark log (what ompl_benchmark_statistics.py / Planner Arena read): one experiment
@@ -330,7 +344,10 @@ int runMbm(const MbmOptions& o) {
   ArmPlannerOptions po;
   po.edge_resolution = o.edgeResolution;
   po.range = o.range;
-  po.simplify = false;  // simplified below, timed on its own
+  // The planner simplifies (greedy shortcuts) and certifies the returned path; the table
+  // reports its simplification time apart from planning, as the published tables do.
+  po.simplify = true;
+  po.blend_waypoints = false;  // rest to rest: the figures are about planning, as before
   // Discrete edge checks (as the baseline): conservative advancement pays for itself on our
   // primitive robot but not on the Panda's 1,177 mesh spheres, whose clearance bounds cost more
   // than the states they skip (A/B in docs/BENCHMARKS.md). FIORE_CLEARANCE=1 turns it on.
@@ -347,6 +364,17 @@ int runMbm(const MbmOptions& o) {
         {"fiore_RRTConnect_spheres", "fiore sphere checker alone (conservative)", {}});
   }
   if (o.baseline) planners.push_back({"ompl_RRTConnect_FCL", "FCL 0.7 (MoveIt-style)", {}});
+
+  // Ours: the straight edge first, and the returned path certified at certify resolution (a
+  // segment that fails is repaired from the planner's waypoints, a raw edge that fails means
+  // planning again). The baseline as MoveIt runs it: OMPL alone, no straight edge, no
+  // certification (its paths are re-checked below like ours, and a collision counts).
+  ArmPlannerOptions ourOpts = po;
+  ourOpts.direct_connect = o.directConnect;
+  ourOpts.certify_resolution = o.certifyResolution;
+  ArmPlannerOptions baseOpts = po;
+  baseOpts.direct_connect = false;
+  baseOpts.certify_resolution = 0;
 
   moveit::RequestConversionOptions conv;
   conv.planner_id = "RRTConnect";  // MBM requests name MoveIt configs (BKPIECEGood)
@@ -413,41 +441,45 @@ int runMbm(const MbmOptions& o) {
           const CheckerPtr& checker = p.name == "fiore_RRTConnect_tight"     ? tight
                                       : p.name == "fiore_RRTConnect_spheres" ? spheres
                                                                              : fcl;
-          const ArmPlanner planner(checker, po);
+          const bool isBaseline = p.name == "ompl_RRTConnect_FCL";
+          const ArmPlanner planner(checker, isBaseline ? baseOpts : ourOpts);
           auto ws = checker->makeWorkspace();
+          const double c0 = threadCpuSeconds();
           const MotionPlanResponse res = planner.plan(req, *ws);
+          r.cpuTime = threadCpuSeconds() - c0;
           r.code = res.error_code;
-          r.planTime = res.planning_time;
+          r.profile = res.profile;
+          // Planning time without the simplification (reported apart, as published).
+          r.planTime = res.planning_time - res.profile.simplify;
           if (res.error_code == PlanErrorCode::kSuccess) {
-            r.initialLength = pathLength(res.path);
-            r.initialWaypoints = static_cast<int>(res.path.size());
-            SegmentChecker sc(*ws, req.start_state, qIndex, qo);
-            const auto ts = Clock::now();
-            const auto simple = shortcut(res.path, sc, o.edgeResolution);
-            r.simplifyTime = std::chrono::duration<double>(Clock::now() - ts).count();
-            r.simplifiedLength = pathLength(simple);
-            r.simplifiedWaypoints = static_cast<int>(simple.size());
+            r.initialLength = res.profile.initial_length;
+            r.initialWaypoints = res.profile.initial_waypoints;
+            r.simplifyTime = res.profile.simplify;
+            r.simplifiedLength = pathLength(res.path);
+            r.simplifiedWaypoints = static_cast<int>(res.path.size());
+            // The returned (simplified) path, every state at recheck resolution, exact FCL.
             std::vector<CollisionPair> pairs;
-            const double hitInitial = exact.firstCollision(res.path, o.recheckResolution, &pairs);
-            const double hit = hitInitial >= 0
-                                   ? hitInitial
-                                   : exact.firstCollision(simple, o.recheckResolution, &pairs);
+            const double hit = exact.firstCollision(res.path, o.recheckResolution, &pairs);
             if (hit >= 0) {
               r.collided = true;
               anyCollided = true;
               std::printf(
-                  "!!! PATH IN COLLISION: %s problem %d, planner %s: %s path, segment %.3f: %s\n",
-                  scene.c_str(), i, p.name.c_str(), hitInitial >= 0 ? "initial" : "simplified", hit,
+                  "!!! PATH IN COLLISION: %s problem %d, planner %s: returned path, segment "
+                  "%.3f: %s\n",
+                  scene.c_str(), i, p.name.c_str(), hit,
                   pairs.empty() ? "?" : describe(*S, pairs.front()).c_str());
             } else {
               r.solved = true;
             }
           }
           if (o.verbose) {
-            std::printf("%s %03d %-26s valid=%d %-26s plan %s simp %s len %.2f -> %.2f %s\n",
-                        scene.c_str(), i, p.name.c_str(), r.valid, toString(r.code),
-                        fmtUs(r.planTime).c_str(), fmtUs(r.simplifyTime).c_str(), r.initialLength,
-                        r.simplifiedLength, res.message.c_str());
+            std::printf(
+                "%s %03d %-26s valid=%d %-26s plan %s simp %s len %.2f -> %.2f checks %ld "
+                "direct %d %s\n",
+                scene.c_str(), i, p.name.c_str(), r.valid, toString(r.code),
+                fmtUs(r.planTime).c_str(), fmtUs(r.simplifyTime).c_str(), r.initialLength,
+                r.simplifiedLength, res.profile.state_checks, res.profile.solved_direct,
+                res.message.c_str());
           }
           p.runs.push_back(r);
         }
@@ -474,6 +506,26 @@ int runMbm(const MbmOptions& o) {
     const double a = medianOf(planners.front()), b = medianOf(planners.back());
     std::printf("\nmedian planning time: ours %s, OMPL + FCL %s: %.1fx lower\n", fmtUs(a).c_str(),
                 fmtUs(b).c_str(), b / a);
+    // The same over thread CPU time of plan() (simplification included), which the machine's
+    // load does not inflate; and over the problems both solved, so that neither median is
+    // shifted by the other's failures.
+    auto cpuMedian = [](const PlannerSetup& p, const PlannerSetup* other) {
+      std::vector<double> t;
+      for (std::size_t k = 0; k < p.runs.size(); ++k) {
+        const Run& r = p.runs[k];
+        if (!r.valid || !r.solved) continue;
+        if (other && !other->runs[k].solved) continue;
+        t.push_back(r.cpuTime);
+      }
+      return quantile(t, 0.5);
+    };
+    const PlannerSetup &P = planners.front(), &B = planners.back();
+    std::printf("median thread CPU time per plan: ours %s, OMPL + FCL %s: %.1fx lower\n",
+                fmtUs(cpuMedian(P, nullptr)).c_str(), fmtUs(cpuMedian(B, nullptr)).c_str(),
+                cpuMedian(B, nullptr) / cpuMedian(P, nullptr));
+    std::printf("  on the problems both solved: ours %s, OMPL + FCL %s: %.1fx lower\n",
+                fmtUs(cpuMedian(P, &B)).c_str(), fmtUs(cpuMedian(B, &P)).c_str(),
+                cpuMedian(B, &P) / cpuMedian(P, &B));
   }
   if (built > 0) {
     std::printf(

@@ -20,9 +20,13 @@ struct MbmOptions {
   double timeLimit = 1.0;           // s per problem and planner
   bool baseline = true;             // also run OMPL RRTConnect + FCL
   // Shared by both planners (the comparison is about collision checking, not tuning).
-  double edgeResolution = 0.01;      // rad, L2 joint step between checked edge states
-  double range = 0.0;                // RRTConnect range, 0 = OMPL's default (MoveIt's too)
-  double recheckResolution = 0.005;  // rad, dense FCL re-check step
+  double edgeResolution = 0.01;       // rad, L2 joint step between checked edge states
+  double range = 0.0;                 // RRTConnect range, 0 = OMPL's default (MoveIt's too)
+  double recheckResolution = 0.0025;  // rad, dense FCL re-check step (finer than certify)
+  // Ours only (the baseline runs as MoveIt does): try the straight edge before sampling, and
+  // certify the returned path at this resolution (rad; 0 = off) with repair.
+  bool directConnect = true;
+  double certifyResolution = 0.005;
   // Our default checker: planner/collision's sphere checker with surface covers of the meshes,
   // clusters and exact FCL confirmation (planner/moveit/tight_sphere_checker.hpp).
   double sphereResolution = 0.03;   // m, surface cover voxel

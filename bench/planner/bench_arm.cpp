@@ -86,6 +86,44 @@ void writeLog(const std::string& path, const std::vector<Result>& results, doubl
 // CPU time of this thread (s): on a loaded machine the wall clock of a short plan is inflated
 // less than that of a long one (fewer preemptions), so wall-clock ratios drift with the load;
 // thread CPU time does not.
+// Where the plans' time went: median of every stage (ms) and of the collision queries, mean
+// share of planning time, and how many plans the straight edge solved.
+void printProfile(const Result& r) {
+  std::vector<double> st[8], share[8], checks, motions;
+  int direct = 0, built = 0, repairs = 0, n = 0;
+  for (const auto& x : r.runs) {
+    if (x.error_code != PlanErrorCode::kSuccess) continue;
+    const PlanProfile& p = x.profile;
+    const double v[8] = {p.validation, p.goals,    p.setup,   p.direct,
+                         p.solve,      p.simplify, p.certify, p.parametrize};
+    for (int k = 0; k < 8; ++k) {
+      st[k].push_back(1e3 * v[k]);
+      share[k].push_back(x.planning_time > 0 ? v[k] / x.planning_time : 0);
+    }
+    checks.push_back(static_cast<double>(p.state_checks));
+    motions.push_back(static_cast<double>(p.motion_checks));
+    direct += p.solved_direct;
+    built += p.context_built;
+    repairs += p.repairs;
+    ++n;
+  }
+  static const char* names[8] = {"validate", "goals/IK", "setup",   "direct",
+                                 "solve",    "simplify", "certify", "time-param"};
+  std::printf("  %s: stage medians (ms) / mean share of planning time:\n   ", r.name.c_str());
+  for (int k = 0; k < 8; ++k) {
+    double m = 0;
+    for (double x : share[k])
+      m += x;
+    std::printf(" %s %.3f/%.0f%%", names[k], percentile(st[k], 0.5),
+                100.0 * m / std::max<std::size_t>(1, share[k].size()));
+  }
+  std::printf(
+      "\n    state checks median %.0f (p95 %.0f), edges median %.0f; straight edge solved %d / "
+      "%d; OMPL context built %d times; repaired shortcuts %d\n",
+      percentile(checks, 0.5), percentile(checks, 0.95), percentile(motions, 0.5), direct, n, built,
+      repairs);
+}
+
 double threadCpuSeconds() {
   timespec ts{};
   clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
@@ -109,11 +147,21 @@ int main(int argc, char** argv) {
       "fiore_bench_arm: %zu flower-approach problems (%d (flower, eta) without a base "
       "placement), RRTConnect, 1 s each\n",
       set.problems.size(), set.unplaced);
-  ArmPlannerOptions opt;  // same range (OMPL default) and edge resolution for both
+  // Same range (OMPL default) and edge resolution for all. Ours: the straight edge first and
+  // the returned path certified at half the edge resolution. The baseline as MoveIt
+  // runs it: OMPL alone (no straight-edge try, no certification). A third row runs our whole
+  // pipeline on FCL, so the checker's share of the ratio can be read apart from the pipeline's.
+  ArmPlannerOptions opt;
   if (std::getenv("FIORE_NO_CLEARANCE")) opt.clearance_steps = false;
-  const ArmPlanner ours(spheres, opt, ik), baseline(fcl, opt, ik);
+  opt.direct_connect = std::getenv("FIORE_NO_DIRECT") == nullptr;
+  opt.certify_resolution = std::getenv("FIORE_NO_CERTIFY") ? 0.0 : 0.5 * opt.edge_resolution;
+  ArmPlannerOptions moveitOpt;
+  moveitOpt.direct_connect = false;
+  moveitOpt.certify_resolution = 0;
+  const ArmPlanner ours(spheres, opt, ik), baseline(fcl, moveitOpt, ik), samePipe(fcl, opt, ik);
   std::vector<Result> results{{"geometric_RRTConnect_spheres", {}},
-                              {"geometric_RRTConnect_fcl_moveit", {}}};
+                              {"geometric_RRTConnect_fcl_moveit", {}},
+                              {"fiore_pipeline_on_fcl", {}}};
   const auto t0 = std::chrono::steady_clock::now();
   auto oursWs = spheres->makeWorkspace();
   auto fclWs = fcl->makeWorkspace();
@@ -121,7 +169,7 @@ int main(int argc, char** argv) {
     for (const auto& p : set.problems)
       (void)ours.plan(p.request, *oursWs);
   }
-  std::vector<double> cpu[2];  // ms per plan, thread CPU time
+  std::vector<double> cpu[3];  // ms per plan, thread CPU time
   for (const auto& p : set.problems) {
     double c0 = threadCpuSeconds();
     results[0].runs.push_back(ours.plan(p.request, *oursWs));
@@ -130,14 +178,19 @@ int main(int argc, char** argv) {
       c0 = threadCpuSeconds();
       results[1].runs.push_back(baseline.plan(p.request, *fclWs));
       cpu[1].push_back(1e3 * (threadCpuSeconds() - c0));
+      c0 = threadCpuSeconds();
+      results[2].runs.push_back(samePipe.plan(p.request, *fclWs));
+      cpu[2].push_back(1e3 * (threadCpuSeconds() - c0));
     }
   }
   if (oursOnly) {
     std::vector<double> t;
     for (const auto& x : results[0].runs)
       t.push_back(1e3 * x.planning_time);
-    std::printf("  ours only: median %.3f ms  p95 %.3f ms\n", percentile(t, 0.5),
-                percentile(t, 0.95));
+    std::printf("  ours only: median %.3f ms  p95 %.3f ms  CPU median %.3f ms  p95 %.3f ms\n",
+                percentile(t, 0.5), percentile(t, 0.95), percentile(cpu[0], 0.5),
+                percentile(cpu[0], 0.95));
+    printProfile(results[0]);
     return 0;
   }
   const double seconds =
@@ -161,7 +214,9 @@ int main(int argc, char** argv) {
   }
   std::printf("  median planning time ratio baseline / ours: %.1fx\n",
               medians[1] / std::max(1e-9, medians[0]));
-  for (int k = 0; k < 2; ++k) {
+  for (const auto& r : results)
+    printProfile(r);
+  for (int k = 0; k < 3; ++k) {
     std::vector<double> t;
     for (std::size_t i = 0; i < results[k].runs.size(); ++i) {
       if (results[k].runs[i].error_code == PlanErrorCode::kSuccess) t.push_back(cpu[k][i]);
@@ -172,6 +227,8 @@ int main(int argc, char** argv) {
   }
   std::printf("  median CPU-time ratio baseline / ours: %.1fx (load-independent)\n",
               medians[1] / std::max(1e-9, medians[0]));
+  std::printf("  median CPU-time ratio our pipeline on FCL / ours: %.1fx (the checker's share)\n",
+              medians[2] / std::max(1e-9, medians[0]));
   // Dense exact re-check of our paths (2 mm joint steps, FCL).
   const AllowedMatrix acm(*w.scene, groundContacts(*w.scene));
   std::vector<int> armQ;

@@ -3,6 +3,7 @@ find_package(ompl REQUIRED)
 
 add_library(fiore_planner_arm
   arm_planner.cpp
+  blended_timing.cpp
   cartesian_approach.cpp
 )
 add_library(fiore::planner_arm ALIAS fiore_planner_arm)

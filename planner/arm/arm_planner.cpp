@@ -7,6 +7,7 @@
 #include <random>
 
 #include "core/error.hpp"
+#include "planner/arm/blended_timing.hpp"
 #include "planner/collision/sphere_checker.hpp"
 #include "planner/common/trapezoid.hpp"
 
@@ -18,7 +19,6 @@
 #include <ompl/base/goals/GoalStates.h>
 #include <ompl/base/spaces/RealVectorStateSpace.h>
 #include <ompl/geometric/PathGeometric.h>
-#include <ompl/geometric/PathSimplifier.h>
 #include <ompl/geometric/planners/est/BiEST.h>
 #include <ompl/geometric/planners/est/EST.h>
 #include <ompl/geometric/planners/kpiece/BKPIECE1.h>
@@ -76,15 +76,19 @@ class GroupValidity final : public ob::StateValidityChecker {
     scratch_.X_MapBase = base.X_MapBase;
     scratch_.q = base.q;  // same size every request: no allocation after the first
     options_ = options;
+    checks_ = 0;
   }
   bool isValid(const ob::State* s) const override {
     const double* v = s->as<ob::RealVectorStateSpace::StateType>()->values;
     for (std::size_t i = 0; i < qIndex_.size(); ++i)
       scratch_.q[qIndex_[i]] = v[i];
+    ++checks_;
     return !ws_->inCollision(scratch_, options_);
   }
+  long checks() const { return checks_; }
 
  private:
+  mutable long checks_ = 0;
   CollisionWorkspace* ws_ = nullptr;
   mutable RobotState scratch_;
   std::vector<int> qIndex_;
@@ -155,6 +159,14 @@ class ClearanceMotionValidator final : public ob::MotionValidator {
     scratch_.X_MapBase = base.X_MapBase;
     scratch_.q = base.q;
     options_ = options;
+    checks_ = 0;
+  }
+  long checks() const { return checks_; }
+  // checkMotion at another resolution (rad, L2): the final path's certification.
+  bool checkMotionAt(const ob::State* s1, const ob::State* s2, double resolution) const {
+    const double* a = s1->as<ob::RealVectorStateSpace::StateType>()->values;
+    const double* b = s2->as<ob::RealVectorStateSpace::StateType>()->values;
+    return bisect(a, b, prepare(a, b, resolution));
   }
   // Bisection order (as OMPL's discrete validator: a colliding edge is found early): check the
   // middle of an uncertified interval, certify its clearance radius around it, recurse on what
@@ -162,7 +174,21 @@ class ClearanceMotionValidator final : public ob::MotionValidator {
   bool checkMotion(const ob::State* s1, const ob::State* s2) const override {
     const double* a = s1->as<ob::RealVectorStateSpace::StateType>()->values;
     const double* b = s2->as<ob::RealVectorStateSpace::StateType>()->values;
-    const double minStep = prepare(a, b);
+    return bisect(a, b, prepare(a, b, resolution_));
+  }
+  bool checkMotion(const ob::State* s1, const ob::State* s2,
+                   std::pair<ob::State*, double>& lastValid) const override {
+    double t = 0;
+    const bool ok = walk(s1, s2, t);
+    if (!ok) {
+      if (lastValid.first) si_->getStateSpace()->interpolate(s1, s2, t, lastValid.first);
+      lastValid.second = t;
+    }
+    return ok;
+  }
+
+ private:
+  bool bisect(const double* a, const double* b, double minStep) const {
     double r = 0;
     if (!check(a, b, 1.0, r)) return false;  // s2 first, as OMPL does
     queue_.clear();
@@ -177,20 +203,8 @@ class ClearanceMotionValidator final : public ob::MotionValidator {
     ++valid_;
     return true;
   }
-  bool checkMotion(const ob::State* s1, const ob::State* s2,
-                   std::pair<ob::State*, double>& lastValid) const override {
-    double t = 0;
-    const bool ok = walk(s1, s2, t);
-    if (!ok) {
-      if (lastValid.first) si_->getStateSpace()->interpolate(s1, s2, t, lastValid.first);
-      lastValid.second = t;
-    }
-    return ok;
-  }
-
- private:
-  // Per-link rates along a -> b; returns the parameter step of edge_resolution.
-  double prepare(const double* a, const double* b) const {
+  // Per-link rates along a -> b; returns the parameter step of `resolution`.
+  double prepare(const double* a, const double* b, double resolution) const {
     const std::size_t n = qIndex_.size();
     double len2 = 0;
     for (std::size_t i = 0; i < n; ++i)
@@ -213,13 +227,14 @@ class ClearanceMotionValidator final : public ob::MotionValidator {
       pairRate_[k] = r;
     }
     const double len = std::sqrt(len2);
-    minStep_ = len > 0 ? std::min(1.0, resolution_ / len) : 1.0;
+    minStep_ = len > 0 ? std::min(1.0, resolution / len) : 1.0;
     return minStep_;
   }
   // Is the state at parameter u free; radius: the parameter distance certified around it.
   bool check(const double* a, const double* b, double u, double& radius) const {
     for (std::size_t i = 0; i < qIndex_.size(); ++i)
       scratch_.q[qIndex_[i]] = a[i] + u * (b[i] - a[i]);
+    ++checks_;
     // The checker computes the certified radius itself, refining only what can lower it and
     // stopping once it is below one edge_resolution step (the step taken anyway).
     if (ws_->inCollisionWithRadius(scratch_, linkRate_, pairRate_, minStep_, radius, options_)) {
@@ -232,7 +247,7 @@ class ClearanceMotionValidator final : public ob::MotionValidator {
   bool walk(const ob::State* s1, const ob::State* s2, double& t) const {
     const double* a = s1->as<ob::RealVectorStateSpace::StateType>()->values;
     const double* b = s2->as<ob::RealVectorStateSpace::StateType>()->values;
-    const double minStep = prepare(a, b);
+    const double minStep = prepare(a, b, resolution_);
     double u = 0, r = 0;
     t = 0;
     while (true) {
@@ -258,6 +273,7 @@ class ClearanceMotionValidator final : public ob::MotionValidator {
   mutable std::vector<double> pairRate_;
   mutable double minStep_ = 1.0;
   mutable std::vector<std::pair<double, double>> queue_;  // reused: no allocation per edge
+  mutable long checks_ = 0;
 };
 
 ob::PlannerPtr makePlanner(const std::string& id, const ob::SpaceInformationPtr& si, double range) {
@@ -314,8 +330,10 @@ struct OmplContext {
   ob::SpaceInformationPtr si;
   std::shared_ptr<GroupValidity> validity;
   std::shared_ptr<ClearanceMotionValidator> motion;  // sphere checker only
+  // The final path's certification by conservative advancement (= motion; null otherwise:
+  // certification is then discrete).
+  std::shared_ptr<ClearanceMotionValidator> certifier;
   ob::PlannerPtr planner;
-  std::unique_ptr<og::PathSimplifier> simplifier;
 };
 
 struct GroupInfo {
@@ -515,9 +533,12 @@ MotionPlanResponse ArmPlanner::plan(const MotionPlanRequest& req, CollisionWorks
                     (pairs.empty() ? std::string() : ": " + describe(S, pairs.front())),
                 t0);
   }
+  const auto tValidated = Clock::now();
+  long preChecks = 1;  // the start state
   auto valid = [&](const Eigen::VectorXd& q) {
     for (int i = 0; i < n; ++i)
       probe.q[g.qIndex[i]] = q[i];
+    ++preChecks;
     return !ws.inCollision(probe, qo);
   };
   auto inBounds = [&](const Eigen::VectorXd& q) {
@@ -525,7 +546,8 @@ MotionPlanResponse ArmPlanner::plan(const MotionPlanRequest& req, CollisionWorks
   };
 
   // --- goals -------------------------------------------------------------------------------
-  std::vector<Eigen::VectorXd> goals;
+  std::vector<Eigen::VectorXd> goals, deferred;
+  std::function<void()> sampleTolerance;
   const PlanGoal& G = req.goal;
   if (G.kind == PlanGoal::Kind::kJoints || G.kind == PlanGoal::Kind::kNamedState) {
     Eigen::VectorXd q(n);
@@ -570,7 +592,12 @@ MotionPlanResponse ArmPlanner::plan(const MotionPlanRequest& req, CollisionWorks
     std::mt19937_64 rng(12345);
     std::uniform_real_distribution<double> u(-1.0, 1.0);
     int solutions = 0;
+    // With the straight edge on, the exact pose's solutions are checked lazily (deferred): the
+    // nearest free one whose straight edge is free ends the request before the others are
+    // checked. Tolerance samples are drawn only if none of them is free (below).
+    const bool lazy = options_.direct_connect;
     for (int k = 0; k <= options_.tolerance_samples && goals.empty(); ++k) {
+      if (k == 1 && lazy) break;  // the deferred ones first
       if (cancellable && cancelled()) return preempted("while solving the goal pose's IK");
       Pose X_MapTip = G.X_MapTip;
       if (k > 0) {  // inside the tolerance box / cone, only when the exact pose gives nothing
@@ -583,17 +610,53 @@ MotionPlanResponse ArmPlanner::plan(const MotionPlanRequest& req, CollisionWorks
       for (const Eigen::VectorXd& q : ik_(X_MapChainBase.inverse() * X_MapTip)) {
         if (q.size() != n || !inBounds(q)) continue;
         ++solutions;
-        if (valid(q)) goals.push_back(q);
+        if (k == 0 && lazy)
+          deferred.push_back(q);
+        else if (valid(q))
+          goals.push_back(q);
       }
     }
     if (solutions == 0)
       return fail(PlanErrorCode::kNoIkSolution, "no IK solution for the goal pose", t0);
-    if (goals.empty()) {
+    sampleTolerance = [&, X_MapChainBase, rng, u]() mutable {
+      for (int k = 1; k <= options_.tolerance_samples && goals.empty(); ++k) {
+        Pose X_MapTip = G.X_MapTip;
+        X_MapTip.translation() +=
+            G.positionTolerance * Vec3(u(rng), u(rng), u(rng)) / std::sqrt(3.0);
+        const Vec3 axis = Vec3(u(rng), u(rng), u(rng)).normalized();
+        X_MapTip.linear() =
+            Eigen::AngleAxisd(G.orientationTolerance * std::abs(u(rng)), axis) * X_MapTip.linear();
+        for (const Eigen::VectorXd& q : ik_(X_MapChainBase.inverse() * X_MapTip)) {
+          if (q.size() == n && inBounds(q) && valid(q)) goals.push_back(q);
+        }
+      }
+    };
+    if (goals.empty() && deferred.empty()) {
       return fail(PlanErrorCode::kGoalInCollision, "every IK solution is in collision", t0);
     }
   }
+  // Deferred IK solutions are checked when first needed; `resolveGoals` checks the rest and,
+  // when none is free, draws the tolerance samples (as the eager path does).
+  std::vector<signed char> deferredFree(deferred.size(), -1);  // -1 unchecked, 0 / 1
+  auto deferredValid = [&](std::size_t k) {
+    if (deferredFree[k] < 0) deferredFree[k] = valid(deferred[k]) ? 1 : 0;
+    return deferredFree[k] == 1;
+  };
+  auto resolveGoals = [&] {
+    for (std::size_t k = 0; k < deferred.size(); ++k) {
+      if (deferredValid(k)) goals.push_back(deferred[k]);
+    }
+    deferred.clear();
+    deferredFree.clear();
+    if (goals.empty() && sampleTolerance) sampleTolerance();
+    return !goals.empty();
+  };
 
   // --- OMPL --------------------------------------------------------------------------------
+  const auto tGoals = Clock::now();
+  PlanProfile prof;
+  prof.validation = std::chrono::duration<double>(tValidated - t0).count();
+  prof.goals = std::chrono::duration<double>(tGoals - tValidated).count();
   thread_local std::vector<OmplContext> contexts;
   OmplContext* ctx = nullptr;
   for (auto& c : contexts) {
@@ -632,11 +695,14 @@ MotionPlanResponse ArmPlanner::plan(const MotionPlanRequest& req, CollisionWorks
     // space's largest extent.
     c.si->setStateValidityCheckingResolution(
         std::min(1.0, options_.edge_resolution / c.space->getMaximumExtent()));
+    // Conservative advancement (planner edges and the final certification) only when asked
+    // for: on mesh arms with many spheres its clearance bounds cost more than they skip.
     if (options_.clearance_steps && checker_->backendName() == "spheres") {
       auto rate = motionRates(*checker_, g.joints);
       if (!rate.empty()) {
         c.motion = std::make_shared<ClearanceMotionValidator>(c.si, std::move(rate), S.selfPairs(),
                                                               g.qIndex, options_.edge_resolution);
+        c.certifier = c.motion;
         c.si->setMotionValidator(c.motion);
       }
     }
@@ -646,14 +712,16 @@ MotionPlanResponse ArmPlanner::plan(const MotionPlanRequest& req, CollisionWorks
       return fail(PlanErrorCode::kPlanningFailed, "unknown planner_id '" + req.planner_id + "'",
                   t0);
     }
-    c.simplifier = std::make_unique<og::PathSimplifier>(c.si);
     contexts.push_back(std::move(c));
     ctx = &contexts.back();
+    prof.context_built = true;
   }
   ctx->validity->reset(ws, req.start_state, qo);
-  if (ctx->motion) ctx->motion->reset(ws, req.start_state, qo);
+  if (ctx->certifier) ctx->certifier->reset(ws, req.start_state, qo);
   const auto& space = ctx->space;
   const auto& si = ctx->si;
+  const ob::MotionValidatorPtr& mv = si->getMotionValidator();
+  mv->resetMotionCounter();
   auto toState = [&](const Eigen::VectorXd& q, ob::State* s) {
     for (int i = 0; i < n; ++i)
       s->as<ob::RealVectorStateSpace::StateType>()->values[i] = q[i];
@@ -664,18 +732,151 @@ MotionPlanResponse ArmPlanner::plan(const MotionPlanRequest& req, CollisionWorks
       q[i] = s->as<ob::RealVectorStateSpace::StateType>()->values[i];
     return q;
   };
+  // Two scratch states for edge checks on Eigen waypoints.
+  ob::ScopedState<> ea(space), eb(space);
+  auto edgeFree = [&](const Eigen::VectorXd& a, const Eigen::VectorXd& b) {
+    toState(a, ea.get());
+    toState(b, eb.get());
+    return si->checkMotion(ea.get(), eb.get());
+  };
+  // Certification of one edge at certify_resolution (both ends known free): conservative
+  // advancement on the sphere checker, otherwise every state at that step in bisection order.
+  const double certRes = options_.certify_resolution;
+  auto certified = [&](const Eigen::VectorXd& a, const Eigen::VectorXd& b) {
+    if (ctx->certifier) {
+      toState(a, ea.get());
+      toState(b, eb.get());
+      return ctx->certifier->checkMotionAt(ea.get(), eb.get(), certRes);
+    }
+    // Every edge handed here passed OMPL's discrete validator, which checked the states j / nd
+    // (nd = the space's validSegmentCount, edge_resolution apart): only the states between
+    // them on the finer grid of nd * k steps (k = edge_resolution / certify_resolution,
+    // rounded up) are new.
+    toState(a, ea.get());
+    toState(b, eb.get());
+    const int nd = static_cast<int>(space->validSegmentCount(ea.get(), eb.get()));
+    const int k =
+        std::max(1, static_cast<int>(std::ceil(options_.edge_resolution / certRes - 1e-9)));
+    const double steps = static_cast<double>(nd) * k;
+    for (int m = 1; m < k; ++m) {
+      for (int j = 0; j < nd; ++j) {
+        if (!valid(a + (b - a) * ((j * k + m) / steps))) return false;
+      }
+    }
+    return true;
+  };
+  // The greedy shortcut (from each kept waypoint jump to the farthest one reachable straight)
+  // over `raw`, then the certification of the kept segments with repair: a shortcut that fails
+  // is replaced by the raw waypoints it skipped. Returns false when a raw edge itself fails
+  // certification (the path is not returned).
+  auto finish = [&](const std::vector<Eigen::VectorXd>& raw, std::vector<Eigen::VectorXd>& out) {
+    const auto ts = Clock::now();
+    prof.initial_length = pathLength(raw);
+    prof.initial_waypoints = static_cast<int>(raw.size());
+    std::vector<std::size_t> kept{0};
+    if (options_.simplify && raw.size() > 2) {
+      const auto budgetEnd = ts + std::chrono::duration_cast<Clock::duration>(
+                                      std::chrono::duration<double>(options_.simplify_budget));
+      std::size_t i = 0;
+      while (i + 1 < raw.size()) {
+        std::size_t j = raw.size() - 1;
+        if (options_.simplify_budget > 0 && Clock::now() > budgetEnd) {
+          j = i + 1;  // out of budget: keep the remaining waypoints as they are
+        } else {
+          while (j > i + 1 && !edgeFree(raw[i], raw[j]))
+            --j;
+        }
+        kept.push_back(j);
+        i = j;
+      }
+    } else {
+      for (std::size_t i = 1; i < raw.size(); ++i)
+        kept.push_back(i);
+    }
+    const auto tc = Clock::now();
+    prof.simplify += std::chrono::duration<double>(tc - ts).count();
+    out.clear();
+    out.push_back(raw.front());
+    bool ok = true;
+    for (std::size_t k = 1; k < kept.size() && ok; ++k) {
+      const std::size_t a = kept[k - 1], b = kept[k];
+      if (certRes <= 0 || certified(raw[a], raw[b])) {
+        out.push_back(raw[b]);
+        continue;
+      }
+      if (b == a + 1) {
+        ok = false;
+        break;
+      }
+      ++prof.repairs;
+      for (std::size_t m = a + 1; m <= b; ++m) {
+        if (!certified(raw[m - 1], raw[m])) {
+          ok = false;
+          break;
+        }
+        out.push_back(raw[m]);
+      }
+    }
+    prof.certify += std::chrono::duration<double>(Clock::now() - tc).count();
+    return ok;
+  };
   MotionPlanResponse best;
   best.error_code = PlanErrorCode::kTimedOut;
   best.message = "no solution within allowed_planning_time";
   const auto deadline = t0 + std::chrono::duration_cast<Clock::duration>(
                                  std::chrono::duration<double>(req.allowed_planning_time));
-  for (int attempt = 0; attempt < req.num_planning_attempts; ++attempt) {
+  const auto tSetup = Clock::now();
+  prof.setup = std::chrono::duration<double>(tSetup - tGoals).count();
+
+  // Straight edges first: nearest goal first; a free one is the shortest path to that goal.
+  bool direct = false;
+  if (options_.direct_connect) {
+    // Candidates: the checked goals (index k) and the deferred IK solutions (goals.size() + k).
+    const std::size_t ng = goals.size();
+    auto cand = [&](std::size_t k) -> const Eigen::VectorXd& {
+      return k < ng ? goals[k] : deferred[k - ng];
+    };
+    std::vector<std::size_t> order(ng + deferred.size());
+    for (std::size_t k = 0; k < order.size(); ++k)
+      order[k] = k;
+    std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
+      return (cand(a) - start).squaredNorm() < (cand(b) - start).squaredNorm();
+    });
+    for (std::size_t c : order) {
+      if (cancellable && cancelled()) return preempted("while trying the straight edge");
+      if (c >= ng && !deferredValid(c - ng)) continue;
+      const Eigen::VectorXd& goalQ = cand(c);
+      // With conservative-advancement certification, the finer check alone (it relies on no
+      // earlier check); discrete certification adds the states between the edge check's.
+      const bool finer = ctx->certifier && certRes > 0 && certRes <= options_.edge_resolution;
+      if (!finer && !edgeFree(start, goalQ)) continue;
+      std::vector<Eigen::VectorXd> out;
+      if (!finish({start, goalQ}, out)) continue;
+      best.path = std::move(out);
+      best.error_code = PlanErrorCode::kSuccess;
+      best.message.clear();
+      best.path_length = pathLength(best.path);
+      direct = true;
+      break;
+    }
+  }
+  if (!direct && !resolveGoals()) {
+    ctx->planner->clear();
+    return fail(PlanErrorCode::kGoalInCollision, "every IK solution is in collision", t0);
+  }
+  const auto tDirect = Clock::now();
+  prof.direct = std::chrono::duration<double>(tDirect - tSetup).count() - prof.certify;
+  prof.solved_direct = direct;
+  double solveTime = 0;
+  int retries = 0;  // extra attempts after a path failed certification
+  for (int attempt = 0; !direct && attempt < req.num_planning_attempts; ++attempt) {
     if (cancellable && cancelled()) {
       ctx->planner->clear();
       return preempted(attempt == 0 ? "before the OMPL search" : "between planning attempts");
     }
     const double left = std::chrono::duration<double>(deadline - Clock::now()).count();
     if (left <= 0) break;
+    const auto tSolve = Clock::now();
     auto pdef = std::make_shared<ob::ProblemDefinition>(si);
     ob::ScopedState<> st(space);
     toState(start, st.get());
@@ -706,6 +907,7 @@ MotionPlanResponse ArmPlanner::plan(const MotionPlanRequest& req, CollisionWorks
                                                        ob::timedPlannerTerminationCondition(budget),
                                                        ob::PlannerTerminationCondition(cancelled)))
                                                  : planner->solve(budget);
+    solveTime += std::chrono::duration<double>(Clock::now() - tSolve).count();
     // A cancelled request wants no answer, not even one found just before the stop.
     if (cancellable && cancelled()) {
       planner->clear();
@@ -721,45 +923,63 @@ MotionPlanResponse ArmPlanner::plan(const MotionPlanRequest& req, CollisionWorks
       continue;
     }
     auto* pg = pdef->getSolutionPath()->as<og::PathGeometric>();
-    og::PathGeometric path(*pg);
-    if (options_.simplify) {
-      ctx->simplifier->reduceVertices(path);
-      // Greedy shortcut: from each kept waypoint jump to the farthest one reachable straight.
-      std::vector<ob::State*>& s = path.getStates();
-      std::vector<ob::State*> kept{s.front()};
-      std::size_t i = 0;
-      while (i + 1 < s.size()) {
-        std::size_t j = s.size() - 1;
-        while (j > i + 1 && !si->checkMotion(s[i], s[j]))
-          --j;
-        kept.push_back(s[j]);
-        i = j;
+    std::vector<Eigen::VectorXd> raw, out;
+    raw.reserve(pg->getStateCount());
+    for (const ob::State* k : pg->getStates())
+      raw.push_back(fromState(k));
+    if (!finish(raw, out)) {
+      // An edge the planner accepted failed the finer re-check: never returned. Plan again
+      // while time is left (a fresh tree), at most a few times.
+      if (retries < 4) {
+        ++retries;
+        --attempt;
       }
-      std::vector<Eigen::VectorXd> wp;
-      for (auto* k : kept)
-        wp.push_back(fromState(k));
-      best.path = wp;
-    } else {
-      best.path.clear();
-      for (auto* k : path.getStates())
-        best.path.push_back(fromState(k));
+      if (best.error_code != PlanErrorCode::kSuccess) {
+        best.error_code = PlanErrorCode::kPlanningFailed;
+        best.message = "every path found failed the re-check at certify_resolution";
+      }
+      continue;
     }
-    const double len = pathLength(best.path);
+    const double len = pathLength(out);
     if (best.error_code != PlanErrorCode::kSuccess || len < best.path_length) {
+      best.path = std::move(out);
       best.error_code = PlanErrorCode::kSuccess;
       best.message.clear();
       best.path_length = len;
     }
     if (req.num_planning_attempts == 1) break;
   }
-  best.goal_states = static_cast<int>(goals.size());
+  ctx->planner->clear();  // drop the trees now, not at the next request
+  prof.solve = std::max(0.0, solveTime);
+  // Goal states known free: the checked goals and the deferred IK solutions found free.
+  best.goal_states =
+      static_cast<int>(goals.size() + std::count(deferredFree.begin(), deferredFree.end(), 1));
+  const auto tp = Clock::now();
   if (best.error_code == PlanErrorCode::kSuccess) {
-    best.trajectory =
-        timeParametrize(best.path, g.names, g.vmax, g.amax, sv, sa, options_.trajectory_period);
+    if (options_.blend_waypoints) {
+      // Through the waypoints without stopping; blends that leave the free space become stops.
+      BlendedTimingLimits lim;
+      lim.maxVelocity = g.vmax;
+      lim.maxAcceleration = g.amax;
+      lim.velocityScaling = sv;
+      lim.accelerationScaling = sa;
+      lim.period = options_.trajectory_period;
+      best.trajectory = blendedParametrizeChecked(best.path, g.names, lim, valid,
+                                                  std::max(1e-3, 0.5 * options_.edge_resolution));
+    } else {
+      best.trajectory =
+          timeParametrize(best.path, g.names, g.vmax, g.amax, sv, sa, options_.trajectory_period);
+    }
   } else {
     best.path.clear();
   }
-  best.planning_time = std::chrono::duration<double>(Clock::now() - t0).count();
+  const auto tEnd = Clock::now();
+  prof.parametrize = std::chrono::duration<double>(tEnd - tp).count();
+  prof.state_checks =
+      preChecks + ctx->validity->checks() + (ctx->certifier ? ctx->certifier->checks() : 0);
+  prof.motion_checks = static_cast<long>(mv->getValidMotionCount() + mv->getInvalidMotionCount());
+  best.profile = prof;
+  best.planning_time = std::chrono::duration<double>(tEnd - t0).count();
   return best;
 }
 

@@ -73,6 +73,26 @@ struct JointTrajectory {
   std::vector<JointTrajectoryPoint> points;
 };
 
+// Where one plan() call spent its time (s, wall clock) and how many collision queries it made.
+// Stages in order; together they account for planning_time up to bookkeeping.
+struct PlanProfile {
+  double validation = 0;       // group lookup, request checks, start state check
+  double goals = 0;            // goal states (joint / named / IK solutions) and their checks
+  double setup = 0;            // OMPL context lookup (or build), problem definition
+  double direct = 0;           // straight start -> goal edge(s) before any sampling
+  double solve = 0;            // OMPL solve()
+  double simplify = 0;         // vertex reduction + shortcuts
+  double certify = 0;          // final path re-check (ArmPlannerOptions::certify_resolution)
+  double parametrize = 0;      // time parametrization
+  long state_checks = 0;       // single-state collision queries (edge states included)
+  long motion_checks = 0;      // edges validated (valid + invalid)
+  int repairs = 0;             // returned segments that failed certification and were replaced
+  double initial_length = 0;   // L2 joint-space length of the path before simplification
+  int initial_waypoints = 0;   // its waypoints
+  bool solved_direct = false;  // the straight edge start -> goal was free: no sampling at all
+  bool context_built = false;  // the OMPL context was built for this request (not reused)
+};
+
 struct MotionPlanResponse {
   PlanErrorCode error_code = PlanErrorCode::kPlanningFailed;
   std::string message;
@@ -81,6 +101,7 @@ struct MotionPlanResponse {
   double planning_time = 0.0;         // s, wall clock including validation and IK
   double path_length = 0.0;           // L2 in joint space
   int goal_states = 0;                // goal configurations handed to OMPL
+  PlanProfile profile;
 };
 
 // Tip pose in the group's chain base frame -> joint solutions (group joint order).
@@ -96,6 +117,25 @@ struct ArmPlannerOptions {
   // clearances and Lipschitz bounds skip states certified free; never coarser than
   // edge_resolution). Other backends always use OMPL's discrete validator.
   bool clearance_steps = true;
+  // Before any sampling, try the straight edge from the start to each goal state (nearest
+  // first), validated exactly as planner edges are; a free one is the path (IK goals are then
+  // checked lazily, nearest first). It ignores planner_id and the time budget (it is the
+  // shortest path to its goal), so callers that rely on OMPL running (cancellation of a long
+  // RRTstar search, a forced timeout) must leave it off. Off (default) = OMPL alone, as MoveIt.
+  bool direct_connect = false;
+  // > 0: the returned path is re-checked at this resolution (rad, L2, finer than
+  // edge_resolution; by conservative advancement on the sphere checker) before it is returned.
+  // A simplified segment that fails is replaced by the planner's waypoints it shortcut; if an
+  // unsimplified edge fails, the attempt counts as failed (the next attempt, or TIMED_OUT /
+  // PLANNING_FAILED). 0 = off.
+  double certify_resolution = 0.0;
+  // Shortcut budget (s) of the greedy simplification; 0 = unbounded. Past it the path is
+  // returned as far as it was simplified.
+  double simplify_budget = 0.0;
+  // Time the path through its waypoints without stopping (blended_timing.hpp; blends re-checked
+  // at half the edge resolution, colliding ones become stops). Off: rest to rest at every
+  // waypoint.
+  bool blend_waypoints = true;
 };
 
 // Shared, thread-safe: plan() uses only its arguments and a workspace.

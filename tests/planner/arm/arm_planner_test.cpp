@@ -6,6 +6,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstdio>
+#include <random>
 #include <thread>
 
 #include "planner/arm/closed_form_ik.hpp"
@@ -169,6 +170,11 @@ TEST(ArmPlanner, ErrorCodes) {
 // had found.
 TEST(ArmPlanner, CancellationStopsPlanningWithPreempted) {
   const auto& f = fixture();
+  // home -> stow is free in a straight line: with the straight edge on (off by default), no
+  // search would run.
+  ArmPlannerOptions searchOnly;
+  searchOnly.direct_connect = false;
+  const ArmPlanner planner(f.spheres, searchOnly);
   MotionPlanRequest base = problems().front().request;
   base.goal = PlanGoal{};
   base.goal.kind = PlanGoal::Kind::kNamedState;
@@ -181,7 +187,7 @@ TEST(ArmPlanner, CancellationStopsPlanningWithPreempted) {
     ++polls;
     return false;
   };
-  const auto ok = f.planner.plan(r);
+  const auto ok = planner.plan(r);
   EXPECT_EQ(ok.error_code, PlanErrorCode::kSuccess) << ok.message;
   EXPECT_GE(polls, 3);  // before the search, then inside OMPL's loop
 
@@ -189,7 +195,7 @@ TEST(ArmPlanner, CancellationStopsPlanningWithPreempted) {
   std::atomic<bool> flag{true};
   r = base;
   r.cancel_flag = &flag;
-  auto res = f.planner.plan(r);
+  auto res = planner.plan(r);
   EXPECT_EQ(res.error_code, PlanErrorCode::kPreempted);
   EXPECT_STREQ(toString(res.error_code), "PREEMPTED");
   EXPECT_NE(res.message.find("before it started"), std::string::npos) << res.message;
@@ -201,7 +207,7 @@ TEST(ArmPlanner, CancellationStopsPlanningWithPreempted) {
   r = base;
   int calls = 0;
   r.cancel = [&calls] { return ++calls > 2; };
-  res = f.planner.plan(r);
+  res = planner.plan(r);
   EXPECT_EQ(res.error_code, PlanErrorCode::kPreempted);
   EXPECT_NE(res.message.find("during the OMPL search"), std::string::npos) << res.message;
   EXPECT_TRUE(res.path.empty());
@@ -217,13 +223,13 @@ TEST(ArmPlanner, CancellationStopsPlanningWithPreempted) {
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
     flag = true;
   });
-  res = f.planner.plan(r);
+  res = planner.plan(r);
   canceller.join();
   EXPECT_EQ(res.error_code, PlanErrorCode::kPreempted) << res.message;
   EXPECT_LT(res.planning_time, 30.0);
 
   // The planner stays usable after a cancellation (its cached OMPL context was cleared).
-  const auto again = f.planner.plan(base);
+  const auto again = planner.plan(base);
   EXPECT_EQ(again.error_code, PlanErrorCode::kSuccess) << again.message;
 }
 
@@ -258,6 +264,127 @@ TEST(ArmPlanner, FlowerApproachProblems) {
       tried, badGoal, ok, tried - badGoal, dense);
   EXPECT_EQ(dense, ok);
   EXPECT_GE(ok, (tried - badGoal) * 95 / 100);
+}
+
+}  // namespace
+}  // namespace fiore::planner
+
+namespace fiore::planner {
+namespace {
+
+// The straight edge first: when it is taken the path is exactly start -> goal, densely free
+// for FCL; without it OMPL searches (and the profile says so). Profile counts are real counts.
+TEST(ArmPlanner, StraightEdgeFirstAndProfile) {
+  const auto& f = fixture();
+  auto fclWs = f.fcl->makeWorkspace();
+  const IkFunction ik = closedFormIk(robots::ArmKinematics(testWorld().robot.arm));
+  ArmPlannerOptions on, off;
+  on.direct_connect = true;
+  on.certify_resolution = 0.005;
+  off.direct_connect = false;
+  EXPECT_FALSE(ArmPlannerOptions{}.direct_connect) << "default: OMPL alone, as MoveIt";
+  const ArmPlanner straight(f.spheres, on, ik), search(f.spheres, off, ik);
+  int direct = 0;
+  for (std::size_t i = 0; i < problems().size(); i += 25) {
+    const auto& req = problems()[i].request;
+    const auto r = straight.plan(req);
+    ASSERT_EQ(r.error_code, PlanErrorCode::kSuccess) << r.message;
+    EXPECT_TRUE(testing::denselyFree(req, r, f.armQ, *fclWs, f.ground)) << i;
+    EXPECT_GT(r.profile.state_checks, 0);
+    EXPECT_GE(r.goal_states, 1);
+    if (r.profile.solved_direct) {
+      ++direct;
+      ASSERT_EQ(r.path.size(), 2u);
+      for (std::size_t k = 0; k < f.armQ.size(); ++k)
+        EXPECT_EQ(r.path.front()[static_cast<Eigen::Index>(k)], req.start_state.q[f.armQ[k]]);
+      EXPECT_EQ(r.profile.solve, 0.0);
+    }
+    const auto s = search.plan(req);
+    ASSERT_EQ(s.error_code, PlanErrorCode::kSuccess) << s.message;
+    EXPECT_FALSE(s.profile.solved_direct);
+    EXPECT_GT(s.profile.solve, 0.0);
+    EXPECT_GT(s.profile.motion_checks, 0);
+    EXPECT_TRUE(testing::denselyFree(req, s, f.armQ, *fclWs, f.ground)) << i;
+    // The stages are disjoint parts of planning_time.
+    for (const MotionPlanResponse* x : {&r, &s}) {
+      const PlanProfile& p = x->profile;
+      const double sum = p.validation + p.goals + p.setup + p.direct + p.solve + p.simplify +
+                         p.certify + p.parametrize;
+      EXPECT_LE(sum, x->planning_time + 1e-6);
+      EXPECT_GE(sum, 0.5 * x->planning_time);
+      EXPECT_GE(p.initial_length, x->path_length - 1e-9) << "simplification lengthened it";
+    }
+  }
+  EXPECT_GT(direct, 0);
+}
+
+// Certification with repair: with edges checked only at their ends (edge_resolution 10 rad,
+// on purpose) a straight edge between two free states can cut through an obstacle. Random
+// joint-goal pairs at a flower stop whose ends are free and whose midpoint collides (FCL):
+// without certification the planner returns the straight edge (colliding: counted and
+// required, so the test exercises the certification); with certify_resolution = 2 mrad the
+// returned paths must be densely FCL-free (or the plan fails).
+TEST(ArmPlanner, CertificationCatchesWhatCoarseEdgesMiss) {
+  const auto& f = fixture();
+  const auto& w = testWorld();
+  const Model& M = w.scene->robot();
+  ArmPlannerOptions coarse;
+  coarse.edge_resolution = 10.0;
+  coarse.clearance_steps = false;
+  coarse.direct_connect = true;
+  ArmPlannerOptions certified = coarse;
+  certified.certify_resolution = 0.002;
+  const ArmPlanner loose(f.spheres, coarse), checked(f.spheres, certified);
+  auto fclWs = f.fcl->makeWorkspace();
+  const auto arm = groupJointIndices(M, w.scene->srdf(), "arm");
+  std::mt19937_64 rng(7);
+  QueryOptions qo;
+  qo.allowed = &f.ground;
+  int pairs = 0, looseColliding = 0, checkedSolved = 0;
+  for (int trial = 0; trial < 4000 && pairs < 6; ++trial) {
+    MotionPlanRequest req = problems()[static_cast<std::size_t>(trial) % 50].request;
+    Eigen::VectorXd qa(static_cast<Eigen::Index>(arm.size())), qb = qa;
+    for (std::size_t k = 0; k < arm.size(); ++k) {
+      const auto& L = M.joints[arm[k]].limits;
+      std::uniform_real_distribution<double> u(L.lower, L.upper);
+      qa[static_cast<Eigen::Index>(k)] = u(rng);
+      qb[static_cast<Eigen::Index>(k)] = u(rng);
+    }
+    auto at = [&](const Eigen::VectorXd& q) {
+      RobotState st = req.start_state;
+      for (std::size_t k = 0; k < arm.size(); ++k)
+        st.q[M.joints[arm[k]].qIndex] = q[static_cast<Eigen::Index>(k)];
+      return st;
+    };
+    if (fclWs->inCollision(at(qa), qo) || fclWs->inCollision(at(qb), qo) ||
+        !fclWs->inCollision(at(0.5 * (qa + qb)), qo)) {
+      continue;
+    }
+    // The sphere checker must see the ends free too (it is conservative: it may not).
+    auto sphWs = f.spheres->makeWorkspace();
+    if (sphWs->inCollision(at(qa), qo) || sphWs->inCollision(at(qb), qo)) continue;
+    ++pairs;
+    req.start_state = at(qa);
+    req.goal = PlanGoal{};
+    req.goal.kind = PlanGoal::Kind::kJoints;
+    for (std::size_t k = 0; k < arm.size(); ++k)
+      req.goal.joints[M.joints[arm[k]].name] = qb[static_cast<Eigen::Index>(k)];
+    const auto x = loose.plan(req);
+    if (x.error_code == PlanErrorCode::kSuccess)
+      looseColliding += !testing::denselyFree(req, x, f.armQ, *fclWs, f.ground, 0.004);
+    const auto y = checked.plan(req);
+    if (y.error_code != PlanErrorCode::kSuccess) continue;
+    ++checkedSolved;
+    EXPECT_FALSE(y.profile.solved_direct);
+    EXPECT_TRUE(testing::denselyFree(req, y, f.armQ, *fclWs, f.ground, 0.004)) << trial;
+  }
+  std::printf(
+      "%d free pairs with a colliding midpoint: %d colliding paths without "
+      "certification, %d certified plans (all densely free)\n",
+      pairs, looseColliding, checkedSolved);
+  ASSERT_GT(pairs, 0);
+  EXPECT_GT(looseColliding, 0);
+  EXPECT_GT(checkedSolved, 0);
 }
 
 }  // namespace
