@@ -1,9 +1,11 @@
 #include "apps/ros_commands.hpp"
 
 #include <csignal>
+#include <cstdio>
 #include <filesystem>
 #include <iostream>
 #include <nlohmann/json.hpp>
+#include <optional>
 
 #include "core/error.hpp"
 #include "core/srdf.hpp"
@@ -50,6 +52,17 @@ int twinRosEmulate(const TwinRosEmulateOptions& o) {
   eo.realTimeFactor = o.realTimeFactor;
   eo.cmdVelTimeout = o.cmdVelTimeout;
   eo.duration = o.duration;
+  eo.simTime = o.simTime;
+  if (!o.simTime && !(o.realTimeFactor > 0))
+    throw Error(ErrorCode::kInvalidArgument, "fiore twin ros-emulate", "--real-time-factor",
+                "must be > 0 in wall time (<= 0, as fast as possible, needs --sim-time)");
+  eo.statePath = o.statePath;
+  std::optional<hardware::EmulatorState> restored;
+  if (!o.statePath.empty() && std::filesystem::exists(o.statePath)) {
+    restored = hardware::readEmulatorState(o.statePath);
+    eo.clockOffset = restored->time;
+    eo.cutCountOffset = restored->cutCount;
+  }
 
   const robots::RobotDescription robot = robots::loadRobotDescription();
   worlds::LoadedWorld world;
@@ -71,16 +84,38 @@ int twinRosEmulate(const TwinRosEmulateOptions& o) {
   }
   twin::TwinOptions to;
   to.seed = o.seed;
+  if (restored) to.battery.initialStateOfCharge = restored->stateOfCharge;
   twin::Twin tw(robot, world, to);
   const std::vector<int> idx(robot.armJointIndices.begin(), robot.armJointIndices.end());
   const Eigen::VectorXd home = namedStatePositions(robot.model, robot.srdf, "home", idx);
   tw.setArmPositions(home);
+  if (restored) {
+    hardware::applyEmulatorState(tw, *restored);
+    std::fprintf(stderr,
+                 "fiore twin ros-emulate: continuing from %s (t = %.2f s, base %.3f %.3f, %zu "
+                 "flowers in the box)\n",
+                 o.statePath.c_str(), restored->time, restored->base.x, restored->base.y,
+                 restored->inBox.size());
+  }
 
   std::signal(SIGINT, onSignal);
   std::signal(SIGTERM, onSignal);
   const hardware::EmulatorStats s = hardware::runEmulator(tw, eo, g_stop);
+  nlohmann::json inBox = nlohmann::json::array(), flowers = nlohmann::json::object();
+  for (const auto& f : tw.flowers()) {
+    flowers[f.id] = twin::toString(f.status);
+    if (f.status == twin::FlowerStatus::kInBox) inBox.push_back(f.id);
+  }
+  const Pose2D bp = tw.basePose();
   std::cout << nlohmann::json{{"steps", s.steps},
                               {"twin_time", tw.time()},
+                              {"clock", eo.clockOffset + tw.time()},
+                              {"wall_seconds", s.wallSeconds},
+                              {"clock_messages", s.clockMessages},
+                              {"state_writes", s.stateWrites},
+                              {"base_pose", {bp.x, bp.y, bp.yaw}},
+                              {"in_box", inBox},
+                              {"flowers", flowers},
                               {"goals_accepted", s.goalsAccepted},
                               {"goals_rejected", s.goalsRejected},
                               {"goals_succeeded", s.goalsSucceeded},

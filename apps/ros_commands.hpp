@@ -17,10 +17,13 @@ struct TwinRosEmulateOptions {
   double duration = 0;  // s, 0 = until SIGINT/SIGTERM
   double cameraRate = 5;
   std::string depthEncoding = "32FC1";  // or 16UC1
-  double realTimeFactor = 1;
+  double realTimeFactor = 1;            // with simTime, <= 0: as fast as the twin steps
   double cmdVelTimeout = 0.25;
+  bool simTime = false;   // /clock from the twin, /use_sim_time set (docs/HARDWARE.md)
+  std::string statePath;  // "" = none; else written continuously, restored when it exists
 };
-// Runs until stopped; prints the emulator's counters as JSON. Exit codes as the README says;
+// Runs until stopped; prints the emulator's counters and the twin's outcome (flowers in the box,
+// true base pose, every flower's status) as one JSON line. Exit codes as the README says;
 // the ROS master unreachable is kUnsupported.
 int twinRosEmulate(const TwinRosEmulateOptions& options);
 

@@ -110,7 +110,7 @@ add_library(fiore_hardware_ros_emulator
 add_library(fiore::hardware_ros_emulator ALIAS fiore_hardware_ros_emulator)
 target_link_libraries(fiore_hardware_ros_emulator
   PUBLIC fiore::core fiore::robots fiore::worlds fiore::twin fiore::hardware_ros
-  PRIVATE fiore::options fiore::hardware_ros_msgs)
+  PRIVATE fiore::options fiore::hardware_ros_msgs nlohmann_json::nlohmann_json)
 
 # ROS 1 generated messages use std::allocator<void>::rebind, removed in C++20: every target
 # that includes a ROS header compiles as C++17 (the project headers it includes are C++17).

@@ -5,6 +5,12 @@
 //   query     jointState() call (cached message vs direct twin read)
 // The twin is measured in its own time (simulated seconds, plus the wall cost of the call), so
 // "overhead" is what ROS adds on top of the physical motion time.
+// Then the whole mission (`fiore run`, the small scenario greenhouse of tests/coordinator/mission,
+// seed 5, the first N plants) on the in-process twin backend and over ROS (rosmaster + the
+// emulator in sim time at a real-time factor): wall time, sim time, and per pick the wall
+// seconds and the simulated arm seconds, ROS minus twin.
+//   fiore_bench_hardware [reps=10] [mission plants=2, 0 = skip] [real-time factor=3]
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -13,6 +19,10 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
 #include <thread>
 #include <vector>
 
@@ -98,6 +108,71 @@ void print(const char* name, const Figures& f) {
               1e6 * median(f.query));
 }
 
+struct MissionFigures {
+  bool ok = false;
+  double wall = 0, sim = 0;
+  int attempted = 0, harvested = 0, plantsVisited = 0;
+  double armPerHarvest = 0;  // simulated s, mean
+};
+
+std::string readText(const std::filesystem::path& p) {
+  std::ifstream f(p);
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
+// `fiore run` to the end; the report's figures. harvested: the referee's box on the twin, the
+// emulator's box (its exit JSON) over ROS.
+MissionFigures runMission(const std::vector<std::string>& argv, const std::vector<std::string>& env,
+                          const std::filesystem::path& out) {
+  MissionFigures m;
+  const double w0 = wall();
+  hardware::ChildProcess p(argv, env, out.string() + ".log");
+  while (p.running())
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  m.wall = wall() - w0;
+  const int st = p.exitStatus();
+  const std::string text = readText(out / "report.json");
+  if (!WIFEXITED(st) || WEXITSTATUS(st) != 0 || text.empty()) {
+    std::fprintf(stderr, "mission failed (%s.log):\n%s\n", out.string().c_str(),
+                 readText(out.string() + ".log").c_str());
+    return m;
+  }
+  const auto r = nlohmann::json::parse(text);
+  m.ok = r.value("status", "") == "finished";
+  m.sim = r.value("sim_seconds", 0.0);
+  m.attempted = r["robot"].value("attempted", 0);
+  m.harvested = r["harvested"].is_number() ? r["harvested"].get<int>() : -1;
+  m.plantsVisited = r["plants"].value("visited", 0);
+  const auto& arm = r["time_per_harvested_flower"]["arm"];
+  m.armPerHarvest = arm.value("mean", 0.0);
+  return m;
+}
+
+int boxOf(const std::filesystem::path& emulatorLog) {
+  std::istringstream in(readText(emulatorLog));
+  int n = -1;
+  for (std::string line; std::getline(in, line);) {
+    if (line.empty() || line[0] != '{') continue;
+    try {
+      const auto j = nlohmann::json::parse(line);
+      if (j.contains("in_box")) n = static_cast<int>(j["in_box"].size());
+    } catch (const nlohmann::json::exception&) {
+    }
+  }
+  return n;
+}
+
+void printMission(const char* name, const MissionFigures& m) {
+  std::printf(
+      "%-5s %s  wall %6.1f s  sim %6.1f s (x%.2f)  plants %d  picks %d  in box %d  wall/pick "
+      "%5.1f s  arm/harvested %5.2f s sim\n",
+      name, m.ok ? "finished" : "FAILED  ", m.wall, m.sim, m.wall > 0 ? m.sim / m.wall : 0.0,
+      m.plantsVisited, m.attempted, m.harvested, m.attempted > 0 ? m.wall / m.attempted : 0.0,
+      m.armPerHarvest);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -147,7 +222,51 @@ int main(int argc, char** argv) {
               1e3 * (median(rosF.cutter) - median(twinF.cutter)),
               1e3 * (median(rosF.base) - median(twinF.base)),
               1e3 * (median(rosF.arm) - median(twinF.arm)));
+  emu.stop(5.0);
+
+  // ---- the whole mission
+  const int plants = argc > 2 ? std::max(0, std::atoi(argv[2])) : 2;
+  const double rtf = argc > 3 ? std::atof(argv[3]) : 3.0;
+  int rc = 0;
+  if (plants > 0) {
+    const std::string mworld = (dir / "mission_world").string();
+    worlds::writeWorld(worlds::generateWorld(worlds::parseSpecFile(FIORE_MISSION_WORLD_SPEC)),
+                       mworld);
+    const std::vector<std::string> common = {
+        "--world", mworld, "--seed", "5", "--quiet", "--max-plants", std::to_string(plants)};
+    auto cmd = [&](const std::string& backend, const std::filesystem::path& out) {
+      std::vector<std::string> a = {FIORE_BIN, "run", "--backend", backend, "--out", out.string()};
+      a.insert(a.end(), common.begin(), common.end());
+      return a;
+    };
+    const MissionFigures twinM = runMission(cmd("twin", dir / "twin"), {}, dir / "twin");
+    hardware::RosMaster m2((dir / "master2.log").string());
+    const std::vector<std::string> env = {"ROS_MASTER_URI=" + m2.uri(), "ROS_IP=127.0.0.1",
+                                          "ROS_HOME=" + dir.string()};
+    const auto emuLog = dir / "mission_emulator.log";
+    hardware::ChildProcess e2({FIORE_BIN, "twin", "ros-emulate", "--world", mworld, "--out",
+                               (dir / "emu2").string(), "--master", m2.uri(), "--seed", "5",
+                               "--sim-time", "--real-time-factor", std::to_string(rtf)},
+                              env, emuLog.string());
+    while (readText(emuLog).find("ros emulator: serving") == std::string::npos && e2.running())
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    MissionFigures rosM = runMission(cmd("ros", dir / "ros"), env, dir / "ros");
+    e2.stop(10.0);
+    rosM.harvested = boxOf(emuLog);
+    std::printf("\nwhole mission, %d plants of %s, seed 5 (ros: emulator in sim time x%.1f)\n",
+                plants, FIORE_MISSION_WORLD_SPEC, rtf);
+    printMission("twin", twinM);
+    printMission("ros", rosM);
+    if (twinM.attempted > 0 && rosM.attempted > 0)
+      std::printf(
+          "ros overhead: wall %+.1f s (x%.2f); per pick %+.1f s wall, %+.2f s simulated arm "
+          "time per harvested flower\n",
+          rosM.wall - twinM.wall, rosM.wall / twinM.wall,
+          rosM.wall / rosM.attempted - twinM.wall / twinM.attempted,
+          rosM.armPerHarvest - twinM.armPerHarvest);
+    rc = twinM.ok && rosM.ok ? 0 : 1;
+  }
   std::error_code ec;
   std::filesystem::remove_all(dir, ec);
-  return 0;
+  return rc;
 }

@@ -55,7 +55,8 @@ const Fields& fields() {
                  {"goal_position_tolerance", &RosConfig::goalPositionTolerance},
                  {"goal_time_tolerance", &RosConfig::goalTimeTolerance},
                  {"camera_timeout", &RosConfig::cameraTimeout},
-                 {"camera_sync_tolerance", &RosConfig::cameraSyncTolerance}};
+                 {"camera_sync_tolerance", &RosConfig::cameraSyncTolerance},
+                 {"driver_wait_timeout", &RosConfig::driverWaitTimeout}};
     return x;
   }();
   return f;
@@ -87,7 +88,8 @@ RosConfig parseRosConfig(const std::string& jsonText, const std::string& source)
     } else if (auto n = f.numbers.find(key); n != f.numbers.end()) {
       if (!value.is_number()) bad(source, key, "must be a number");
       const double v = value.get<double>();
-      const bool mayBeZero = key == "camera_sync_tolerance" || key == "position_margin";
+      const bool mayBeZero = key == "camera_sync_tolerance" || key == "position_margin" ||
+                             key == "driver_wait_timeout";
       if (!std::isfinite(v) || v < 0.0 || (v == 0.0 && !mayBeZero))
         bad(source, key, mayBeZero ? "must be finite and >= 0" : "must be finite and > 0");
       c.*(n->second) = v;

@@ -55,6 +55,10 @@ struct RosConfig {
   double goalTimeTolerance = 1.0;       // s, sent as goal_time_tolerance
   double cameraTimeout = 3.0;           // s: capture() waits this long for a synchronized set
   double cameraSyncTolerance = 0.0;     // s: max stamp difference of colour / depth / infos
+  // s (wall): a lost driver or master pauses the caller (sleeps, commands, captures block, the
+  // mission holds) this long for it to come back, then resumes the interrupted arm/gripper goal
+  // and continues; after it, commands fail with the reason. 0: fail at once (no pause).
+  double driverWaitTimeout = 600.0;
 };
 
 // Reads a JSON object of RosConfig fields (snake_case keys, e.g. "arm_action"), starting from

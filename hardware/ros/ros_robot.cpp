@@ -78,13 +78,22 @@ struct RosRobot::Impl {
   std::deque<sensor_msgs::ImageConstPtr> colors, depths;
   std::deque<sensor_msgs::CameraInfoConstPtr> colorInfos, depthInfos;
   Twist2D held;
-  double heldWall = -1;
+  double heldRos = -1;  // ROS time (sim time under /use_sim_time) of the last commandTwist
   bool baseActive = false;
   bool estop = false;
   bool trajActive = false;
   std::string lastResult;
   bool gripperStalled = false, gripperReached = false;
   RosTraffic traffic;
+  // lost-driver handling (under m)
+  JointTrajectory sentTraj;  // the last trajectory sent (checked, canonical order)
+  double sentTrajStart = 0;  // its ROS start time
+  bool gripActive = false;
+  control_msgs::GripperCommandGoal sentGrip;
+  double odomOffX = 0, odomOffY = 0, odomOffYaw = 0;  // reported = offset o raw
+  std::mutex holdMutex;                               // one pause at a time
+  mutable std::mutex timeMutex;
+  mutable double lastNow = 0;
 
   std::atomic<bool> masterOk{true};
   std::atomic<bool> quit{false};
@@ -105,7 +114,128 @@ struct RosRobot::Impl {
     if (estop) return "emergency stop engaged";
     return "";
   }
-  void requireReady(const std::string& what) const {
+  // Driver lost (silent after it was heard) or master gone: what pauses the caller.
+  std::string lostReason(double now) const {  // m held
+    if (!masterOk) return "ROS master " + masterUri + " unreachable";
+    if (jsWall >= 0 && now - jsWall > cfg.stateTimeout)
+      return "driver silent: no " + cfg.jointStates + " for " + fmt(now - jsWall, 1) + " s";
+    if (odomWall >= 0 && now - odomWall > cfg.stateTimeout)
+      return "driver silent: no " + cfg.odom + " for " + fmt(now - odomWall, 1) + " s";
+    return "";
+  }
+
+  // ROS time, never going backwards (a restarted simulator may resume its clock a bit early).
+  double rosNow() const {
+    const double t = ros::Time::now().toSec();
+    std::lock_guard<std::mutex> lk(timeMutex);
+    lastNow = std::max(lastNow, t);
+    return lastNow;
+  }
+
+  // Pauses the caller while the driver or the master is lost (see ros_robot.hpp), then resumes
+  // the interrupted goals. Throws kUnsupported after driverWaitTimeout.
+  void holdWhileDriverLost(const std::string& what) {
+    if (cfg.driverWaitTimeout <= 0) return;
+    {
+      std::lock_guard<std::mutex> lk(m);
+      if (lostReason(wallNow()).empty()) return;
+    }
+    std::lock_guard<std::mutex> hold(holdMutex);
+    std::string reason;
+    bool resumeTraj = false, resumeGrip = false;
+    double elapsed = 0;
+    JointTrajectory traj;
+    control_msgs::GripperCommandGoal grip;
+    {
+      std::lock_guard<std::mutex> lk(m);
+      reason = lostReason(wallNow());
+      if (reason.empty()) return;  // another thread's pause already ended it
+      resumeTraj = trajActive && !sentTraj.points.empty();
+      if (resumeTraj) {
+        traj = sentTraj;
+        elapsed = std::max(0.0, js.header.stamp.toSec() - sentTrajStart);
+      }
+      resumeGrip = gripActive;
+      grip = sentGrip;
+      baseActive = false;
+      ++traffic.pauses;
+    }
+    const double w0 = wallNow();
+    log::warn("ros backend: MISSION PAUSED: " + reason + " (" + what +
+              " waits for the driver, up to " + fmt(cfg.driverWaitTimeout, 0) + " s" +
+              (resumeTraj ? "; the arm trajectory under way resumes after it" : "") + ")");
+    while (true) {
+      ros::WallDuration(0.05).sleep();
+      std::string r;
+      {
+        std::lock_guard<std::mutex> lk(m);
+        r = lostReason(wallNow());
+      }
+      if (r.empty() && !armClient->isServerConnected())
+        r = "arm action " + cfg.armAction + " not connected";
+      if (r.empty() && !gripperClient->isServerConnected())
+        r = "gripper action " + cfg.gripperAction + " not connected";
+      if (r.empty()) break;
+      if (wallNow() - w0 > cfg.driverWaitTimeout) {
+        std::lock_guard<std::mutex> lk(m);
+        traffic.pausedSeconds += wallNow() - w0;
+        throw Error(ErrorCode::kUnsupported, "ros backend: " + what, "driver",
+                    r + ": not back within " + fmt(cfg.driverWaitTimeout, 0) +
+                        " s (driver_wait_timeout; nothing sent)");
+      }
+    }
+    {
+      std::lock_guard<std::mutex> lk(m);
+      traffic.pausedSeconds += wallNow() - w0;
+    }
+    log::warn("ros backend: MISSION RESUMED after " + fmt(wallNow() - w0, 1) +
+              " s: the driver answers again on " + masterUri);
+    if (resumeTraj) resumeTrajectory(traj, elapsed);
+    if (resumeGrip) {
+      gripperClient->sendGoal(grip);
+      log::info("ros backend: gripper goal re-sent after the pause");
+    }
+  }
+
+  // The rest of `t` from `elapsed` s into it, from where the arm is now (times shifted so the
+  // first segment respects the velocity caps), sent as a new goal.
+  void resumeTrajectory(const JointTrajectory& t, double elapsed) {
+    robots::Joints6 q0;
+    {
+      std::lock_guard<std::mutex> lk(m);
+      if (!armPositions(q0)) return;
+    }
+    std::size_t k = 0;
+    while (k + 1 < t.points.size() && t.points[k].timeFromStart <= elapsed + 1e-3)
+      ++k;
+    const auto& lim = robot.arm.limits;
+    double d0 = std::max(0.2, t.points[k].timeFromStart - elapsed);
+    for (int j = 0; j < 6; ++j)
+      d0 = std::max(d0, 1.5 * std::abs(t.points[k].positions[static_cast<std::size_t>(j)] - q0[j]) /
+                            (lim.velocity[j] * cfg.velocityScale));
+    JointTrajectory rest;
+    rest.jointNames = t.jointNames;
+    for (std::size_t p = k; p < t.points.size(); ++p) {
+      JointTrajectoryPoint q = t.points[p];
+      q.timeFromStart = t.points[p].timeFromStart - t.points[k].timeFromStart + d0;
+      rest.points.push_back(std::move(q));
+    }
+    try {
+      sendTrajectory(checkTrajectory(rest, q0));
+      std::lock_guard<std::mutex> lk(m);
+      ++traffic.trajectoriesResumed;
+      log::info("ros backend: arm trajectory resumed at point " + std::to_string(k) + " of " +
+                std::to_string(t.points.size()) + " (" + fmt(elapsed, 2) + " s had run)");
+    } catch (const Error& e) {
+      std::lock_guard<std::mutex> lk(m);
+      trajActive = false;
+      lastResult = std::string("aborted: cannot resume after the driver was lost: ") + e.what();
+      log::warn("ros backend: " + lastResult);
+    }
+  }
+
+  void requireReady(const std::string& what) {
+    holdWhileDriverLost(what);
     std::lock_guard<std::mutex> lk(m);
     const std::string r = unhealthyReason(wallNow());
     if (!r.empty())
@@ -230,6 +360,8 @@ struct RosRobot::Impl {
       trajActive = true;
       lastResult.clear();
       ++traffic.trajectoryGoals;
+      sentTraj = checked;
+      sentTrajStart = ros::Time::now().toSec();
     }
     armClient->sendGoal(
         goal,
@@ -262,19 +394,27 @@ struct RosRobot::Impl {
     ++traffic.cmdVel;
   }
 
+  // Sleeps `seconds` of ROS time, at most `seconds` of wall time (a frozen sim clock, quit).
+  void sleepRosCapped(double seconds) const {
+    const double w0 = wallNow(), t0 = rosNow();
+    while (!quit && wallNow() - w0 < seconds && rosNow() - t0 < seconds)
+      std::this_thread::sleep_for(std::chrono::microseconds(500));
+  }
+
   void baseLoop() {
-    const auto period = std::chrono::duration<double>(1.0 / cfg.baseCommandRate);
+    const double period = 1.0 / cfg.baseCommandRate;
     int zerosLeft = 0;
     while (!quit) {
-      std::this_thread::sleep_for(period);
+      sleepRosCapped(period);
       Twist2D cmd;
       bool send = false;
       {
+        const double tRos = rosNow();
         std::lock_guard<std::mutex> lk(m);
         const double now = wallNow();
         if (baseActive) {
           const std::string bad = unhealthyReason(now);
-          if (now - heldWall > cfg.baseCommandTimeout || !bad.empty()) {
+          if (tRos - heldRos > cfg.baseCommandTimeout || !bad.empty()) {
             baseActive = false;
             zerosLeft = 5;
             log::warn(bad.empty() ? "ros backend: base command not refreshed within " +
@@ -334,6 +474,39 @@ struct RosRobot::Impl {
     return false;
   }
 
+  // ------------------------------------------------------------ odometry
+  // Reported odometry = offset o raw. After a gap longer than stateTimeout (a driver restart
+  // resets its odometry) the offset is chosen so the first new reading continues the last one
+  // reported: the base stood still meanwhile (both watchdogs stopped it). m held.
+  void onOdometry(const nav_msgs::Odometry& raw, double now) {
+    const Odometry r = msg::fromRos(raw);
+    if (odomWall >= 0 && now - odomWall > cfg.stateTimeout) {
+      const Odometry last = msg::fromRos(odom);
+      odomOffYaw = last.pose.yaw - r.pose.yaw;
+      const double c = std::cos(odomOffYaw), s = std::sin(odomOffYaw);
+      odomOffX = last.pose.x - (c * r.pose.x - s * r.pose.y);
+      odomOffY = last.pose.y - (s * r.pose.x + c * r.pose.y);
+      ++traffic.odometryReanchors;
+      log::warn("ros backend: odometry re-anchored after a " + fmt(now - odomWall, 1) +
+                " s gap (driver restarted?): raw (" + fmt(r.pose.x, 3) + ", " + fmt(r.pose.y, 3) +
+                ") continues the last reported (" + fmt(last.pose.x, 3) + ", " +
+                fmt(last.pose.y, 3) + ")");
+    }
+    odom = raw;
+    if (odomOffX != 0 || odomOffY != 0 || odomOffYaw != 0) {
+      const double c = std::cos(odomOffYaw), s = std::sin(odomOffYaw);
+      odom.pose.pose.position.x = odomOffX + c * r.pose.x - s * r.pose.y;
+      odom.pose.pose.position.y = odomOffY + s * r.pose.x + c * r.pose.y;
+      const double yaw = r.pose.yaw + odomOffYaw;
+      odom.pose.pose.orientation.x = 0;
+      odom.pose.pose.orientation.y = 0;
+      odom.pose.pose.orientation.z = std::sin(0.5 * yaw);
+      odom.pose.pose.orientation.w = std::cos(0.5 * yaw);
+    }
+    odomWall = now;
+    ++traffic.odometry;
+  }
+
   template <class Q, class P>
   void keep(Q& q, const P& p) {
     q.push_back(p);
@@ -347,10 +520,29 @@ namespace {
 
 class Clock final : public RobotClock {
  public:
-  double now() const override { return ros::Time::now().toSec(); }
+  explicit Clock(RosRobot::Impl& i) : i_(i) {}
+  double now() const override { return i_.rosNow(); }
+  // ROS time: sim time under /use_sim_time. Pauses while the driver is lost (ros_robot.hpp).
   void sleep(double seconds) override {
-    if (seconds > 0) ros::WallDuration(seconds).sleep();
+    i_.holdWhileDriverLost("sleep");
+    if (!(seconds > 0)) return;
+    if (!ros::Time::isSimTime()) {
+      ros::WallDuration(seconds).sleep();
+      return;
+    }
+    const double target = i_.rosNow() + seconds;
+    double lastCheck = wallNow();
+    while (i_.rosNow() < target) {
+      std::this_thread::sleep_for(std::chrono::microseconds(200));
+      if (wallNow() - lastCheck > 0.05) {  // a dead simulator freezes its clock: pause
+        i_.holdWhileDriverLost("sleep");
+        lastCheck = wallNow();
+      }
+    }
   }
+
+ private:
+  RosRobot::Impl& i_;
 };
 
 class Base final : public BaseInterface {
@@ -379,7 +571,7 @@ class Base final : public BaseInterface {
     {
       std::lock_guard<std::mutex> lk(i_.m);
       i_.held = t;
-      i_.heldWall = wallNow();
+      i_.heldRos = i_.rosNow();
       i_.baseActive = true;
     }
     i_.publishTwist(t);
@@ -506,13 +698,16 @@ class Gripper final : public GripperInterface {
       std::lock_guard<std::mutex> lk(i_.m);
       i_.gripperStalled = i_.gripperReached = false;
       ++i_.traffic.gripperGoals;
+      i_.gripActive = true;
+      i_.sentGrip = g;
     }
     i_.gripperClient->sendGoal(
         g,
         [this](const actionlib::SimpleClientGoalState&,
                const control_msgs::GripperCommandResultConstPtr& r) {
-          if (!r) return;
           std::lock_guard<std::mutex> lk(i_.m);
+          i_.gripActive = false;
+          if (!r) return;
           i_.gripperStalled = r->stalled;
           i_.gripperReached = r->reached_goal;
         },
@@ -572,10 +767,11 @@ class Camera final : public CameraInterface {
   CameraIntrinsics colorIntrinsics() const override { return info(true); }
   CameraIntrinsics depthIntrinsics() const override { return info(false); }
   RgbdImage capture() override {
+    i_.holdWhileDriverLost("camera capture");
     if (!i_.masterOk)
       throw Error(ErrorCode::kUnsupported, "ros backend: camera", "ROS master " + i_.masterUri,
                   "unreachable: cannot subscribe to the camera");
-    const double after = ros::Time::now().toSec();
+    const double after = i_.rosNow();
     i_.subscribeCamera();
     sensor_msgs::ImageConstPtr c, d;
     sensor_msgs::CameraInfoConstPtr ci, di;
@@ -640,6 +836,7 @@ class Laser final : public LaserInterface {
  public:
   explicit Laser(RosRobot::Impl& i) : i_(i) {}
   LaserScan scan() override {
+    i_.holdWhileDriverLost("laser scan");
     std::unique_lock<std::mutex> lk(i_.m);
     if (!i_.cv.wait_for(lk, std::chrono::duration<double>(i_.cfg.connectTimeout),
                         [&] { return static_cast<bool>(i_.scan); }))
@@ -676,7 +873,7 @@ struct RosParts {
   Laser laser;
   Battery battery;
   explicit RosParts(RosRobot::Impl& i)
-      : base(i), arm(i), gripper(i), cutter(i), camera(i), laser(i), battery(i) {}
+      : clock(i), base(i), arm(i), gripper(i), cutter(i), camera(i), laser(i), battery(i) {}
 };
 
 namespace {
@@ -726,9 +923,7 @@ RosRobot::RosRobot(const robots::RobotDescription& robot, const RosConfig& confi
       config.odom, 10,
       [&i](const nav_msgs::OdometryConstPtr& m) {
         std::lock_guard<std::mutex> lk(i.m);
-        i.odom = *m;
-        i.odomWall = wallNow();
-        ++i.traffic.odometry;
+        i.onOdometry(*m, wallNow());
       },
       ros::VoidConstPtr(), hints);
   i.subWheels = nh.subscribe<sensor_msgs::JointState>(
@@ -860,6 +1055,8 @@ void RosRobot::waitForState(double timeout) {
     if (!i.gripperClient->isServerConnected())
       missing += " gripper action (" + i.cfg.gripperAction + ")";
     if (!i.masterOk) missing += " master (" + i.masterUri + ")";
+    if (ros::Time::isSimTime() && ros::Time::now().isZero())
+      missing += " clock (/use_sim_time is set: nothing on /clock)";
     if (missing.empty()) return;
     if (wallNow() > deadline) break;
     ros::WallDuration(0.02).sleep();

@@ -16,8 +16,18 @@
 // expires after baseCommandTimeout (the base stops unless the caller refreshes it); the driver
 // side has its own watchdog. emergencyStop() cancels every goal, zeroes the base, latches the
 // stop topic and refuses motion until releaseEmergencyStop().
-// The clock is the ROS clock (wall time): sleep() really sleeps. One RosRobot per process (ROS 1
-// allows one node per process). ROS headers stay behind the pimpl.
+// Time: the clock is the ROS clock. With /use_sim_time set on the master before the backend
+// starts (the emulator's --sim-time does it, as Gazebo's launch files do), it follows /clock:
+// now() is the simulator's time (never going backwards), sleep() and the held base command's
+// expiry (baseCommandTimeout, re-sent at baseCommandRate) run in sim time. The driver-silence
+// watchdog (stateTimeout), the master check, camera/connect timeouts and driverWaitTimeout stay
+// in wall time: they must fire when the simulator and its clock are gone.
+// Lost driver / master: the first sleep, command or capture that finds it gone pauses the caller
+// (logged "MISSION PAUSED: <reason>") until the driver answers again (driverWaitTimeout, wall),
+// then logs "MISSION RESUMED", re-anchors odometry across the restart (the base stood still:
+// both watchdogs stopped it), re-sends the rest of an interrupted arm trajectory and gripper goal
+// and returns: the mission continues where it was. One RosRobot per process (ROS 1 allows one
+// node per process). ROS headers stay behind the pimpl.
 
 #include <cstdint>
 #include <memory>
@@ -40,6 +50,10 @@ struct RosTraffic {
                 velocityCommands = 0;
   std::uint64_t jointStates = 0, odometry = 0, images = 0, scans = 0, batteries = 0,
                 trajectoryFeedback = 0;
+  // Lost-driver handling: pauses, wall seconds paused, odometry re-anchorings after a gap,
+  // interrupted arm trajectories re-sent after the driver came back.
+  std::uint64_t pauses = 0, odometryReanchors = 0, trajectoriesResumed = 0;
+  double pausedSeconds = 0;
 };
 
 class RosRobot final : public RobotInterface {

@@ -2,6 +2,7 @@
 
 #include <actionlib/server/action_server.h>
 #include <ros/ros.h>
+#include <rosgraph_msgs/Clock.h>
 #include <std_msgs/Bool.h>
 #include <std_msgs/Float64MultiArray.h>
 #include <std_msgs/Int32.h>
@@ -10,6 +11,10 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <sstream>
 #include <thread>
@@ -78,6 +83,11 @@ class Emulator {
     pubDepth_ = nh.advertise<sensor_msgs::Image>(n.depthImage, 2);
     pubColorInfo_ = nh.advertise<sensor_msgs::CameraInfo>(n.colorInfo, 2);
     pubDepthInfo_ = nh.advertise<sensor_msgs::CameraInfo>(n.depthInfo, 2);
+    if (o_.simTime) {
+      pubClock_ = nh.advertise<rosgraph_msgs::Clock>(o_.clockTopic, 10);
+      ros::param::set("/use_sim_time", true);  // nodes started from now on follow /clock
+      publishClock();
+    }
     auto subVel = nh.subscribe<geometry_msgs::Twist>(
         n.cmdVel, 10, [this](const geometry_msgs::TwistConstPtr& m) { onCmdVel(*m); },
         ros::VoidConstPtr(), hints);
@@ -104,28 +114,44 @@ class Emulator {
     });
     grip.start();
     log::info("ros emulator: serving " + n.armAction + ", " + n.gripperAction + ", " + n.cmdVel +
-              " on " + ros::master::getURI());
+              " on " + ros::master::getURI() +
+              (o_.simTime ? " (sim time on " + o_.clockTopic + " from " + fmt(simNow()) + " s, " +
+                                (o_.realTimeFactor > 0 ? "x" + fmt(o_.realTimeFactor, 2)
+                                                       : std::string("as fast as it steps")) +
+                                ")"
+                          : std::string(" (wall time)")));
 
     Periodic jsTick(o_.jointStateRate), odomTick(o_.odomRate), scanTick(o_.scanRate),
         batTick(o_.batteryRate), camTick(o_.cameraRate);
     const double dt = twin_.options().timeStep;
     double w0 = wallNow();
     double t0 = twin_.time();
+    const double wStart = w0;
     const double wEnd = o_.duration > 0 ? w0 + o_.duration : 1e300;
+    const bool flatOut = o_.simTime && o_.realTimeFactor <= 0;
+    double nextState = 0;
     while (!stop && ros::ok() && wallNow() < wEnd) {
       ros::spinOnce();
-      const double w = wallNow();
-      const double target = t0 + (w - w0) * o_.realTimeFactor;
       int steps = 0;
-      while (twin_.time() + 0.5 * dt < target && steps < 48) {
-        twin_.step();
-        ++stats_.steps;
-        ++steps;
+      if (flatOut) {  // as fast as it steps: a few steps between two spins (callbacks)
+        for (; steps < 3; ++steps) {
+          twin_.step();
+          ++stats_.steps;
+        }
+      } else {
+        const double target = t0 + (wallNow() - w0) * o_.realTimeFactor;
+        while (twin_.time() + 0.5 * dt < target && steps < 48) {
+          twin_.step();
+          ++stats_.steps;
+          ++steps;
+        }
+        if (target - twin_.time() > 0.25) {  // fell behind (rendering, a loaded machine)
+          w0 = wallNow();
+          t0 = twin_.time();
+        }
       }
-      if (target - twin_.time() > 0.25) {  // fell behind (rendering, a loaded machine)
-        w0 = wallNow();
-        t0 = twin_.time();
-      }
+      if (o_.simTime && steps > 0) publishClock();
+      const double w = tickNow();
       watchdog(w);
       checkArmGoal();
       if (jsTick.due(w)) publishJoints();
@@ -135,9 +161,15 @@ class Emulator {
       if (batTick.due(w)) pubBattery_.publish(msg::toRos(stamped(twin_.battery())));
       if (camTick.due(w) && (pubColor_.getNumSubscribers() + pubDepth_.getNumSubscribers()) > 0)
         publishCamera();
-      std::this_thread::sleep_for(std::chrono::microseconds(500));
+      if (!o_.statePath.empty() && twin_.time() >= nextState) {
+        writeState();
+        nextState = twin_.time() + o_.statePeriod;
+      }
+      if (!flatOut) std::this_thread::sleep_for(std::chrono::microseconds(500));
     }
     twin_.commandTwist(robots::BaseTwist{});
+    if (!o_.statePath.empty()) writeState();
+    stats_.wallSeconds = wallNow() - wStart;
     return stats_;
   }
 
@@ -151,14 +183,72 @@ class Emulator {
 
   template <class T>
   T stamped(T m) {
-    m.stamp = ros::Time::now().toSec();
+    m.stamp = stampNow().toSec();
     return m;
+  }
+
+  // ------------------------------------------------------------ time
+  double simNow() const { return o_.clockOffset + twin_.time(); }
+  // Message stamps: twin time on /clock in sim-time mode, else the wall clock.
+  ros::Time stampNow() const { return o_.simTime ? ros::Time(simNow()) : ros::Time::now(); }
+  // Rates and the cmd_vel watchdog run on this clock.
+  double tickNow() const { return o_.simTime ? simNow() : wallNow(); }
+  void publishClock() {
+    rosgraph_msgs::Clock c;
+    c.clock = ros::Time(simNow());
+    pubClock_.publish(c);
+    ++stats_.clockMessages;
+  }
+  void writeState() {
+    EmulatorState st;
+    // A restart resumes the clock one state period later: never behind a /clock already sent.
+    st.time = simNow() + o_.statePeriod + 0.05;
+    st.base = twin_.basePose();
+    const robots::Joints6 q = twin_.armPositions();
+    for (int i = 0; i < 6; ++i)
+      st.arm[static_cast<std::size_t>(i)] = q[i];
+    st.gripperOpening = twin_.gripperOpening();
+    st.stateOfCharge = twin_.battery().stateOfCharge;
+    st.cutCount = cutCount();
+    for (const auto& f : twin_.flowers()) {
+      if (f.status == twin::FlowerStatus::kInBox)
+        st.inBox.push_back(f.id);
+      else if (f.status != twin::FlowerStatus::kAttached)
+        st.released.push_back(f.id);
+    }
+    const nlohmann::json j{{"time", st.time},
+                           {"base", {st.base.x, st.base.y, st.base.yaw}},
+                           {"arm", st.arm},
+                           {"gripper_opening", st.gripperOpening},
+                           {"state_of_charge", st.stateOfCharge},
+                           {"cut_count", st.cutCount},
+                           {"in_box", st.inBox},
+                           {"released", st.released}};
+    const std::string tmp = o_.statePath + ".tmp";
+    {
+      std::ofstream f(tmp, std::ios::trunc);
+      f << j.dump() << "\n";
+      if (!f) {
+        log::warn("ros emulator: cannot write the state file " + tmp);
+        return;
+      }
+    }
+    std::error_code ec;
+    std::filesystem::rename(tmp, o_.statePath, ec);  // atomic: a kill never leaves half a file
+    if (ec) log::warn("ros emulator: cannot rename " + tmp + ": " + ec.message());
+    ++stats_.stateWrites;
+  }
+  int cutCount() const {
+    const auto& ev = twin_.cutEvents();
+    return o_.cutCountOffset +
+           static_cast<int>(std::count_if(ev.begin(), ev.end(),
+                                          [](const twin::CutEvent& c) { return c.success; }));
   }
 
   // ------------------------------------------------------------ base
   void onCmdVel(const geometry_msgs::Twist& m) {
     ++stats_.cmdVel;
-    lastCmdVel_ = wallNow();
+    lastCmdVel_ = tickNow();
     if (estop_) return;
     const Twist2D t = msg::fromRos(m);
     if (!std::isfinite(t.vx) || !std::isfinite(t.vy) || !std::isfinite(t.wz)) return;
@@ -418,7 +508,7 @@ class Emulator {
 
   // ------------------------------------------------------------ publishing
   void publishJoints() {
-    const ros::Time now = ros::Time::now();
+    const ros::Time now = stampNow();
     sensor_msgs::JointState js = msg::toRos(twin_.jointState());
     js.header.stamp = now;
     pubJs_.publish(js);
@@ -426,9 +516,7 @@ class Emulator {
     closed.data = twin_.bladeClosed();
     pubCutClosed_.publish(closed);
     std_msgs::Int32 count;
-    const auto& ev = twin_.cutEvents();
-    count.data = static_cast<int>(
-        std::count_if(ev.begin(), ev.end(), [](const twin::CutEvent& c) { return c.success; }));
+    count.data = cutCount();
     pubCutCount_.publish(count);
     if (armGoal_) {
       control_msgs::FollowJointTrajectoryFeedback f;
@@ -451,7 +539,7 @@ class Emulator {
   }
 
   void publishOdom() {
-    const ros::Time now = ros::Time::now();
+    const ros::Time now = stampNow();
     Odometry o = twin_.odometry();
     o.frame = o_.names.odomFrame;
     o.childFrame = o_.names.baseFrame;
@@ -478,7 +566,7 @@ class Emulator {
 
   void publishCamera() {
     RgbdImage img = robotIf_.camera().capture();
-    img.stamp = ros::Time::now().toSec();  // one stamp for all four messages
+    img.stamp = stampNow().toSec();  // one stamp for all four messages
     pubColor_.publish(msg::colorImage(img));
     pubDepth_.publish(msg::depthImage(img, o_.depthEncoding));
     pubColorInfo_.publish(msg::cameraInfo(img.colorIntrinsics, img.colorFrame, img.stamp));
@@ -492,7 +580,7 @@ class Emulator {
   robots::Joints6 lower_, upper_, vmax_;
   std::array<std::string, 6> names_;
   ros::Publisher pubJs_, pubOdom_, pubTf_, pubWheels_, pubScan_, pubBattery_, pubCutClosed_,
-      pubCutCount_, pubColor_, pubDepth_, pubColorInfo_, pubDepthInfo_;
+      pubCutCount_, pubColor_, pubDepth_, pubColorInfo_, pubDepthInfo_, pubClock_;
   std::optional<ArmGoal> armGoal_;
   std::optional<GripperServer::GoalHandle> gripGoal_;
   double gripTarget_ = 0, gripStart_ = 0, gripLast_ = 0, gripStill_ = 0;
@@ -503,6 +591,58 @@ class Emulator {
 };
 
 }  // namespace
+
+EmulatorState readEmulatorState(const std::string& path) {
+  std::ifstream f(path);
+  if (!f)
+    throw Error(ErrorCode::kFileNotFound, path, "emulator state", "cannot open the state file");
+  EmulatorState st;
+  std::string field = "(document)";
+  try {
+    const nlohmann::json j = nlohmann::json::parse(f);
+    field = "time";
+    st.time = j.at("time").get<double>();
+    field = "base";
+    const auto b = j.at("base").get<std::vector<double>>();
+    if (b.size() != 3) throw std::runtime_error("needs [x, y, yaw]");
+    st.base = Pose2D{b[0], b[1], b[2]};
+    field = "arm";
+    st.arm = j.at("arm").get<std::array<double, 6>>();
+    field = "gripper_opening";
+    st.gripperOpening = j.at("gripper_opening").get<double>();
+    field = "state_of_charge";
+    st.stateOfCharge = j.at("state_of_charge").get<double>();
+    field = "cut_count";
+    st.cutCount = j.at("cut_count").get<int>();
+    field = "in_box";
+    st.inBox = j.at("in_box").get<std::vector<std::string>>();
+    field = "released";
+    st.released = j.at("released").get<std::vector<std::string>>();
+  } catch (const std::exception& e) {
+    throw Error(ErrorCode::kParseError, path, field, e.what());
+  }
+  if (!std::isfinite(st.time) || st.time < 0)
+    throw Error(ErrorCode::kParseError, path, "time", "must be finite and >= 0");
+  return st;
+}
+
+void applyEmulatorState(twin::Twin& twin, const EmulatorState& st) {
+  twin.setBasePose(st.base);
+  robots::Joints6 q;
+  for (int i = 0; i < 6; ++i)
+    q[i] = st.arm[static_cast<std::size_t>(i)];
+  twin.setArmPositions(q);
+  twin.commandGripper(st.gripperOpening, 20.0);
+  for (const auto& id : st.inBox)
+    twin.restoreFlowerInBox(id);
+  for (const auto& id : st.released) {
+    const int k = twin.flowerIndex(id);
+    if (k >= 0 &&
+        twin.flowers()[static_cast<std::size_t>(k)].status == twin::FlowerStatus::kAttached)
+      twin.releaseFlower(id);  // a held flower falls: the restarted gripper holds nothing
+  }
+  twin.advance(0.1);
+}
 
 EmulatorStats runEmulator(twin::Twin& twin, const EmulatorOptions& options,
                           const std::atomic<bool>& stop) {

@@ -65,7 +65,7 @@ ChildProcess::~ChildProcess() {
   if (pid_ > 0) stop(2.0);
 }
 
-ChildProcess::ChildProcess(ChildProcess&& o) noexcept : pid_(o.pid_) {
+ChildProcess::ChildProcess(ChildProcess&& o) noexcept : pid_(o.pid_), status_(o.status_) {
   o.pid_ = -1;
 }
 
@@ -73,6 +73,7 @@ ChildProcess& ChildProcess::operator=(ChildProcess&& o) noexcept {
   if (this != &o) {
     if (pid_ > 0) stop(2.0);
     pid_ = o.pid_;
+    status_ = o.status_;
     o.pid_ = -1;
   }
   return *this;
@@ -84,6 +85,7 @@ bool ChildProcess::running() {
   const pid_t r = waitpid(pid_, &st, WNOHANG);
   if (r == pid_) {
     pid_ = -1;
+    status_ = st;
     return false;
   }
   return true;

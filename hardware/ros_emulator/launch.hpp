@@ -21,7 +21,9 @@ class ChildProcess {
   ChildProcess(const ChildProcess&) = delete;
   ChildProcess& operator=(const ChildProcess&) = delete;
 
+  // False once the child exited (its wait status is then exitStatus()).
   bool running();
+  int exitStatus() const { return status_; }  // raw wait status, -1 while unknown
   // SIGTERM (then SIGKILL after `grace` s) to the child's process group; returns the status.
   int stop(double grace = 2.0);
   void kill9();  // SIGKILL, no grace: a crashed driver
@@ -29,6 +31,7 @@ class ChildProcess {
 
  private:
   pid_t pid_ = -1;
+  int status_ = -1;
 };
 
 // A free TCP port on 127.0.0.1 (bound and released; race-tolerant for tests).

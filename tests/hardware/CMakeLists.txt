@@ -17,3 +17,13 @@ fiore_add_gtest(fiore_tests_hardware_ros LABELS scenario-ros
 set_target_properties(fiore_tests_hardware fiore_tests_hardware_ros PROPERTIES CXX_STANDARD 17)
 target_compile_definitions(fiore_tests_hardware_ros PRIVATE FIORE_BIN="$<TARGET_FILE:fiore>")
 add_dependencies(fiore_tests_hardware_ros fiore)
+# The whole mission over ROS (rosmaster + emulator in sim time + `fiore run --backend ros`) against
+# the twin backend, and the emulator killed mid-mission and restarted: minutes, label scenario too.
+fiore_add_gtest(fiore_tests_hardware_mission LABELS scenario-ros scenario
+  SOURCES ros_mission_test.cpp
+  LIBS fiore::hardware_ros_emulator fiore::coordinator_journal fiore::worlds
+       nlohmann_json::nlohmann_json
+  TIMEOUT 420)
+target_compile_definitions(fiore_tests_hardware_mission PRIVATE FIORE_BIN="$<TARGET_FILE:fiore>"
+  FIORE_MISSION_WORLD_SPEC="${PROJECT_SOURCE_DIR}/tests/coordinator/mission/data/small_world.json")
+add_dependencies(fiore_tests_hardware_mission fiore)

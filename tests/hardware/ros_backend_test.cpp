@@ -339,6 +339,7 @@ TEST_F(RosBackend, EmergencyStopCancelsAndLatches) {
 
 TEST_F(RosBackend, SilentDriverAndLostMasterReportAndResume) {
   startEmulator();
+  config_.driverWaitTimeout = 0.5;  // a short pause, then the command fails with the reason
   RosRobot& r = connect();
   EXPECT_TRUE(r.health().ok) << r.health().reason;
   emulator_.kill9();  // the driver crashes
@@ -347,6 +348,8 @@ TEST_F(RosBackend, SilentDriverAndLostMasterReportAndResume) {
   std::string what;
   EXPECT_EQ(codeOf([&] { r.base().commandTwist({0.1, 0, 0}); }, &what), ErrorCode::kUnsupported);
   EXPECT_NE(what.find("driver silent"), std::string::npos) << what;
+  EXPECT_NE(what.find("not back within"), std::string::npos) << what;
+  EXPECT_GE(r.traffic().pauses, 1u);
   // The driver restarts: the backend reconnects through the master and motion resumes.
   startEmulator();
   ASSERT_TRUE(waitUntil([&] { return r.health().ok; }, 40.0)) << r.health().reason;
