@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <limits>
 #include <map>
@@ -91,7 +93,7 @@ struct Harvester::Impl {
   planner::ScenePtr baseScene, scene;
   planner::CheckerPtr checker;
   std::unique_ptr<planner::CollisionWorkspace> ws;
-  std::unique_ptr<planner::ArmPlanner> armPlanner;
+  std::unique_ptr<planner::ArmPlanner> armPlanner, searchOnlyPlanner;
   std::unique_ptr<planner::CartesianApproach> approach;
   std::array<int, 6> armQ{};
   std::map<std::string, int> qOfJoint;
@@ -109,6 +111,15 @@ struct Harvester::Impl {
   std::string lastPlanFailure;
   std::vector<planner::SceneObject> mapObjects;  // the greenhouse without flowers
   int perceivedCount = 0;
+  // Phase accounting: robot time since the last switch goes to the phase that was running.
+  std::string phase;  // "" = not the arm's work (driving)
+  double phaseMark = -1;
+  void setPhase(const std::string& next) {
+    const double now = robot.clock().now();
+    if (phaseMark >= 0 && !phase.empty()) st.phaseSeconds[phase] += now - phaseMark;
+    phaseMark = now;
+    phase = next;
+  }
 
   // The scene for the current base pose: map objects (plants farther than 2.5 m from the base
   // left out: the arm cannot reach them) plus the perceived flowers as spheres.
@@ -195,8 +206,14 @@ struct Harvester::Impl {
     scene = std::move(s);
     checker = planner::makeFclChecker(scene);
     ws = checker->makeWorkspace();
+    // The straight joint edge first: when free it is also the fastest motion to the goal.
     planner::ArmPlannerOptions po;
+    po.direct_connect = true;
     armPlanner = std::make_unique<planner::ArmPlanner>(checker, po, planner::closedFormIk(kin));
+    // Forced planner timeouts (fault injection) must reach OMPL's search: no straight edge.
+    po.direct_connect = false;
+    searchOnlyPlanner =
+        std::make_unique<planner::ArmPlanner>(checker, po, planner::closedFormIk(kin));
     planner::CartesianApproachOptions co;
     co.maxToolSpeed = R.maxToolSpeed;
     co.maxToolAcceleration = R.maxToolAcceleration;
@@ -300,8 +317,16 @@ struct Harvester::Impl {
     robot.arm().executeTrajectory(toCoreTrajectory(t));
     const double dur = t.points.back().time_from_start;
     const bool ok = waitArm(std::min(opt.stepTimeout, dur + 2.0));
-    log::debug("harvest: trajectory of " + std::to_string(dur) + " s took " +
-               std::to_string(robot.clock().now() - t0) + " s");
+    {
+      std::string d;
+      const auto& a = t.points.front().positions;
+      const auto& b = t.points.back().positions;
+      for (std::size_t j = 0; j < a.size(); ++j)
+        d += " " + std::to_string(b[j] - a[j]).substr(0, 5);
+      log::debug("harvest: [" + phase + "] trajectory of " + std::to_string(dur) + " s (" +
+                 std::to_string(t.points.size()) + " points, joint deltas" + d + ") took " +
+                 std::to_string(robot.clock().now() - t0) + " s");
+    }
     return ok;
   }
 
@@ -328,12 +353,14 @@ struct Harvester::Impl {
         ++st.replans;
       }
       allowStartContacts(req.start_state, req.allowed);
+      bool forced = false;
       if (forcedLeft > 0) {
         --forcedLeft;
         req.allowed_planning_time = 1e-4;
+        forced = true;
       }
       const auto t0 = WallClock::now();
-      const planner::MotionPlanResponse res = armPlanner->plan(req);
+      const planner::MotionPlanResponse res = (forced ? searchOnlyPlanner : armPlanner)->plan(req);
       const double ms = msSince(t0);
       st.planningMs += ms;
       if (planningMs) *planningMs += ms;
@@ -386,6 +413,39 @@ struct Harvester::Impl {
       if (!inCollision(withArm(s, sol.q), a)) return Eigen::VectorXd(sol.q);
     }
     return std::nullopt;
+  }
+
+  // The camera's roll about its optical axis is free for perception (colour rules, blob
+  // geometry and the peduncle search do not depend on image orientation): among the rolls and
+  // their IK solutions, the collision-free one the arm reaches soonest from its current joints.
+  std::optional<Eigen::VectorXd> cameraIk(const Pose& X_Map_Camera,
+                                          const planner::AllowedCollisions& a) {
+    const planner::RobotState s = state();
+    const Eigen::VectorXd qNow = armOf(s);
+    const Pose X_ArmMap = X_Map_ArmBase().inverse();
+    std::optional<Eigen::VectorXd> best;
+    double bestT = std::numeric_limits<double>::infinity();
+    for (int k = 0; k < 12; ++k) {
+      const double roll = (k % 2 ? 1 : -1) * ((k + 1) / 2) * M_PI / 6;  // 0, 30, -30, 60, ...
+      Pose X = X_Map_Camera;
+      X.linear() =
+          X_Map_Camera.linear() * Eigen::AngleAxisd(roll, Vec3::UnitZ()).toRotationMatrix();
+      for (const auto& sol : kin.inverse(X_ArmMap * toolForCamera(X))) {
+        const double t = moveTime(qNow, sol.q);
+        if (std::getenv("FIORE_HARVEST_IKDEBUG")) {
+          char buf[200];
+          std::snprintf(buf, sizeof buf,
+                        "camera ik roll %d t %.2f q %.2f %.2f %.2f %.2f %.2f %.2f %s", k, t,
+                        sol.q[0], sol.q[1], sol.q[2], sol.q[3], sol.q[4], sol.q[5],
+                        inCollision(withArm(s, sol.q), a) ? "COLLIDES" : "free");
+          log::debug(buf);
+        }
+        if (t >= bestT || inCollision(withArm(s, sol.q), a)) continue;
+        bestT = t;
+        best = Eigen::VectorXd(sol.q);
+      }
+    }
+    return best;
   }
 
   // Straight line of the tool to X_MapGoal (thesis 4.4.1-4.4.2), executed. "" or the reason.
@@ -507,7 +567,8 @@ struct Harvester::Impl {
   // Moves the camera to X_Map_Camera (a tool-pose goal through the closed-form IK).
   std::string moveCamera(const Pose& X_Map_Camera, double* planningMs) {
     const Pose X_Tool = toolForCamera(X_Map_Camera);
-    if (!toolIk(X_Tool, leavesOf(currentPlant))) {
+    const std::optional<Eigen::VectorXd> q = cameraIk(X_Map_Camera, leavesOf(currentPlant));
+    if (!q) {
       const Pose X = X_Map_ArmBase().inverse() * X_Tool;
       const std::string e = kin.explainNoSolution(X);
       log::debug("harvest: camera pose at (" + std::to_string(X_Map_Camera.translation().x()) +
@@ -516,12 +577,7 @@ struct Harvester::Impl {
                  "): " + (e.empty() ? std::string("every IK solution collides") : e));
       return "no_ik";
     }
-    planner::PlanGoal g;
-    g.kind = planner::PlanGoal::Kind::kToolPose;
-    g.X_MapTip = X_Tool;
-    g.positionTolerance = 0.01;
-    g.orientationTolerance = 0.05;
-    return moveTo(g, {}, planningMs);
+    return moveToJoints(*q, {}, planningMs);
   }
 
   void writeOverlay(const View& v, const std::vector<perception::PeduncleResult>* peds,
@@ -558,6 +614,7 @@ struct Harvester::Impl {
     if (side != 1 && side != -1)
       throw Error(ErrorCode::kInvalidArgument, kSrc, "side", "must be +1 or -1");
     const double t0 = robot.clock().now();
+    setPhase("survey");
     currentPlant = plantId;
     ++st.surveys;
     PlantSurvey out;
@@ -614,6 +671,7 @@ struct Harvester::Impl {
     const std::string why = moveToNamed("home", nullptr);
     if (!why.empty() && out.failure.empty()) out.failure = "home: " + why;
     st.armSeconds += robot.clock().now() - t0;
+    setPhase("");
     return out;
   }
 
@@ -623,6 +681,7 @@ struct Harvester::Impl {
     if (side != 1 && side != -1)
       throw Error(ErrorCode::kInvalidArgument, kSrc, "side", "must be +1 or -1");
     const double tStart = robot.clock().now();
+    setPhase("sweep");
     currentPlant = plantId;
     const Vec3 stem = stemOf(plantId);
     std::vector<FlowerAttempt> out;
@@ -654,7 +713,7 @@ struct Harvester::Impl {
             if (cam) break;
             for (double az : {0.0, 25.0, -25.0}) {
               const Pose X = viewFrom(target, d, az, el, side);
-              if (toolIk(toolForCamera(X), leavesOf(currentPlant))) {
+              if (cameraIk(X, leavesOf(currentPlant))) {
                 cam = X;
                 break;
               }
@@ -701,7 +760,9 @@ struct Harvester::Impl {
       if (onAttempt) onAttempt(a);
       out.push_back(std::move(a));
     }
+    setPhase("home");
     safeStateImpl();
+    setPhase("");
     const double dt = robot.clock().now() - tStart;
     st.armSeconds += dt;
     st.harvestArmSeconds += dt;
@@ -736,7 +797,7 @@ struct Harvester::Impl {
       } catch (const Error&) {
         continue;
       }
-      if (!toolIk(toolForCamera(X), leavesOf(currentPlant))) continue;
+      if (!cameraIk(X, leavesOf(currentPlant))) continue;
       // Consecutive re-observations differ by at least 20 deg.
       if (feasible > 0 && std::abs(c.az - lastAz) + std::abs(c.el - lastEl) < 20.0) continue;
       lastAz = c.az;
@@ -783,6 +844,7 @@ struct Harvester::Impl {
     // 1. Close view at eta, re-observed from other viewpoints when the flower or its peduncle is
     //    not seen.
     for (int view = firstView; view <= firstView + opt.maxReobserve + 1; ++view) {
+      setPhase("close_view");
       if (view > 0) ++st.reobservations;
       cv = closeView(p, side, view, a, &why);
       if (!cv) continue;
@@ -965,18 +1027,24 @@ struct Harvester::Impl {
         }
         for (const auto& sol : gs)
           grs.push_back(sol.q);
-        const BranchChoice b = chooseBranch(pre, usable, grs);
-        if (b.pre < 0 || b.distance > 1.0) {
-          ++noBranch;
-          continue;
+        // Every usable pre-grasp with a grasp solution on its branch (the straight approach
+        // stays near it in joint space) is a candidate, ranked by the time to get there.
+        bool any = false;
+        for (std::size_t i = 0; i < pre.size(); ++i) {
+          if (!usable[i]) continue;
+          const BranchChoice b = chooseBranch({pre[i]}, {true}, grs);
+          if (b.pre < 0 || b.distance > 1.0) continue;
+          const Eigen::VectorXd& q = pre[i];
+          bool known = false;
+          for (const auto& c : pres)
+            known = known || (c.q - q).norm() < 1e-3;
+          for (const auto& c : found)
+            known = known || (c.q - q).norm() < 1e-3;
+          if (known) continue;
+          any = true;
+          found.push_back({q, G, pass, moveTime(q, qNow) - 0.5 * z.dot(u)});
         }
-        const Eigen::VectorXd& q = pre[static_cast<std::size_t>(b.pre)];
-        bool known = false;
-        for (const auto& c : pres)
-          known = known || (c.q - q).norm() < 1e-3;
-        if (known) continue;
-        // Cheapest: short joint motion from here, approach moving away from the robot.
-        found.push_back({q, G, pass, moveTime(q, qNow) - 0.5 * z.dot(u)});
+        if (!any) ++noBranch;
       }
       std::stable_sort(found.begin(), found.end(),
                        [](const PreCand& x, const PreCand& y) { return x.cost < y.cost; });
@@ -997,6 +1065,7 @@ struct Harvester::Impl {
       std::vector<PreCand> open;
       std::string blocked;
       for (auto& c : pres) {
+        if (static_cast<int>(open.size()) >= opt.preGraspCandidates) break;
         const planner::RobotState from = withArm(s0, c.q);
         const std::string why =
             straightTo(c.X_Grasp, target, &a.planningMs, opt.allowLeafContactOnApproach, &from);
@@ -1013,6 +1082,7 @@ struct Harvester::Impl {
     std::string r;
     Pose X_Grasp = Pose::Identity();
     const int maxReplan = opt.maxReplan;
+    setPhase("pre_grasp");
     for (std::size_t i = 0; i < pres.size() && static_cast<int>(i) < opt.preGraspCandidates; ++i) {
       // One plan per candidate (plus the leaves re-plan of the last): a pocket the planner cannot
       // reach in time is better left for another approach direction than retried.
@@ -1028,9 +1098,11 @@ struct Harvester::Impl {
     }
     if (!r.empty()) return r;
     // 3. Straight approach to the grasp.
+    setPhase("approach");
     r = straightTo(X_Grasp, target, &a.planningMs, opt.allowLeafContactOnApproach);
     if (!r.empty()) return r;
     // 4. Grasp.
+    setPhase("grasp");
     robot.gripper().close(15.0);
     {
       const double t0 = robot.clock().now();
@@ -1042,6 +1114,7 @@ struct Harvester::Impl {
     log::debug("harvest: " + a.label + " jaws at " + std::to_string(robot.gripper().opening()) +
                " m, holding " + std::to_string(robot.gripper().holdingObject()));
     if (!robot.gripper().holdingObject()) {
+      setPhase("miss_retreat");
       robot.gripper().open();
       robot.clock().sleep(0.2);
       straightTo(Eigen::Translation3d(-dPre * X_Grasp.linear().col(2)) * X_Grasp, leaves, nullptr,
@@ -1050,6 +1123,7 @@ struct Harvester::Impl {
     }
     removeObject(object);  // in the jaws now: no longer an obstacle
     // 5. Cut (retried once).
+    setPhase("cut");
     bool cutOk = false;
     for (int c = 0; c <= opt.maxCutRetries && !cutOk; ++c) {
       if (c > 0) ++st.cutRetries;
@@ -1069,6 +1143,7 @@ struct Harvester::Impl {
       if (!cutOk) robot.clock().sleep(0.15);
     }
     if (!cutOk) {
+      setPhase("miss_retreat");
       robot.gripper().open();
       robot.clock().sleep(0.2);
       straightTo(Eigen::Translation3d(-dPre * X_Grasp.linear().col(2)) * X_Grasp, leaves, nullptr,
@@ -1076,54 +1151,76 @@ struct Harvester::Impl {
       return "cut_failed";
     }
     // 6. Back out along the approach, carry to the box, release.
+    setPhase("retreat");
     straightTo(Eigen::Translation3d(-dPre * X_Grasp.linear().col(2)) * X_Grasp, leaves, nullptr,
                false);
 
+    setPhase("to_box");
     r = moveToBox(&a.planningMs);
     if (!r.empty()) {
       // Still holding it: try the drop once more after going home.
       if (moveToNamed("home", &a.planningMs).empty()) r = moveToNamed("drop", &a.planningMs);
       if (!r.empty()) return r;
     }
+    setPhase("release");
     robot.gripper().open();
-    robot.clock().sleep(0.5);
+    {
+      // Fall clear of the jaws: wide open, then a moment for the bloom to drop below them.
+      const double t0 = robot.clock().now();
+      while (robot.gripper().opening() < 0.03 && robot.clock().now() - t0 < 0.6)
+        robot.clock().sleep(0.02);
+      robot.clock().sleep(0.1);
+    }
     return "";
   }
 
-  // Time to move between two arm configurations at the joint speed limits (synchronized).
+  // Rest-to-rest time of the straight joint move between two configurations (synchronized:
+  // the slowest joint's trapezoid at its velocity and acceleration limits).
   double moveTime(const Eigen::VectorXd& a, const Eigen::VectorXd& b) const {
     double t = 0;
-    for (int k = 0; k < 6; ++k)
-      t = std::max(t, std::abs(a[k] - b[k]) / R.arm.limits.velocity[k]);
+    for (int k = 0; k < 6; ++k) {
+      const double d = std::abs(a[k] - b[k]), v = R.arm.limits.velocity[k],
+                   acc = R.arm.limits.acceleration[k];
+      t = std::max(t, d >= v * v / acc ? d / v + v / acc : 2 * std::sqrt(d / acc));
+    }
     return t;
   }
 
-  // Over the collection box, tool pointing down, on the IK branch nearest in time to the current
-  // configuration (falls back to the SRDF "drop" state).
+  // Over the collection box, tool pointing down, wherever over its opening the arm gets soonest
+  // from the current configuration: drop points spread over the opening (a margin from the walls
+  // for the bloom's size), tool yaws, IK branches. The box lies behind the shoulder where joint
+  // 1 cannot turn (|q1| <= 3.05 rad): points toward the plant's side of the opening keep the arm
+  // on the branch it harvests with instead of flipping over the top (the SRDF "drop" state, the
+  // fallback).
   std::string moveToBox(double* planningMs) {
     const planner::RobotState s0 = state();
     const Eigen::VectorXd qNow = armOf(s0);
-    const Vec3 c = 0.5 * (R.collectionBoxInsideMin + R.collectionBoxInsideMax);
-    const Pose X_MapBase = s0.X_MapBase;
+    const Vec3 lo = R.collectionBoxInsideMin, hi = R.collectionBoxInsideMax;
+    const double margin = 0.06;
     std::optional<Eigen::VectorXd> best;
     double bestT = moveTime(qNow, qDrop) - 0.2;  // prefer the SRDF state unless clearly slower
     planner::AllowedCollisions none;
-    for (int k = 0; k < 8; ++k) {
-      const double yaw = k * M_PI / 4;
-      Pose X_BaseTool = Pose::Identity();
-      X_BaseTool.linear() = Eigen::AngleAxisd(yaw, Vec3::UnitZ()).toRotationMatrix() *
-                            Eigen::AngleAxisd(M_PI, Vec3::UnitX()).toRotationMatrix();
-      X_BaseTool.translation() = Vec3(c.x(), c.y(), R.collectionBoxInsideMax.z() + 0.18);
-      const Pose X = (R.X_Base_ArmBase).inverse() * X_BaseTool;
-      for (const auto& sol : kin.inverse(X)) {
-        const double t = moveTime(qNow, sol.q);
-        if (t >= bestT) continue;
-        if (inCollision(withArm(s0, sol.q), none)) continue;
-        bestT = t;
-        best = Eigen::VectorXd(sol.q);
+    const Pose X_ArmBase = R.X_Base_ArmBase.inverse();
+    for (int ix = 0; ix < 3; ++ix)
+      for (int iy = 0; iy < 3; ++iy) {
+        const double fx = ix / 2.0, fy = iy / 2.0;
+        const double x = lo.x() + margin + fx * std::max(0.0, hi.x() - lo.x() - 2 * margin);
+        const double y = lo.y() + margin + fy * std::max(0.0, hi.y() - lo.y() - 2 * margin);
+        for (int k = 0; k < 8; ++k) {
+          const double yaw = k * M_PI / 4;
+          Pose X_BaseTool = Pose::Identity();
+          X_BaseTool.linear() = Eigen::AngleAxisd(yaw, Vec3::UnitZ()).toRotationMatrix() *
+                                Eigen::AngleAxisd(M_PI, Vec3::UnitX()).toRotationMatrix();
+          X_BaseTool.translation() = Vec3(x, y, hi.z() + 0.18);
+          for (const auto& sol : kin.inverse(X_ArmBase * X_BaseTool)) {
+            const double t = moveTime(qNow, sol.q);
+            if (t >= bestT) continue;
+            if (inCollision(withArm(s0, sol.q), none)) continue;
+            bestT = t;
+            best = Eigen::VectorXd(sol.q);
+          }
+        }
       }
-    }
-    (void)X_MapBase;
     if (best) {
       const std::string r = moveToJoints(*best, {}, planningMs);
       if (r.empty()) return r;
@@ -1158,7 +1255,9 @@ std::vector<FlowerAttempt> Harvester::harvest(
 void Harvester::safeState() {
   const double t0 = impl_->robot.clock().now();
   impl_->currentPlant.clear();
+  impl_->setPhase("home");
   impl_->safeStateImpl();
+  impl_->setPhase("");
   impl_->st.armSeconds += impl_->robot.clock().now() - t0;
 }
 HarvestStats Harvester::stats() const {

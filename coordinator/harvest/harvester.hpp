@@ -11,6 +11,7 @@
 // core/robot_interface.hpp. Bullet/OMPL/OpenCV stay behind the pimpl.
 
 #include <functional>
+#include <map>
 #include <memory>
 #include <string>
 #include <vector>
@@ -91,6 +92,9 @@ struct HarvestStats {
   double planningMs = 0, perceptionMs = 0;  // wall, summed
   double armSeconds = 0;                    // robot clock spent in survey/harvest/safeState
   double harvestArmSeconds = 0;             // robot clock inside harvest() only
+  // Robot-clock seconds per phase of the arm's work (survey, sweep, close_view, pre_grasp,
+  // approach, grasp, cut, retreat, to_box, release, home, other): where the cycle time goes.
+  std::map<std::string, double> phaseSeconds;
 };
 
 class Harvester {

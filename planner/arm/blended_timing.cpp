@@ -71,9 +71,9 @@ void samplePiece(const Piece& p, double t, Eigen::VectorXd& q, Eigen::VectorXd& 
     if (t <= b1 || k == N) {
       if (t >= b0 || k == 0) {
         const double tau = std::max(0.0, t - b0);
-        const Eigen::VectorXd a =
-            p.tb[k] > 0 ? Eigen::VectorXd((p.v[k + 1] - p.v[k]) / p.tb[k])
-                        : Eigen::VectorXd(Eigen::VectorXd::Zero(p.q[k].size()));
+        const Eigen::VectorXd a = p.tb[k] > 0
+                                      ? Eigen::VectorXd((p.v[k + 1] - p.v[k]) / p.tb[k])
+                                      : Eigen::VectorXd(Eigen::VectorXd::Zero(p.q[k].size()));
         q = p.q[k] - 0.5 * p.tb[k] * p.v[k] + tau * p.v[k] + 0.5 * tau * tau * a;
         qd = p.v[k] + tau * a;
         qdd = a;
@@ -101,8 +101,8 @@ Prepared prepare(const std::vector<Eigen::VectorXd>& path, const std::vector<std
   const Eigen::Index n = path.front().size();
   if (static_cast<std::size_t>(n) != names.size())
     throw Error(ErrorCode::kInvalidArgument, kSrc, "path",
-                "waypoints have " + std::to_string(n) + " joints, " +
-                    std::to_string(names.size()) + " names given");
+                "waypoints have " + std::to_string(n) + " joints, " + std::to_string(names.size()) +
+                    " names given");
   if (L.maxVelocity.size() != n || L.maxAcceleration.size() != n)
     throw Error(ErrorCode::kInvalidArgument, kSrc, "limits",
                 "need one velocity and acceleration limit per joint");
@@ -222,8 +222,7 @@ JointTrajectory blendedParametrizeChecked(const std::vector<Eigen::VectorXd>& pa
         if (p.tb[k] <= 0) continue;
         const double vmax =
             std::max(p.v[k].cwiseAbs().maxCoeff(), p.v[k + 1].cwiseAbs().maxCoeff());
-        const int steps =
-            std::max(2, static_cast<int>(std::ceil(p.tb[k] * vmax / resolution)) + 1);
+        const int steps = std::max(2, static_cast<int>(std::ceil(p.tb[k] * vmax / resolution)) + 1);
         bool free = true;
         for (int i = 0; i <= steps && free; ++i) {
           samplePiece(p, p.t[k] - 0.5 * p.tb[k] + p.tb[k] * i / steps, q, qd, qdd);

@@ -239,6 +239,16 @@ Outcome run(const RunConfig& rc) {
       static_cast<int>(o.survey.p_Map_Candidates.size()), o.surveyRecall, o.armSeconds, st.plans,
       st.planFailures, st.planTimeouts, st.captures, st.frameDrops, st.planningMs, st.perceptionMs,
       tw.flowersInBox());
+  std::printf("  arm time by phase:");
+  double phaseSum = 0;
+  for (const auto& [name, sec] : st.phaseSeconds) {
+    std::printf(" %s %.1f s", name.c_str(), sec);
+    EXPECT_GE(sec, 0.0) << name;
+    phaseSum += sec;
+  }
+  std::printf("\n");
+  // The phases partition the arm's robot time (survey + harvest), nothing counted twice.
+  EXPECT_NEAR(phaseSum, st.armSeconds, 1e-6);
   return o;
 }
 

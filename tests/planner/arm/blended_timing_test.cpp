@@ -37,8 +37,8 @@ std::vector<Eigen::VectorXd> randomPath(std::mt19937& rng, int waypoints) {
 }
 
 double restToRestDuration(const std::vector<Eigen::VectorXd>& path, const BlendedTimingLimits& L) {
-  const JointTrajectory t = timeParametrize(path, kNames, L.maxVelocity, L.maxAcceleration, 1.0,
-                                            1.0, L.period);
+  const JointTrajectory t =
+      timeParametrize(path, kNames, L.maxVelocity, L.maxAcceleration, 1.0, 1.0, L.period);
   return t.points.back().time_from_start;
 }
 
@@ -146,8 +146,8 @@ TEST(BlendedTiming, CheckedBlendsLeavingTheFreeSpaceBecomeStops) {
   // Everything off the validated polyline "collides": every interior blend must become a stop.
   int stops = -1;
   const JointTrajectory strict = blendedParametrizeChecked(
-      path, kNames, L, [&](const Eigen::VectorXd& q) { return offPolyline(path, q) < 1e-9; },
-      0.01, &stops);
+      path, kNames, L, [&](const Eigen::VectorXd& q) { return offPolyline(path, q) < 1e-9; }, 0.01,
+      &stops);
   EXPECT_EQ(stops, 4);
   EXPECT_NEAR(strict.points.back().time_from_start, restToRestDuration(path, L), 1e-9);
   for (const auto& p : strict.points)
