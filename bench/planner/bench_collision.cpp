@@ -4,12 +4,17 @@
 // base fixed per request) and "random" (base pose, wheels and arm all random per state).
 // Prints checks/s, median / p95 us per check, the ratio ours / FCL, missed collisions (FCL is
 // the reference; must be 0) and the false-alarm rate (sphere "collision" where FCL says free).
+// checks/s is reported in wall time and in thread CPU time (the machine is shared: CPU time is
+// what the load does not distort); medians by outcome (colliding / free) show the cost spread.
+// --ours-only: only the sphere checker, three passes (profiling).
 
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <ctime>
 #include <random>
+#include <string>
 #include <vector>
 
 #include "bench/planner/bench_states.hpp"
@@ -23,8 +28,16 @@ namespace {
 
 struct Run {
   double perSecond = 0, medianUs = 0, p95Us = 0, meanUs = 0;
+  double cpuPerSecond = 0;                   // batch pass in thread CPU time (load-independent)
+  double medianHitUs = 0, medianFreeUs = 0;  // per-configuration cost by outcome
   std::vector<std::uint8_t> hit;
 };
+
+double threadCpuSeconds() {
+  timespec t{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
+}
 
 // Each check timed on its own (steady_clock costs ~20 ns, negligible against FCL; for ours the
 // mean from one batch-timed pass is reported as well, where the clock overhead vanishes).
@@ -38,13 +51,26 @@ Run measure(CollisionWorkspace& ws, const std::vector<RobotState>& states, const
     us[i] = std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
   }
   const auto t0 = Clock::now();
+  const double c0 = threadCpuSeconds();
   std::size_t n = 0;
   for (const auto& s : states)
     n += ws.inCollision(s, o);
+  const double cpu = threadCpuSeconds() - c0;
   const double total = std::chrono::duration<double>(Clock::now() - t0).count();
   (void)n;
   r.perSecond = states.size() / total;
+  r.cpuPerSecond = states.size() / cpu;
   r.meanUs = 1e6 * total / states.size();
+  std::vector<double> hitUs, freeUs;
+  for (std::size_t i = 0; i < states.size(); ++i)
+    (r.hit[i] ? hitUs : freeUs).push_back(us[i]);
+  auto median = [](std::vector<double>& v) {
+    if (v.empty()) return 0.0;
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    return v[v.size() / 2];
+  };
+  r.medianHitUs = median(hitUs);
+  r.medianFreeUs = median(freeUs);
   std::sort(us.begin(), us.end());
   r.medianUs = us[us.size() / 2];
   r.p95Us = us[static_cast<std::size_t>(0.95 * us.size())];
@@ -64,17 +90,23 @@ void report(const char* set, const std::vector<RobotState>& states, const QueryO
     bulletMissed += f.hit[i] && !b.hit[i];
   }
   std::printf("[%s] %zu configurations, %ld colliding (FCL)\n", set, states.size(), colliding);
-  std::printf("  %-8s %12s %10s %10s %10s\n", "backend", "checks/s", "mean us", "median us",
-              "p95 us");
+  std::printf("  %-8s %12s %12s %10s %10s %10s %12s %12s\n", "backend", "checks/s", "checks/s cpu",
+              "mean us", "median us", "p95 us", "median hit", "median free");
   auto row = [](const char* n, const Run& r) {
-    std::printf("  %-8s %12.0f %10.3f %10.3f %10.3f\n", n, r.perSecond, r.meanUs, r.medianUs,
-                r.p95Us);
+    std::printf("  %-8s %12.0f %12.0f %10.3f %10.3f %10.3f %12.3f %12.3f\n", n, r.perSecond,
+                r.cpuPerSecond, r.meanUs, r.medianUs, r.p95Us, r.medianHitUs, r.medianFreeUs);
   };
   row("fcl", f);
   row("bullet", b);
   row("spheres", s);
-  std::printf("  ratio spheres/FCL (checks/s): %.1fx   spheres/Bullet: %.1fx\n",
-              s.perSecond / f.perSecond, s.perSecond / b.perSecond);
+  std::printf(
+      "  ratio spheres/FCL (checks/s): %.1fx wall, %.1fx thread CPU; medians %.1fx, p95 "
+      "%.1fx   spheres/Bullet: %.1fx\n",
+      s.perSecond / f.perSecond, s.cpuPerSecond / f.cpuPerSecond, f.medianUs / s.medianUs,
+      f.p95Us / s.p95Us, s.perSecond / b.perSecond);
+  std::printf("  goal (issue #4): spheres >= 50x FCL checks/s with 0 missed: %s (%.1fx CPU)\n",
+              (s.cpuPerSecond >= 50 * f.cpuPerSecond) ? "met" : "NOT met",
+              s.cpuPerSecond / f.cpuPerSecond);
   std::printf("  missed collisions (spheres vs FCL): %ld   false alarms: %ld = %.2f%% of free\n",
               missed, alarms,
               100.0 * alarms / std::max(1L, static_cast<long>(states.size()) - colliding));
@@ -118,7 +150,8 @@ void report(const char* set, const std::vector<RobotState>& states, const QueryO
 
 }  // namespace
 
-int main() {
+int main(int argc, char** argv) {
+  const bool oursOnly = argc > 1 && std::string(argv[1]) == "--ours-only";
   const auto& w = testing::testWorld();
   const auto t0 = Clock::now();
   SphereCheckerOptions sphereOptions;
@@ -151,6 +184,18 @@ int main() {
   o.allowed = &w.ground;
   std::mt19937_64 rng(4242);
   const auto planning = testing::groupedStates(w, rng, 500, 200);
+  if (oursOnly) {
+    std::vector<RobotState> random;
+    for (int i = 0; i < 100000; ++i)
+      random.push_back(testing::randomState(w, rng));
+    for (int rep = 0; rep < 3; ++rep) {
+      const Run a = measure(*ours, planning, o), b = measure(*ours, random, o);
+      std::printf(
+          "ours planning mean %.3f median %.3f p95 %.3f | random mean %.3f median %.3f p95 %.3f\n",
+          a.meanUs, a.medianUs, a.p95Us, b.meanUs, b.medianUs, b.p95Us);
+    }
+    return 0;
+  }
   report("planning", planning, o, *fcl, *bullet, *ours);
   std::vector<RobotState> random;
   for (int i = 0; i < 100000; ++i)

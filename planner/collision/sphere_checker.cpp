@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdlib>
 #include <limits>
 #include <map>
 #include <tuple>
@@ -583,21 +584,45 @@ inline void transformPrim(const F34& X, const Prim& p, Prim& q) {
 // A conservative distance field: for every point p of cell k, the distance from p to the
 // geometry it was built from is at least value[k] * unit. Outside the grid the distance to the
 // geometry's bounding box is the bound. One byte per cell keeps the world field cache-friendly.
+// Built in the linear layout (value), then pack()ed into 4x4x4 bricks of one 64-byte cache line
+// each: the spheres of one link (a few cm apart) then read one or two lines instead of one line
+// (and often one page) per sphere, which is what the linear layout cost on a 10 MB world field.
 struct DistanceField {
   float lo[3] = {0, 0, 0}, inv = 1, h = 1, unit = 1;
   int dims[3] = {0, 0, 0};
   float gLo[3] = {0, 0, 0}, gHi[3] = {0, 0, 0};  // bounding box of the geometry
-  std::vector<std::uint8_t> value;
+  std::vector<std::uint8_t> value;               // linear layout (before pack())
+  std::vector<std::uint8_t> storage;             // bricks (after pack()), 64-byte aligned
+  const std::uint8_t* bricks = nullptr;          // into storage
+  int nb[3] = {0, 0, 0};                         // bricks per axis
 
-  bool empty() const { return value.empty(); }
-  float lowerBound(const float* p) const {
+  DistanceField() = default;
+  DistanceField(const DistanceField& o) { *this = o; }
+  DistanceField& operator=(const DistanceField& o) {
+    if (this == &o) return *this;
+    std::copy(o.lo, o.lo + 3, lo);
+    inv = o.inv;
+    h = o.h;
+    unit = o.unit;
+    std::copy(o.dims, o.dims + 3, dims);
+    std::copy(o.gLo, o.gLo + 3, gLo);
+    std::copy(o.gHi, o.gHi + 3, gHi);
+    std::copy(o.nb, o.nb + 3, nb);
+    value = o.value;
+    storage = o.storage;
+    bricks = o.bricks ? storage.data() + (o.bricks - o.storage.data()) : nullptr;
+    return *this;
+  }
+  DistanceField(DistanceField&& o) noexcept { *this = o; }
+  DistanceField& operator=(DistanceField&& o) noexcept { return *this = o; }
+
+  bool empty() const { return value.empty() && !bricks; }
+  [[gnu::always_inline]] float lowerBound(const float* p) const {
     const float fx = (p[0] - lo[0]) * inv, fy = (p[1] - lo[1]) * inv, fz = (p[2] - lo[2]) * inv;
     if (fx >= 0 && fy >= 0 && fz >= 0 && fx < dims[0] && fy < dims[1] && fz < dims[2]) {
-      const std::size_t k = (static_cast<std::size_t>(static_cast<int>(fx)) * dims[1] +
-                             static_cast<std::size_t>(fy)) *
-                                dims[2] +
-                            static_cast<std::size_t>(fz);
-      return value[k] * unit;
+      const int ix = static_cast<int>(fx), iy = static_cast<int>(fy), iz = static_cast<int>(fz);
+      if (bricks) return bricks[brickIndex(ix, iy, iz)] * unit;
+      return value[index(ix, iy, iz)] * unit;
     }
     float d2 = 0;  // NaN ends up here and yields NaN: every "bound >= r" test then fails
     for (int i = 0; i < 3; ++i) {
@@ -605,6 +630,29 @@ struct DistanceField {
       d2 += e * e;
     }
     return std::sqrt(d2) * (1 - 1e-6f);
+  }
+  std::size_t brickIndex(int ix, int iy, int iz) const {
+    const std::size_t b =
+        (static_cast<std::size_t>(ix >> 2) * nb[1] + static_cast<std::size_t>(iy >> 2)) * nb[2] +
+        static_cast<std::size_t>(iz >> 2);
+    return b * 64 + static_cast<std::size_t>(((ix & 3) << 4) | ((iy & 3) << 2) | (iz & 3));
+  }
+  // Linear -> bricked layout (the linear array is released).
+  void pack() {
+    if (value.empty()) return;
+    for (int i = 0; i < 3; ++i)
+      nb[i] = (dims[i] + 3) / 4;
+    const std::size_t n = static_cast<std::size_t>(nb[0]) * nb[1] * nb[2] * 64;
+    storage.assign(n + 64, 0);
+    const auto addr = reinterpret_cast<std::uintptr_t>(storage.data());
+    bricks = storage.data() + ((64 - addr % 64) % 64);
+    std::uint8_t* out = storage.data() + (bricks - storage.data());
+    for (int ix = 0; ix < dims[0]; ++ix)
+      for (int iy = 0; iy < dims[1]; ++iy)
+        for (int iz = 0; iz < dims[2]; ++iz)
+          out[brickIndex(ix, iy, iz)] = value[index(ix, iy, iz)];
+    value.clear();
+    value.shrink_to_fit();
   }
   void setup(const Vec3& geomLo, const Vec3& geomHi, double cell, double margin) {
     h = static_cast<float>(cell);
@@ -845,8 +893,13 @@ class SphereWorkspace final : public CollisionWorkspace {
                      std::vector<CollisionPair>* out = nullptr);
   // A fixed link with a fine cover, base at X: a coarse sphere touching the world refined by
   // the fine spheres meeting it (the same test on the fast and the general path).
-  bool fixedLinkHitsEnv(int l, const F34& X, const QueryOptions& o,
+  bool fixedLinkHitsEnv(int l, const F34& X, const QueryOptions& o, const std::vector<int>& large,
                         std::vector<CollisionPair>* out = nullptr);
+  // The large boxes kept out of the world fields (floor, walls, tubs): true when the sphere
+  // (map frame) is farther than r from every one in `large` that link l may touch.
+  bool largeClear(const float* m, float r, int l, const QueryOptions& o,
+                  const std::vector<int>& large) const;
+
   void ensureSpheres(int l);
   void ensureClusters(int l);
   void ensurePrims(int l);
@@ -889,6 +942,7 @@ class SphereWorkspace final : public CollisionWorkspace {
   Eigen::Matrix4d baseKey_ = Eigen::Matrix4d::Zero();
   std::uint64_t baseAllowedId_ = 0;
   bool baseValid_ = false, baseEnvHit_ = false;
+  std::vector<int> activeLarge_;  // large boxes near a fixed link at the cached base pose
 };
 
 // Workspaces hold a shared_ptr to their checker, so they may outlive the caller's.
@@ -955,6 +1009,20 @@ class SphereChecker final : public CollisionChecker,
   std::vector<int> movingPairSlot_;  // movingPairs_[k] is scene().selfPairs()[slot]
   DistanceField envField_;           // map frame
   DistanceField envCoarse_;          // envField_ on 4x larger cells
+  // The links fixed on the base (tested once per base pose) use a second field without the large
+  // boxes (floor, walls, tubs: an extent of 1 m or more), which would mark every cell near them
+  // as "near something" (the floor under all the chassis' spheres); those boxes are tested
+  // exactly instead. The moving links keep envField_ (one lookup, no per-box tests).
+  std::vector<int> large_;  // prims_ indices
+  DistanceField baseField_, baseCoarse_;
+  std::vector<std::vector<Sphere4>> fixedRootClusters_;  // fixed links, base frame
+  Sphere4 fixedUnion_;  // encloses every fixed link's bounding sphere, base frame
+  float baseFine(const float* m) const {
+    return baseField_.empty() ? 1e30f : baseField_.lowerBound(m);
+  }
+  float baseCoarseBound(const float* m) const {
+    return baseCoarse_.empty() ? 1e30f : baseCoarse_.lowerBound(m);
+  }
 };
 
 SphereChecker::SphereChecker(ScenePtr scene, const SphereCheckerOptions& opt)
@@ -1288,6 +1356,7 @@ void SphereChecker::compileFast() {
   fixedFineSpheres_.assign(nl, {});
   fixedChildren_.assign(nl, {});
   fixedRootBound_.assign(nl, Sphere4{});
+  fixedRootClusters_.assign(nl, {});
   for (int l : fixedLinks_) {
     const F34 X = toF34(X0[S.robotLinks()[l].link]);
     for (const Prim& p : linkPrims_[l]) {
@@ -1342,6 +1411,13 @@ void SphereChecker::compileFast() {
         }
       }
     }
+    for (int k = clBegin_[l]; k < clBegin_[l + 1]; ++k) {
+      const float c[3] = {cx_[k], cy_[k], cz_[k]};
+      Sphere4 s;
+      apply(X, c, s.c);
+      s.r = cr_[k];
+      fixedRootClusters_[l].push_back(s);
+    }
     Sphere4 b;
     const float bc[3] = {static_cast<float>(boundCenter_[l].x()),
                          static_cast<float>(boundCenter_[l].y()),
@@ -1350,6 +1426,24 @@ void SphereChecker::compileFast() {
     b.r = boundRadius_[l];
     fixedRootBound_[l] = b;
   }
+  {
+    Vec3 lo = Vec3::Constant(1e30), hi = Vec3::Constant(-1e30);
+    for (int l : fixedLinks_) {
+      const Sphere4& b = fixedRootBound_[l];
+      lo = lo.cwiseMin(Vec3(b.c[0] - b.r, b.c[1] - b.r, b.c[2] - b.r));
+      hi = hi.cwiseMax(Vec3(b.c[0] + b.r, b.c[1] + b.r, b.c[2] + b.r));
+    }
+    const Vec3 c = fixedLinks_.empty() ? Vec3::Zero() : Vec3((lo + hi) / 2);
+    float r = 0;
+    for (int l : fixedLinks_) {
+      const Sphere4& b = fixedRootBound_[l];
+      r = std::max(r, static_cast<float>((Vec3(b.c[0], b.c[1], b.c[2]) - c).norm()) + b.r);
+    }
+    for (int i = 0; i < 3; ++i)
+      fixedUnion_.c[i] = static_cast<float>(c[i]);
+    fixedUnion_.r = r * 1.001f + 1e-4f;
+  }
+
   // Self pairs: fixed-fixed (constant), moving-fixed (one field per distinct set of fixed
   // partners), moving-moving (bounding spheres, then spheres against exact shapes).
   partners_.assign(nl, {});
@@ -1407,9 +1501,33 @@ void SphereChecker::compileFast() {
     }
     partnerField_[l] = static_cast<int>(it - sets.begin());
   }
+  for (DistanceField& F : partnerFields_)
+    F.pack();
+  large_.clear();
+  std::vector<Prim> small;
+  for (int i = 0; i < static_cast<int>(prims_.size()); ++i) {
+    const Prim& p = prims_[i];
+    const Aabb b = primAabb(p);
+    if (p.type == kPBox && (b.hi - b.lo).maxCoeff() >= 1.0 && large_.size() < 16) {
+      large_.push_back(i);
+    } else {
+      small.push_back(p);
+    }
+  }
   if (!prims_.empty()) {
     envField_ = buildWorldField(prims_, opt_.fieldCell);
     envCoarse_ = envField_.coarsened(4);
+    envField_.pack();
+    envCoarse_.pack();
+  }
+  if (!small.empty() && !large_.empty() && !fixedLinks_.empty()) {
+    baseField_ = buildWorldField(small, opt_.fieldCell);
+    baseCoarse_ = baseField_.coarsened(4);
+    baseField_.pack();
+    baseCoarse_.pack();
+  } else if (!small.empty() && !fixedLinks_.empty()) {
+    baseField_ = envField_;  // no large boxes: the same field
+    baseCoarse_ = envCoarse_;
   }
 }
 
@@ -1482,7 +1600,7 @@ void SphereWorkspace::update(const RobotState& state) {
 bool SphereWorkspace::envLink(int l, const QueryOptions& o, std::vector<CollisionPair>* out) {
   if (ck_.prims_.empty() || ck_.begin_[l] == ck_.begin_[l + 1]) return false;
   if (static_cast<std::size_t>(l) < ck_.fixedChildren_.size() && !ck_.fixedChildren_[l].empty())
-    return fixedLinkHitsEnv(l, updateBase_, o, out);
+    return fixedLinkHitsEnv(l, updateBase_, o, ck_.large_, out);
   const float br = ck_.boundRadius_[l];
   const float bc[3] = {bx_[l], by_[l], bz_[l]};
   int i0[3], i1[3];
@@ -1596,12 +1714,20 @@ void SphereWorkspace::refreshBase(const RobotState& state, const QueryOptions& o
   baseKey_ = state.X_MapBase.matrix();
   X_MapBase_ = toF34(state.X_MapBase);
   baseEnvHit_ = false;
+  // The large boxes near the union of the fixed links' bounding spheres.
+  activeLarge_.clear();
+  float u[3];
+  apply(X_MapBase_, ck_.fixedUnion_.c, u);
+  for (int pi : ck_.large_) {
+    const float r = ck_.fixedUnion_.r;
+    if (!(primDist2(ck_.prims_[pi], u[0], u[1], u[2]) > r * r)) activeLarge_.push_back(pi);
+  }
   for (int l : ck_.fixedLinks_) {
     float m[3];
     const Sphere4& b = ck_.fixedRootBound_[l];
     apply(X_MapBase_, b.c, m);
-    if (ck_.envField_.empty() || ck_.envCoarse_.lowerBound(m) >= b.r) continue;
-    if (fixedLinkHitsEnv(l, X_MapBase_, o)) {
+    if (ck_.baseCoarseBound(m) >= b.r && largeClear(m, b.r, l, o, activeLarge_)) continue;
+    if (fixedLinkHitsEnv(l, X_MapBase_, o, activeLarge_)) {
       baseEnvHit_ = true;
       return;
     }
@@ -1609,35 +1735,61 @@ void SphereWorkspace::refreshBase(const RobotState& state, const QueryOptions& o
 }
 
 bool SphereWorkspace::fixedLinkHitsEnv(int l, const F34& X, const QueryOptions& o,
+                                       const std::vector<int>& large,
                                        std::vector<CollisionPair>* out) {
   const auto& coarse = ck_.fixedRootSpheres_[l];
   const auto& children = ck_.fixedChildren_[l];
+  const auto& clusters = ck_.fixedRootClusters_[l];
+  auto clear = [&](const float* p, float r) {
+    return ck_.baseFine(p) >= r && largeClear(p, r, l, o, large);
+  };
   bool any = false;
   float m[3];
-  for (std::size_t i = 0; i < coarse.size(); ++i) {
-    const Sphere4& s = coarse[i];
-    apply(X, s.c, m);
-    if (ck_.envField_.lowerBound(m) >= s.r) continue;
-    if (children.empty()) {
-      if (sphereHitsEnv(m, s.r, l, o, out)) {
-        if (!out) return true;
-        any = true;
-      }
-      continue;
+  const int nc = static_cast<int>(clusters.size());
+  for (int kc = 0; kc < nc; ++kc) {
+    if (nc > 1) {  // cluster sphere first: most of a chassis is far from everything
+      apply(X, clusters[kc].c, m);
+      if (clear(m, clusters[kc].r)) continue;
     }
-    if (!sphereHitsEnv(m, s.r, l, o)) continue;
-    // The fine spheres meeting s cover the geometry inside s: refine before reporting.
-    for (std::uint32_t j : children[i]) {
-      const Sphere4& f = ck_.fixedFineSpheres_[l][j];
-      apply(X, f.c, m);
-      if (ck_.envField_.lowerBound(m) >= f.r) continue;
-      if (sphereHitsEnv(m, f.r, l, o, out)) {
-        if (!out) return true;
-        any = true;
+    const int k = ck_.clBegin_[l] + kc;
+    for (int g = ck_.cs_[k]; g < ck_.ce_[k]; ++g) {
+      const std::size_t i = static_cast<std::size_t>(g - ck_.begin_[l]);
+      const Sphere4& s = coarse[i];
+      apply(X, s.c, m);
+      if (clear(m, s.r)) continue;
+      if (children.empty()) {
+        if (sphereHitsEnv(m, s.r, l, o, out)) {
+          if (!out) return true;
+          any = true;
+        }
+        continue;
+      }
+      if (!sphereHitsEnv(m, s.r, l, o)) continue;
+      // The fine spheres meeting s cover the geometry inside s: refine before reporting.
+      for (std::uint32_t j : children[i]) {
+        const Sphere4& f = ck_.fixedFineSpheres_[l][j];
+        apply(X, f.c, m);
+        if (clear(m, f.r)) continue;
+        if (sphereHitsEnv(m, f.r, l, o, out)) {
+          if (!out) return true;
+          any = true;
+        }
       }
     }
   }
   return any;
+}
+
+bool SphereWorkspace::largeClear(const float* m, float r, int l, const QueryOptions& o,
+                                 const std::vector<int>& large) const {
+  const float r2 = r * r;
+  for (int pi : large) {
+    const Prim& p = ck_.prims_[pi];
+    if (primDist2(p, m[0], m[1], m[2]) > r2) continue;
+    if (o.allowed && o.allowed->robotObject(l, p.object)) continue;
+    return false;
+  }
+  return true;
 }
 
 bool SphereWorkspace::sphereHitsEnv(const float* m, float r, int l, const QueryOptions& o,
@@ -1851,6 +2003,7 @@ bool SphereWorkspace::inCollision(const RobotState& state, const QueryOptions& o
     queryTick_ = 1;
   }
   const bool env = o.checkEnvironment && !ck_.envField_.empty();
+
   for (std::size_t k = 0; k < ck_.fk_.size(); ++k) {
     ck_.fkStep(ck_.fk_[k], state.q, F_.data());
     for (int l : ck_.linksAtStep_[k]) {
@@ -1887,6 +2040,7 @@ void SphereWorkspace::collidingPairs(const RobotState& state, std::vector<Collis
 }
 
 float SphereWorkspace::refinedClearance(int l, const DistanceField& F, const F34* X, float refine) {
+  auto bound = [&](const float* p) { return F.lowerBound(p); };
   ensureSpheres(l);
   const bool many = ck_.numClusters(l) > 1;
   if (many) ensureClusters(l);
@@ -1899,7 +2053,7 @@ float SphereWorkspace::refinedClearance(int l, const DistanceField& F, const F34
       } else {
         std::copy(c, c + 3, m);
       }
-      const float dk = F.lowerBound(m) - ck_.cr_[k];
+      const float dk = bound(m) - ck_.cr_[k];
       if (dk >= refine) {
         d = std::min(d, dk);
         continue;
@@ -1912,7 +2066,7 @@ float SphereWorkspace::refinedClearance(int l, const DistanceField& F, const F34
       } else {
         std::copy(p, p + 3, m);
       }
-      d = std::min(d, F.lowerBound(m) - r_[i]);
+      d = std::min(d, bound(m) - r_[i]);
     }
   }
   return d;
@@ -1978,7 +2132,7 @@ bool SphereWorkspace::inCollisionWithRadius(const RobotState& state,
   constexpr float kRefine = 0.05f, kMargin = 1e-4f;
   double R = std::numeric_limits<double>::infinity();
   auto limits = [&](float d, double rate) { return (d - kMargin) / rate < R; };
-  const bool env = o.checkEnvironment && !ck_.envField_.empty();
+  const bool env = o.checkEnvironment && !ck_.prims_.empty();
   for (int l : ck_.moving_) {
     const double rate = linkRate[l];
     if (!(rate > 0)) continue;
@@ -2025,7 +2179,7 @@ bool SphereWorkspace::inCollisionWithClearance(const RobotState& state, std::spa
   constexpr float kBig = 1e30f, kRefine = 0.05f;
   std::fill(c.begin(), c.end(), kBig);
   std::fill(pc.begin(), pc.end(), kBig);
-  const bool env = o.checkEnvironment && !ck_.envField_.empty();
+  const bool env = o.checkEnvironment && !ck_.prims_.empty();
   for (int l : ck_.moving_) {
     float m[3];
     if (env) {

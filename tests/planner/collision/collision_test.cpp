@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <limits>
@@ -286,6 +287,71 @@ TEST(CollisionBackends, AgreeOnRandomStates) {
   EXPECT_LT(collisions, 2900);
   EXPECT_LE(disagree, 30);
   EXPECT_LE(selfDisagree, 150);
+}
+
+// The links fixed on the base are tested once per base pose against a field without the large
+// boxes (floor, walls, tubs) plus exact tests of those boxes. Stress that path where it matters:
+// base poses anywhere in the greenhouse (over tubs, against walls and the dock), sunk into the
+// floor by up to 6 cm and tilted by up to 0.1 rad, arm random. The fast and the general path
+// report every collision FCL reports (environment pairs of the fixed links included), and the
+// states really exercise it (many fixed-link collisions with floor, walls and tubs).
+TEST(SphereChecker, BaseLinksAgainstLargeBoxesAgreeWithFcl) {
+  const auto& w = testWorld();
+  auto fcl = makeFclChecker(w.scene)->makeWorkspace();
+  auto spheres = makeSphereChecker(w.scene)->makeWorkspace();
+  QueryOptions o;
+  o.allowed = &w.ground;
+  std::mt19937_64 rng(5150);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const int n = 2500;
+  int colliding = 0, fixedEnvHits = 0, missed = 0, missedPairs = 0, alarms = 0;
+  std::vector<CollisionPair> fp, sp;
+  const auto& links = w.scene->robotLinks();
+  const auto fixedName = [&](int l) {
+    const std::string& s = links[l].name;
+    return s == "base_link" || s == "collection_box" || s == "arm_base_link" ||
+           s.rfind("wheel_", 0) == 0;
+  };
+  for (int i = 0; i < n; ++i) {
+    RobotState s = testing::randomState(w, rng);
+    const double x = -1.0 + 9.5 * u(rng), y = -1.2 + 11.6 * u(rng), yaw = 2 * M_PI * u(rng);
+    const double roll = 0.2 * (u(rng) - 0.5), pitch = 0.2 * (u(rng) - 0.5);
+    s.X_MapBase = Pose::Identity();
+    s.X_MapBase.translation() = Vec3(x, y, -0.06 + 0.08 * u(rng));
+    s.X_MapBase.linear() =
+        (Eigen::AngleAxisd(yaw, Vec3::UnitZ()) * Eigen::AngleAxisd(pitch, Vec3::UnitY()) *
+         Eigen::AngleAxisd(roll, Vec3::UnitX()))
+            .toRotationMatrix();
+    const bool f = fcl->inCollision(s, o);
+    const bool fast = spheres->inCollision(s, o);
+    colliding += f;
+    alarms += fast && !f;
+    if (f && !fast) {
+      ++missed;
+      ADD_FAILURE() << "fast path missed a collision at state " << i;
+    }
+    fcl->collidingPairs(s, fp, o);
+    spheres->collidingPairs(s, sp, o);
+    for (const CollisionPair& cp : fp) {
+      if (cp.object >= 0 && fixedName(cp.link)) ++fixedEnvHits;
+      // The general path reports environment pairs as FCL does (self pairs by link pair).
+      const bool found =
+          std::find(sp.begin(), sp.end(), cp) != sp.end() ||
+          std::find(sp.begin(), sp.end(), CollisionPair{cp.otherLink, cp.link, -1}) != sp.end();
+      if (!found) {
+        ++missedPairs;
+        ADD_FAILURE() << "general path missed " << describe(*w.scene, cp) << " at state " << i;
+      }
+    }
+  }
+  std::printf(
+      "%d base poses anywhere (sunk, tilted): %d colliding (FCL), %d fixed-link environment "
+      "pairs; missed %d states, %d pairs; false alarms %d\n",
+      n, colliding, fixedEnvHits, missed, missedPairs, alarms);
+  EXPECT_EQ(missed, 0);
+  EXPECT_EQ(missedPairs, 0);
+  EXPECT_GT(fixedEnvHits, 300);  // the fixed links really meet floor, walls and tubs
+  EXPECT_LT(colliding, n);
 }
 
 // The sphere checker's fast path (per-base-pose cache, distance fields, lazy FK) answers like
