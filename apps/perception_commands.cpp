@@ -12,6 +12,7 @@ int perceptionEval(const PerceptionEvalOptions& o) {
   eval::EvalOptions e;
   e.views = o.views;
   e.seed = o.seed;
+  if (!o.seeds.empty()) e.seeds = eval::parseSeeds(o.seeds);
   e.outDir = o.outDir;
   e.overlays = o.overlays;
   if (o.config == "thesis") {

@@ -8,6 +8,7 @@ namespace fiore::apps {
 struct PerceptionEvalOptions {
   int views = 24;
   std::uint64_t seed = 1;
+  std::string seeds;  // "tune" (1-5), "test" (held-out 101-105), "A-B", "a,b,c"; "" = seed
   std::string outDir = "out/perception_eval";
   std::string config = "both";  // thesis | fiore | both
   bool overlays = true;

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <ctime>
 #include <filesystem>
 #include <functional>
 #include <map>
@@ -57,9 +58,54 @@ Stats statsOf(std::vector<double> v) {
   return s;
 }
 
+std::vector<std::uint64_t> parseSeeds(const std::string& text) {
+  auto bad = [&](const std::string& why) {
+    return Error(ErrorCode::kInvalidArgument, "fiore perception eval", "--seeds",
+                 "'" + text + "': " + why);
+  };
+  if (text == "tune") return kTuningSeeds;
+  if (text == "test") return kHeldOutSeeds;
+  auto number = [&](const std::string& w) -> std::uint64_t {
+    if (w.empty() || w.size() > 18 || w.find_first_not_of("0123456789") != std::string::npos)
+      throw bad("expected tune, test, A-B, a,b,c or a number");
+    return std::stoull(w);
+  };
+  std::vector<std::uint64_t> out;
+  if (const auto dash = text.find('-'); dash != std::string::npos) {
+    const std::uint64_t a = number(text.substr(0, dash)), b = number(text.substr(dash + 1));
+    if (b < a || b - a >= 1000) throw bad("a range A-B needs A <= B and at most 1000 seeds");
+    for (std::uint64_t k = a; k <= b; ++k)
+      out.push_back(k);
+    return out;
+  }
+  std::size_t start = 0;
+  while (true) {
+    const auto comma = text.find(',', start);
+    out.push_back(number(text.substr(start, comma - start)));
+    if (comma == std::string::npos) break;
+    start = comma + 1;
+  }
+  if (out.size() > 1000) throw bad("at most 1000 seeds");
+  return out;
+}
+
+std::string seedSplitLabel(const std::vector<std::uint64_t>& seeds) {
+  std::string list;
+  for (std::size_t i = 0; i < seeds.size(); ++i)
+    list += (i ? "," : "") + std::to_string(seeds[i]);
+  auto all = [&](const std::vector<std::uint64_t>& set) {
+    return !seeds.empty() && std::all_of(seeds.begin(), seeds.end(), [&](std::uint64_t k) {
+      return std::find(set.begin(), set.end(), k) != set.end();
+    });
+  };
+  if (all(kHeldOutSeeds)) return "held-out (" + list + ")";
+  if (all(kTuningSeeds)) return "tuning (" + list + ")";
+  return "other (" + list + ")";
+}
+
 Metrics score(const std::vector<ViewCase>& views, const ScoreParams& params) {
   Metrics m;
-  std::vector<double> centre, centreOrigin, cut, axis;
+  std::vector<double> centre, centreOrigin, centreCorrected, centrePed, cut, axis;
   for (std::size_t vi = 0; vi < views.size(); ++vi) {
     const ViewCase& v = views[vi];
     ++m.views;
@@ -103,6 +149,10 @@ Metrics score(const std::vector<ViewCase>& views, const ScoreParams& params) {
         centre.push_back(1000.0 * (*d.center - t->visibleCenter.value_or(t->center)).norm());
         centreOrigin.push_back(1000.0 * (*d.center - t->center).norm());
       }
+      if (d.centreCorrected) {
+        centreCorrected.push_back(1000.0 * (*d.centreCorrected - t->center).norm());
+        if (d.centreFromPeduncle) centrePed.push_back(centreCorrected.back());
+      }
       if (v.close && t->distance >= params.cutMinDistance && t->distance <= params.cutMaxDistance) {
         ++m.cutTargets;
         if (d.cut) {
@@ -122,6 +172,8 @@ Metrics score(const std::vector<ViewCase>& views, const ScoreParams& params) {
       m.ripenessTotal ? static_cast<double>(m.ripenessCorrect) / m.ripenessTotal : 1.0;
   m.centerErrMm = statsOf(centre);
   m.centerOriginErrMm = statsOf(centreOrigin);
+  m.centreCorrectedErrMm = statsOf(centreCorrected);
+  m.centrePeduncleErrMm = statsOf(centrePed);
   m.cutErrMm = statsOf(cut);
   m.axisErrDeg = statsOf(axis);
   return m;
@@ -134,6 +186,13 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double msSince(Clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
+// CPU time of the process (ms, all threads: OpenCV parallelizes some calls; nothing else runs
+// while the pipeline is timed): unlike wall time, not inflated by other processes.
+double threadCpuMs() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return 1e3 * static_cast<double>(ts.tv_sec) + 1e-6 * static_cast<double>(ts.tv_nsec);
 }
 
 perception::CameraIntrinsics toPerception(const CameraIntrinsics& k) {
@@ -171,6 +230,7 @@ struct ConfigRun {
   bool refine = false;    // fiore only: merge and size check with depth
   std::vector<ViewCase> cases;
   double ms = 0;
+  double cpuMs = 0;
 };
 
 // Per-view detection outcome for the overlay.
@@ -282,238 +342,258 @@ EvalReport runEval(const EvalOptions& o) {
   const bool enabled[2] = {o.thesis, o.fiore};
   const perception::PeduncleParams pedParams;
   double renderMs = 0;
-  std::vector<std::string> viewLighting(static_cast<std::size_t>(o.views));
-  std::vector<bool> viewClose(static_cast<std::size_t>(o.views));
+  std::vector<std::uint64_t> seeds = o.seeds;
+  if (seeds.empty()) seeds.push_back(o.seed);
+  const bool manySeeds = seeds.size() > 1;
 
-  for (int w = 0; w < nWorlds; ++w) {
-    const std::string dir =
-        (std::filesystem::path(o.outDir) / "worlds" / worlds::toString(modes[w])).string();
-    worlds::writeWorld(worlds::generateWorld(evalSpec(o.seed, modes[w], w)), dir);
-    const worlds::LoadedWorld world = worlds::loadWorld(dir);
-    twin::TwinOptions to;
-    to.seed = o.seed;
-    twin::Twin tw(robot, world, to);
-    twin::CameraOptions co;
-    co.seed = o.seed * 31 + static_cast<std::uint64_t>(w);
-    twin::TwinCamera cam(tw, nullptr, co);
-    const CameraIntrinsics KcT = cam.colorIntrinsics(), KdT = cam.depthIntrinsics();
-    const perception::CameraIntrinsics kc = toPerception(KcT), kd = toPerception(KdT);
-    const auto& truth = world.data.truth.flowers;
-    std::vector<std::size_t> ripe;
-    for (std::size_t i = 0; i < truth.size(); ++i)
-      if (truth[i].ripe) ripe.push_back(i);
-    // Instance id -> flower index.
-    std::map<std::uint32_t, std::size_t> idFlower;
-    for (std::size_t i = 0; i < truth.size(); ++i)
-      if (const std::uint32_t id = cam.instanceId(truth[i].link)) idFlower[id] = i;
+  for (const std::uint64_t seed : seeds)
+    for (int w = 0; w < nWorlds; ++w) {
+      const std::string dir = (std::filesystem::path(o.outDir) / "worlds" /
+                               ((manySeeds ? "s" + std::to_string(seed) + "_" : std::string()) +
+                                worlds::toString(modes[w])))
+                                  .string();
+      worlds::writeWorld(worlds::generateWorld(evalSpec(seed, modes[w], w)), dir);
+      const worlds::LoadedWorld world = worlds::loadWorld(dir);
+      twin::TwinOptions to;
+      to.seed = seed;
+      twin::Twin tw(robot, world, to);
+      twin::CameraOptions co;
+      co.seed = seed * 31 + static_cast<std::uint64_t>(w);
+      twin::TwinCamera cam(tw, nullptr, co);
+      const CameraIntrinsics KcT = cam.colorIntrinsics(), KdT = cam.depthIntrinsics();
+      const perception::CameraIntrinsics kc = toPerception(KcT), kd = toPerception(KdT);
+      const auto& truth = world.data.truth.flowers;
+      std::vector<std::size_t> ripe;
+      for (std::size_t i = 0; i < truth.size(); ++i)
+        if (truth[i].ripe) ripe.push_back(i);
+      // Instance id -> flower index.
+      std::map<std::uint32_t, std::size_t> idFlower;
+      for (std::size_t i = 0; i < truth.size(); ++i)
+        if (const std::uint32_t id = cam.instanceId(truth[i].link)) idFlower[id] = i;
 
-    twin::render::Frame cf, df;
-    for (int vi = w; vi < o.views; vi += nWorlds) {
-      std::mt19937_64 rng(o.seed * 7919ULL + static_cast<std::uint64_t>(vi));
-      std::uniform_real_distribution<double> U(0.0, 1.0);
-      const bool close = U(rng) < o.closeShare;
-      const std::size_t target =
-          close && !ripe.empty() ? ripe[rng() % ripe.size()] : rng() % truth.size();
-      const worlds::FlowerTruth& ft = truth[target];
-      const double dist = close ? o.closeMin + U(rng) * (o.closeMax - o.closeMin)
-                                : o.closeMax + U(rng) * (o.farMax - o.closeMax);
-      // From the aisle the flower faces, within +-50 deg of its normal, -20..+35 deg elevation.
-      const double side = ft.aisle > ft.bed ? 1.0 : -1.0;
-      const double az = (U(rng) * 2 - 1) * 50.0 * kPi / 180.0;
-      const double el = (-20.0 + U(rng) * 55.0) * kPi / 180.0;
-      const Vec3 view(std::sin(az) * std::cos(el), side * std::cos(az) * std::cos(el),
-                      std::sin(el));
-      const double jitter = close ? 0.02 : 0.12 * dist;
-      const Vec3 look = ft.center + Vec3((U(rng) * 2 - 1) * jitter, 0, (U(rng) * 2 - 1) * jitter);
-      const Vec3 eye = ft.center + dist * view;
-      const Pose X_Map_Color = lookAt(eye, look);
-      const Pose X_Map_Depth = X_Map_Color * X_ColorDepth;
+      twin::render::Frame cf, df;
+      for (int vi = w; vi < o.views; vi += nWorlds) {
+        std::mt19937_64 rng(seed * 7919ULL + static_cast<std::uint64_t>(vi));
+        std::uniform_real_distribution<double> U(0.0, 1.0);
+        const bool close = U(rng) < o.closeShare;
+        const std::size_t target =
+            close && !ripe.empty() ? ripe[rng() % ripe.size()] : rng() % truth.size();
+        const worlds::FlowerTruth& ft = truth[target];
+        const double dist = close ? o.closeMin + U(rng) * (o.closeMax - o.closeMin)
+                                  : o.closeMax + U(rng) * (o.farMax - o.closeMax);
+        // From the aisle the flower faces, within +-50 deg of its normal, -20..+35 deg elevation.
+        const double side = ft.aisle > ft.bed ? 1.0 : -1.0;
+        const double az = (U(rng) * 2 - 1) * 50.0 * kPi / 180.0;
+        const double el = (-20.0 + U(rng) * 55.0) * kPi / 180.0;
+        const Vec3 view(std::sin(az) * std::cos(el), side * std::cos(az) * std::cos(el),
+                        std::sin(el));
+        const double jitter = close ? 0.02 : 0.12 * dist;
+        const Vec3 look = ft.center + Vec3((U(rng) * 2 - 1) * jitter, 0, (U(rng) * 2 - 1) * jitter);
+        const Vec3 eye = ft.center + dist * view;
+        const Pose X_Map_Color = lookAt(eye, look);
+        const Pose X_Map_Depth = X_Map_Color * X_ColorDepth;
 
-      const auto t0 = Clock::now();
-      // Colour view with ids and a noise-free depth (ground truth of the visible surface).
-      cam.renderView(X_Map_Color, KcT, robot.camera.colorNear, robot.camera.colorFar, cf, true,
-                     true, true, false);
-      cam.renderView(X_Map_Depth, KdT, 0.05, robot.camera.depthMaxRange + 1.0, df, false, true,
-                     false, true);
-      renderMs += msSince(t0);
+        const auto t0 = Clock::now();
+        // Colour view with ids and a noise-free depth (ground truth of the visible surface).
+        cam.renderView(X_Map_Color, KcT, robot.camera.colorNear, robot.camera.colorFar, cf, true,
+                       true, true, false);
+        cam.renderView(X_Map_Depth, KdT, 0.05, robot.camera.depthMaxRange + 1.0, df, false, true,
+                       false, true);
+        renderMs += msSince(t0);
 
-      perception::RgbdFrame frame;
-      cv::Mat rgb(KcT.height, KcT.width, CV_8UC3, cf.rgb.data());
-      cv::cvtColor(rgb, frame.color, cv::COLOR_RGB2BGR);
-      frame.color_intrinsics = kc;
-      frame.depth = cv::Mat(KdT.height, KdT.width, CV_32F, df.depth.data()).clone();
-      frame.depth_intrinsics = kd;
-      frame.X_ColorDepth = X_ColorDepth;
+        perception::RgbdFrame frame;
+        cv::Mat rgb(KcT.height, KcT.width, CV_8UC3, cf.rgb.data());
+        cv::cvtColor(rgb, frame.color, cv::COLOR_RGB2BGR);
+        frame.color_intrinsics = kc;
+        frame.depth = cv::Mat(KdT.height, KdT.width, CV_32F, df.depth.data()).clone();
+        frame.depth_intrinsics = kd;
+        frame.X_ColorDepth = X_ColorDepth;
 
-      // Ground truth visible in the view.
-      std::vector<int> visible(truth.size(), 0);
-      std::vector<Vec3> surfaceSum(truth.size(), Vec3::Zero());
-      std::vector<int> surfaceN(truth.size(), 0);
-      for (int v = 0; v < KcT.height; ++v)
-        for (int u = 0; u < KcT.width; ++u) {
-          const std::size_t k = static_cast<std::size_t>(v) * KcT.width + u;
-          auto it = idFlower.find(cf.ids[k]);
-          if (it == idFlower.end()) continue;
-          ++visible[it->second];
-          const float z = cf.depth.empty() ? 0.f : cf.depth[k];
-          if (z > 0) {
-            surfaceSum[it->second] += perception::backProject(kc, cv::Point2d(u, v), z);
-            ++surfaceN[it->second];
-          }
-        }
-      std::vector<TruthFlower> gt;
-      for (std::size_t i = 0; i < truth.size(); ++i) {
-        if (!visible[i]) continue;
-        TruthFlower t{truth[i].id,
-                      truth[i].ripe,
-                      visible[i],
-                      truth[i].center,
-                      truth[i].cutPoint,
-                      truth[i].peduncleAxis,
-                      (truth[i].center - eye).norm(),
-                      std::nullopt};
-        if (surfaceN[i] > 0) t.visibleCenter = X_Map_Color * (surfaceSum[i] / surfaceN[i]);
-        gt.push_back(t);
-      }
-      viewLighting[static_cast<std::size_t>(vi)] = worlds::toString(modes[w]);
-      viewClose[static_cast<std::size_t>(vi)] = close;
-
-      Drawn drawn[2];
-      for (int c = 0; c < 2; ++c) {
-        if (!enabled[c]) continue;
-        ConfigRun& run = runs[c];
-        run.detector.resetCentres();  // a new plant for every view
-        const auto t1 = Clock::now();
-        const perception::View pv = close ? perception::View::kClose : perception::View::kFar;
-        perception::DetectionResult dr = run.detector.detect(frame.color, pv);
-        std::vector<std::optional<perception::FlowerLocation>> locs;
-        if (run.refine) {
-          // fiore: merge pieces of one bloom, reject blooms too small for a male flower.
-          auto refined =
-              perception::refineDetections(std::move(dr.detections), frame,
-                                           run.detector.config().localization, refineParams, close);
-          dr.detections.clear();
-          for (auto& ld : refined) {
-            dr.detections.push_back(std::move(ld.detection));
-            locs.push_back(ld.location);
-          }
-        } else {
-          locs = perception::localizeAll(dr.detections, frame, run.detector.config().localization);
-        }
-        std::vector<perception::PeduncleResult> peds(dr.detections.size());
-        cv::Mat map;
-        if (run.peduncle && close) {
-          map = perception::depthToColorMap(frame);
-          for (std::size_t i = 0; i < dr.detections.size(); ++i)
-            if (dr.detections[i].ripe)
-              peds[i] = perception::findPeduncle(dr.detections[i], frame, pedParams, &map);
-        }
-        run.ms += msSince(t1);
-
-        ViewCase vc;
-        vc.close = close;
-        vc.lighting = worlds::toString(modes[w]);
-        vc.truth = gt;
-        for (std::size_t i = 0; i < dr.detections.size(); ++i) {
-          const perception::Detection& d = dr.detections[i];
-          ScoredDetection s;
-          // Match: the flower whose bloom holds the most mask pixels, at least 30 % of them.
-          std::map<std::size_t, int> votes;
-          for (int y = 0; y < d.mask.rows; ++y)
-            for (int x = 0; x < d.mask.cols; ++x) {
-              if (!d.mask.at<std::uint8_t>(y, x)) continue;
-              const std::uint32_t id =
-                  cf.ids[static_cast<std::size_t>(d.bbox.y + y) * KcT.width + d.bbox.x + x];
-              if (auto it = idFlower.find(id); it != idFlower.end()) ++votes[it->second];
+        // Ground truth visible in the view.
+        std::vector<int> visible(truth.size(), 0);
+        std::vector<Vec3> surfaceSum(truth.size(), Vec3::Zero());
+        std::vector<int> surfaceN(truth.size(), 0);
+        for (int v = 0; v < KcT.height; ++v)
+          for (int u = 0; u < KcT.width; ++u) {
+            const std::size_t k = static_cast<std::size_t>(v) * KcT.width + u;
+            auto it = idFlower.find(cf.ids[k]);
+            if (it == idFlower.end()) continue;
+            ++visible[it->second];
+            const float z = cf.depth.empty() ? 0.f : cf.depth[k];
+            if (z > 0) {
+              surfaceSum[it->second] += perception::backProject(kc, cv::Point2d(u, v), z);
+              ++surfaceN[it->second];
             }
-          auto best =
-              std::max_element(votes.begin(), votes.end(),
-                               [](const auto& a, const auto& b) { return a.second < b.second; });
-          if (best != votes.end() && best->second * 10 >= d.area * 3)
-            s.matchedId = truth[best->first].id;
-          s.ripe = d.ripe;
-          s.positive = close ? d.ripe : d.type != perception::FlowerType::kSmall;
-          // FIORE_EVAL_DEBUG=1: one stderr line per detection and peduncle (diagnosis).
-          if (std::getenv("FIORE_EVAL_DEBUG") && !s.positive && best != votes.end() &&
-              truth[best->first].ripe)
-            std::fprintf(stderr,
-                         "view %d %s NEG area %d -> %s votes %d ripe_frac %.2f id_frac %.2f "
-                         "type %d bbox %d,%d %dx%d\n",
-                         vi, run.detector.config().name.c_str(), d.area,
-                         truth[best->first].id.c_str(), best->second, d.ripe_fraction,
-                         d.identified_fraction, static_cast<int>(d.type), d.bbox.x, d.bbox.y,
-                         d.bbox.width, d.bbox.height);
-          if (std::getenv("FIORE_EVAL_DEBUG") && s.positive && best != votes.end())
-            std::fprintf(stderr, "view %d %s det area %d -> %s (%s) votes %d\n", vi,
-                         run.detector.config().name.c_str(), d.area, truth[best->first].id.c_str(),
-                         worlds::toString(truth[best->first].type), best->second);
-          if (locs[i]) s.center = X_Map_Color * locs[i]->p_Camera_Flower;
-          if (peds[i].found()) {
-            s.cut = X_Map_Color * peds[i].p_Camera_Cut;
-            s.axis = X_Map_Color.linear() * peds[i].axis_Camera;
-            if (std::getenv("FIORE_EVAL_DEBUG") && !s.matchedId.empty()) {
-              const auto& t = truth[best->first];
-              std::fprintf(stderr,
-                           "view %d cut err %.1f mm axis %.1f deg along %.1f mm occ %d conf %.2f "
-                           "vis %.0f mm pts %d\n",
-                           vi, 1000 * (*s.cut - t.cutPoint).norm(),
-                           angleDeg(*s.axis, t.peduncleAxis),
-                           1000 * (*s.cut - t.cutPoint).dot(t.peduncleAxis), peds[i].occluded_end,
-                           peds[i].confidence, 1000 * peds[i].visible_length, peds[i].points);
-            }
-          } else if (std::getenv("FIORE_EVAL_DEBUG") && close && d.ripe) {
-            std::fprintf(stderr, "view %d ped %s: %s\n", vi, s.matchedId.c_str(),
-                         peds[i].reason.c_str());
           }
-          vc.detections.push_back(s);
+        std::vector<TruthFlower> gt;
+        for (std::size_t i = 0; i < truth.size(); ++i) {
+          if (!visible[i]) continue;
+          TruthFlower t{truth[i].id,
+                        truth[i].ripe,
+                        visible[i],
+                        truth[i].center,
+                        truth[i].cutPoint,
+                        truth[i].peduncleAxis,
+                        (truth[i].center - eye).norm(),
+                        std::nullopt};
+          if (surfaceN[i] > 0) t.visibleCenter = X_Map_Color * (surfaceSum[i] / surfaceN[i]);
+          gt.push_back(t);
         }
-        if (std::getenv("FIORE_EVAL_DEBUG"))
-          for (const TruthFlower& t : gt) {
-            if (!t.ripe || t.visiblePx < o.scoring.minVisiblePx) continue;
-            int pos = 0, neg = 0;
-            for (std::size_t i = 0; i < vc.detections.size(); ++i)
-              if (vc.detections[i].matchedId == t.id) ++(vc.detections[i].positive ? pos : neg);
-            if (!pos)
-              std::fprintf(stderr, "view %d %s FN %s px %d dist %.2f negatives %d\n", vi,
-                           run.detector.config().name.c_str(), t.id.c_str(), t.visiblePx,
-                           t.distance, neg);
-          }
-        drawn[c].dets = std::move(dr.detections);
-        drawn[c].peds = std::move(peds);
-        drawn[c].scored = vc.detections;
-        drawn[c].depthToColor = map;
-        run.cases.push_back(std::move(vc));
-      }
 
-      if (o.overlays) {
-        std::vector<cv::Mat> panels;
+        Drawn drawn[2];
         for (int c = 0; c < 2; ++c) {
           if (!enabled[c]) continue;
-          cv::Mat img = frame.color.clone();
-          char title[160];
-          std::snprintf(title, sizeof title, "%s  view %d  %s  %.2f m  %s",
-                        c == 0 ? "thesis" : "fiore", vi, worlds::toString(modes[w]), dist,
-                        close ? "close" : "far");
-          drawPanel(img, drawn[c], X_Map_Color, kc, kd, gt, title);
-          cv::Mat half;
-          cv::resize(img, half, cv::Size(), 0.5, 0.5, cv::INTER_AREA);
-          panels.push_back(half);
+          ConfigRun& run = runs[c];
+          run.detector.resetCentres();  // a new plant for every view
+          const auto t1 = Clock::now();
+          const double c1 = threadCpuMs();
+          const perception::View pv = close ? perception::View::kClose : perception::View::kFar;
+          perception::DetectionResult dr = run.detector.detect(frame.color, pv);
+          std::vector<std::optional<perception::FlowerLocation>> locs;
+          cv::Mat map;
+          if (run.refine) {
+            // fiore: merge pieces of one bloom, reject blooms too small for a male flower. One
+            // depth-to-colour map per frame, shared with the peduncle search.
+            map = perception::depthToColorMap(frame);
+            auto refined = perception::refineDetections(std::move(dr.detections), frame,
+                                                        run.detector.config().localization,
+                                                        refineParams, close, map);
+            dr.detections.clear();
+            for (auto& ld : refined) {
+              dr.detections.push_back(std::move(ld.detection));
+              locs.push_back(ld.location);
+            }
+          } else {
+            locs =
+                perception::localizeAll(dr.detections, frame, run.detector.config().localization);
+          }
+          std::vector<perception::PeduncleResult> peds(dr.detections.size());
+          if (run.peduncle && close) {
+            if (map.empty()) map = perception::depthToColorMap(frame);
+            for (std::size_t i = 0; i < dr.detections.size(); ++i)
+              if (dr.detections[i].ripe)
+                peds[i] = perception::findPeduncle(dr.detections[i], frame, pedParams, &map);
+          }
+          run.ms += msSince(t1);
+          run.cpuMs += threadCpuMs() - c1;
+
+          ViewCase vc;
+          vc.close = close;
+          vc.lighting = worlds::toString(modes[w]);
+          vc.truth = gt;
+          for (std::size_t i = 0; i < dr.detections.size(); ++i) {
+            const perception::Detection& d = dr.detections[i];
+            ScoredDetection s;
+            // Match: the flower whose bloom holds the most mask pixels, at least 30 % of them.
+            std::map<std::size_t, int> votes;
+            for (int y = 0; y < d.mask.rows; ++y)
+              for (int x = 0; x < d.mask.cols; ++x) {
+                if (!d.mask.at<std::uint8_t>(y, x)) continue;
+                const std::uint32_t id =
+                    cf.ids[static_cast<std::size_t>(d.bbox.y + y) * KcT.width + d.bbox.x + x];
+                if (auto it = idFlower.find(id); it != idFlower.end()) ++votes[it->second];
+              }
+            auto best =
+                std::max_element(votes.begin(), votes.end(),
+                                 [](const auto& a, const auto& b) { return a.second < b.second; });
+            if (best != votes.end() && best->second * 10 >= d.area * 3)
+              s.matchedId = truth[best->first].id;
+            s.ripe = d.ripe;
+            s.positive = close ? d.ripe : d.type != perception::FlowerType::kSmall;
+            // FIORE_EVAL_DEBUG=1: one stderr line per detection and peduncle (diagnosis).
+            if (std::getenv("FIORE_EVAL_DEBUG") && !s.positive && best != votes.end() &&
+                truth[best->first].ripe)
+              std::fprintf(stderr,
+                           "view %d %s NEG area %d -> %s votes %d ripe_frac %.2f id_frac %.2f "
+                           "type %d bbox %d,%d %dx%d\n",
+                           vi, run.detector.config().name.c_str(), d.area,
+                           truth[best->first].id.c_str(), best->second, d.ripe_fraction,
+                           d.identified_fraction, static_cast<int>(d.type), d.bbox.x, d.bbox.y,
+                           d.bbox.width, d.bbox.height);
+            if (std::getenv("FIORE_EVAL_DEBUG") && s.positive && best != votes.end())
+              std::fprintf(stderr, "view %d %s det area %d -> %s (%s) votes %d\n", vi,
+                           run.detector.config().name.c_str(), d.area,
+                           truth[best->first].id.c_str(), worlds::toString(truth[best->first].type),
+                           best->second);
+            if (locs[i]) {
+              s.center = X_Map_Color * locs[i]->p_Camera_Flower;
+              s.centreCorrected = X_Map_Color * perception::flowerCentre(*locs[i], peds[i]);
+              s.centreFromPeduncle = peds[i].found();
+            }
+            if (peds[i].found()) {
+              s.cut = X_Map_Color * peds[i].p_Camera_Cut;
+              s.axis = X_Map_Color.linear() * peds[i].axis_Camera;
+              if (std::getenv("FIORE_EVAL_DEBUG") && !s.matchedId.empty()) {
+                const auto& t = truth[best->first];
+                std::fprintf(stderr,
+                             "view %d cut err %.1f mm axis %.1f deg along %.1f mm occ %d conf %.2f "
+                             "vis %.0f mm pts %d\n",
+                             vi, 1000 * (*s.cut - t.cutPoint).norm(),
+                             angleDeg(*s.axis, t.peduncleAxis),
+                             1000 * (*s.cut - t.cutPoint).dot(t.peduncleAxis), peds[i].occluded_end,
+                             peds[i].confidence, 1000 * peds[i].visible_length, peds[i].points);
+              }
+            } else if (std::getenv("FIORE_EVAL_DEBUG") && close && d.ripe) {
+              std::fprintf(stderr, "view %d ped %s: %s\n", vi, s.matchedId.c_str(),
+                           peds[i].reason.c_str());
+            }
+            vc.detections.push_back(s);
+          }
+          if (std::getenv("FIORE_EVAL_DEBUG"))
+            for (const TruthFlower& t : gt) {
+              if (!t.ripe || t.visiblePx < o.scoring.minVisiblePx) continue;
+              int pos = 0, neg = 0;
+              for (std::size_t i = 0; i < vc.detections.size(); ++i)
+                if (vc.detections[i].matchedId == t.id) ++(vc.detections[i].positive ? pos : neg);
+              if (!pos)
+                std::fprintf(stderr, "view %d %s FN %s px %d dist %.2f negatives %d\n", vi,
+                             run.detector.config().name.c_str(), t.id.c_str(), t.visiblePx,
+                             t.distance, neg);
+            }
+          drawn[c].dets = std::move(dr.detections);
+          drawn[c].peds = std::move(peds);
+          drawn[c].scored = vc.detections;
+          drawn[c].depthToColor = map;
+          run.cases.push_back(std::move(vc));
         }
-        cv::Mat out;
-        cv::hconcat(panels, out);
-        char name[64];
-        std::snprintf(name, sizeof name, "view_%03d.png", vi);
-        cv::imwrite((std::filesystem::path(o.outDir) / name).string(), out);
+
+        if (o.overlays) {
+          std::vector<cv::Mat> panels;
+          for (int c = 0; c < 2; ++c) {
+            if (!enabled[c]) continue;
+            cv::Mat img = frame.color.clone();
+            char title[160];
+            std::snprintf(title, sizeof title, "%s  view %d  %s  %.2f m  %s",
+                          c == 0 ? "thesis" : "fiore", vi, worlds::toString(modes[w]), dist,
+                          close ? "close" : "far");
+            drawPanel(img, drawn[c], X_Map_Color, kc, kd, gt, title);
+            cv::Mat half;
+            cv::resize(img, half, cv::Size(), 0.5, 0.5, cv::INTER_AREA);
+            panels.push_back(half);
+          }
+          cv::Mat out;
+          cv::hconcat(panels, out);
+          char name[64];
+          if (manySeeds)
+            std::snprintf(name, sizeof name, "s%llu_view_%03d.png",
+                          static_cast<unsigned long long>(seed), vi);
+          else
+            std::snprintf(name, sizeof name, "view_%03d.png", vi);
+          cv::imwrite((std::filesystem::path(o.outDir) / name).string(), out);
+        }
       }
     }
-  }
 
   EvalReport rep;
-  rep.views = o.views;
+  const double nViews = static_cast<double>(o.views) * static_cast<double>(seeds.size());
+  rep.views = static_cast<int>(nViews);
+  rep.seeds = seeds;
   rep.outDir = o.outDir;
-  rep.renderMsPerView = renderMs / o.views;
-  rep.thesisMsPerView = runs[0].ms / o.views;
-  rep.fioreMsPerView = runs[1].ms / o.views;
+  rep.renderMsPerView = renderMs / nViews;
+  rep.thesisMsPerView = runs[0].ms / nViews;
+  rep.fioreMsPerView = runs[1].ms / nViews;
+  rep.thesisCpuMsPerView = runs[0].cpuMs / nViews;
+  rep.fioreCpuMsPerView = runs[1].cpuMs / nViews;
   auto subset = [&](const std::vector<ViewCase>& all, auto pred) {
     std::vector<ViewCase> out;
     for (const ViewCase& v : all)
@@ -542,9 +622,12 @@ std::string reportTable(const EvalReport& r) {
   char line[512];
   std::snprintf(line, sizeof line,
                 "perception eval: %d views (render %.0f ms/view; pipeline thesis %.0f ms/view, "
-                "fiore %.0f ms/view), overlays in %s\n",
-                r.views, r.renderMsPerView, r.thesisMsPerView, r.fioreMsPerView, r.outDir.c_str());
+                "fiore %.0f ms/view; CPU thesis %.0f, fiore %.1f ms/view), overlays in %s\n",
+                r.views, r.renderMsPerView, r.thesisMsPerView, r.fioreMsPerView,
+                r.thesisCpuMsPerView, r.fioreCpuMsPerView, r.outDir.c_str());
   s += line;
+  s += "seeds: " + seedSplitLabel(r.seeds) +
+       " - the pipeline is tuned on seeds 1-5; the goals are judged on the held-out 101-105\n";
   std::snprintf(line, sizeof line,
                 "%-21s %-6s %5s %4s %4s %4s %-9s %5s %5s %5s %5s %-11s %-11s %-7s %-11s\n", "group",
                 "config", "views", "TP", "FP", "FN", "FP n/u/d", "prec", "rec", "F1", "ripe",
@@ -588,6 +671,16 @@ std::string reportTable(const EvalReport& r) {
                     "render); against the flower link origin (inside the cup) fiore %.1f / %.1f\n",
                     g.fiore.centerOriginErrMm.median, g.fiore.centerOriginErrMm.p95);
       s += line;
+      if (g.fiore.centreCorrectedErrMm.count) {
+        std::snprintf(line, sizeof line,
+                      "centre corrected toward the bloom's centre (flowerCentre: peduncle base + "
+                      "axis, else the viewing ray) vs the link origin: fiore %.1f / %.1f (n %d; "
+                      "from the peduncle %.1f / %.1f, n %d)\n",
+                      g.fiore.centreCorrectedErrMm.median, g.fiore.centreCorrectedErrMm.p95,
+                      g.fiore.centreCorrectedErrMm.count, g.fiore.centrePeduncleErrMm.median,
+                      g.fiore.centrePeduncleErrMm.p95, g.fiore.centrePeduncleErrMm.count);
+        s += line;
+      }
     }
   s += "FP n/u/d: matched a non-ripe flower / no flower / a flower already matched. Thesis cut "
        "point n/a: the thesis painted its stems.\n";

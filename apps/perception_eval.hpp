@@ -42,6 +42,9 @@ struct ScoredDetection {
   std::optional<Vec3> center;
   std::optional<Vec3> cut;   // close views, when the peduncle was found
   std::optional<Vec3> axis;  // idem
+  // Estimate of the bloom's centre (flower link origin): perception::flowerCentre().
+  std::optional<Vec3> centreCorrected;
+  bool centreFromPeduncle = false;  // centreCorrected came from the peduncle (else the ray)
 };
 
 struct ViewCase {
@@ -70,9 +73,11 @@ struct Metrics {
   double precision = 0, recall = 0, f1 = 0;  // precision / recall 1 when their base is empty
   int ripenessCorrect = 0, ripenessTotal = 0;
   double ripenessAccuracy = 0;
-  Stats centerErrMm;        // vs the visible-surface centroid (else the link origin)
-  Stats centerOriginErrMm;  // vs the flower link origin (a definition gap, see TruthFlower)
-  int cutTargets = 0;       // close-view true positives at 0.2-0.6 m: peduncles to find
+  Stats centerErrMm;           // vs the visible-surface centroid (else the link origin)
+  Stats centerOriginErrMm;     // vs the flower link origin (a definition gap, see TruthFlower)
+  Stats centreCorrectedErrMm;  // the corrected centre estimate vs the flower link origin
+  Stats centrePeduncleErrMm;   // the part of it taken from a found peduncle
+  int cutTargets = 0;          // close-view true positives at 0.2-0.6 m: peduncles to find
   int cutFound = 0;
   Stats cutErrMm, axisErrDeg;
 };
@@ -85,7 +90,8 @@ struct Metrics {
 // the camera: ignored (out of working range). Unmatched ground-truth positives: FN.
 // Ripeness: every close-view detection matched to a flower (positive or not), verdict vs truth.
 // Centre error: TPs with a centre, against visibleCenter when the truth has one (else center);
-// centreOriginErrMm always against center. Cut targets: close-view TPs whose bloom is within
+// centreOriginErrMm always against center, centreCorrectedErrMm (TPs with a centreCorrected)
+// against center too. Cut targets: close-view TPs whose bloom is within
 // [cutMinDistance, cutMaxDistance] of the camera; cut and axis errors over those found.
 // Throws fiore::Error(kInvalidArgument) for a detection matched to an id the view lacks.
 Metrics score(const std::vector<ViewCase>& views, const ScoreParams& params = {});
@@ -95,6 +101,9 @@ Metrics score(const std::vector<ViewCase>& views, const ScoreParams& params = {}
 struct EvalOptions {
   int views = 24;
   std::uint64_t seed = 1;
+  // Several seeds pool their views (views per seed); empty: {seed}. The goals are judged on
+  // seeds never tuned on: kTuningSeeds were used to develop the pipeline, kHeldOutSeeds not.
+  std::vector<std::uint64_t> seeds;
   std::string outDir = "out/perception_eval";
   bool thesis = true, fiore = true;
   bool overlays = true;
@@ -103,6 +112,15 @@ struct EvalOptions {
   ScoreParams scoring;
 };
 
+// The documented split (docs/BENCHMARKS.md): tune on 1-5, report on 101-105.
+inline const std::vector<std::uint64_t> kTuningSeeds{1, 2, 3, 4, 5};
+inline const std::vector<std::uint64_t> kHeldOutSeeds{101, 102, 103, 104, 105};
+// "tune", "test" (held-out), "A-B" (a range), "a,b,c" or one number. Throws
+// fiore::Error(kInvalidArgument) for anything else.
+std::vector<std::uint64_t> parseSeeds(const std::string& text);
+// "tuning (1-5)", "held-out (101-105)" or "other (...)": which side of the split a run is on.
+std::string seedSplitLabel(const std::vector<std::uint64_t>& seeds);
+
 struct GroupMetrics {
   std::string group;  // "all", "nominal", "harsh", "close", "far"
   Metrics thesis, fiore;
@@ -110,7 +128,9 @@ struct GroupMetrics {
 
 struct EvalReport {
   std::vector<GroupMetrics> groups;
-  double thesisMsPerView = 0, fioreMsPerView = 0;  // detection + localization (+ peduncle)
+  double thesisMsPerView = 0, fioreMsPerView = 0;        // detection + localization (+ peduncle)
+  double thesisCpuMsPerView = 0, fioreCpuMsPerView = 0;  // the same, thread CPU time
+  std::vector<std::uint64_t> seeds;
   double renderMsPerView = 0;
   int views = 0;
   std::string outDir;

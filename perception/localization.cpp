@@ -30,6 +30,9 @@ void validateParams(const LocalizationParams& p) {
       p.max_depth <= p.min_depth)
     throw Error(ErrorCode::kInvalidArgument, "LocalizationParams", "min_depth/max_depth",
                 "need 0 <= min_depth < max_depth, both finite");
+  if (!(std::isfinite(p.centre_depth_offset) && p.centre_depth_offset >= 0))
+    throw Error(ErrorCode::kInvalidArgument, "LocalizationParams", "centre_depth_offset",
+                "must be finite and >= 0");
   if (!(p.mad_k > 0) || !(p.mad_floor >= 0) || p.erode_px < 0)
     throw Error(ErrorCode::kInvalidArgument, "LocalizationParams", "mad_k/mad_floor/erode_px",
                 "need mad_k > 0, mad_floor >= 0, erode_px >= 0");
@@ -223,6 +226,9 @@ FlowerLocation localize(const Detection& d, const RgbdFrame& f, const Localizati
   }
   out.p_Camera_Flower =
       f.X_ColorDepth * backProject(f.depth_intrinsics, out.centroid_depth, out.depth.depth);
+  out.p_Camera_Centre = out.p_Camera_Flower;
+  if (p.centre_depth_offset > 0 && out.p_Camera_Flower.norm() > 0)
+    out.p_Camera_Centre += p.centre_depth_offset * out.p_Camera_Flower.normalized();
   return out;
 }
 

@@ -42,6 +42,14 @@ struct LocalizationParams {
   double eta = 0.35;        // m, pre-approach offset (thesis: 0.30-0.40)
   OffsetMode offset = OffsetMode::kViewingRay;
   ApproachRoll roll = ApproachRoll::kMinimal;
+  // The camera sees the bloom's near surface, so p_Camera_Flower lies in front of the bloom's
+  // centre. For a sphere of radius R the mean depth of the visible surface is 2R/3 in front of
+  // its centre (the mean of sqrt(R^2 - rho^2) over the disc of radius R): 30 mm for an open
+  // male's R = 45 mm (petal tips) is an upper bound; the cup is hollow and shallower seen from
+  // the side, and 15 mm is what the evaluation's tuning seeds (1-5) favour (30 mm: 18.9 / 46.6
+  // mm median / p95 from the link origin, 15 mm: 13.1 / 41.0). Used for
+  // FlowerLocation::p_Camera_Centre only; 0 turns the correction off.
+  double centre_depth_offset = 0.015;  // m
 };
 
 // X = (u - cx) Z / fx, Y = (v - cy) Z / fy, Z: pinhole back-projection (eqs. 4.42-4.43 with
@@ -77,6 +85,11 @@ struct FlowerLocation {
   Vec3 p_Camera_Flower = Vec3::Zero();  // colour optical frame
   cv::Point2d centroid_depth;           // registered centroid, depth px
   DepthStats depth;
+  // Estimate of the bloom's centre (the flower link origin, inside the cup): p_Camera_Flower
+  // moved centre_depth_offset farther along its viewing ray. p_Camera_Flower keeps its meaning
+  // (the visible surface, what the depth measures); with a peduncle found in the close view,
+  // flowerCentre() (peduncle.hpp) gives a better estimate from the flower base and axis.
+  Vec3 p_Camera_Centre = Vec3::Zero();
 };
 // Registration + depth + back-projection at the depth resolution, moved into the colour
 // optical frame by X_ColorDepth. Validates the frame. `map`: as for registerMask().

@@ -97,6 +97,8 @@ void PeduncleParams::validate() const {
   auto pos = [](double x) { return std::isfinite(x) && x > 0; };
   if (!(std::isfinite(cut_from_flower) && cut_from_flower >= 0))
     bad("cut_from_flower", "must be finite and >= 0");
+  if (!(std::isfinite(base_to_centre) && base_to_centre >= 0))
+    bad("base_to_centre", "must be finite and >= 0");
   if (hue_min < 0 || hue_max > 180 || hue_min > hue_max)
     bad("hue_min/hue_max", "need 0 <= hue_min <= hue_max <= 180");
   if (bloom_hue_min < 0 || bloom_hue_max > 180 || bloom_hue_min > bloom_hue_max)
@@ -489,6 +491,7 @@ PeduncleResult findPeduncle(const Detection& d, const RgbdFrame& f, const Pedunc
   r.axis_Camera = R * line.dir;
   r.p_Camera_Base = f.X_ColorDepth * (line.point + sBase * line.dir);
   r.p_Camera_Cut = f.X_ColorDepth * (line.point + (sBase - p.cut_from_flower) * line.dir);
+  r.p_Camera_Centre = f.X_ColorDepth * (line.point + (sBase + p.base_to_centre) * line.dir);
   r.status = PeduncleStatus::kFound;
 
   // Confidence: consensus, visible length (saturating at the cut distance), how much of the
@@ -501,6 +504,10 @@ PeduncleResult findPeduncle(const Detection& d, const RgbdFrame& f, const Pedunc
   const double onVisible = (sBase - p.cut_from_flower) >= sMin - 0.005 ? 1.0 : 0.5;
   r.confidence = std::clamp((0.4 * consensus + 0.3 * length + 0.3 * hidden) * onVisible, 0.0, 1.0);
   return r;
+}
+
+Vec3 flowerCentre(const FlowerLocation& location, const PeduncleResult& peduncle) {
+  return peduncle.found() ? peduncle.p_Camera_Centre : location.p_Camera_Centre;
 }
 
 }  // namespace fiore::perception

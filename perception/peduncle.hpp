@@ -28,6 +28,9 @@ namespace fiore::perception {
 
 struct PeduncleParams {
   double cut_from_flower = 0.03;  // m along the axis from the flower end (worlds' cutFromFlower)
+  // Open male bloom: its centre (the flower link origin, inside the cup) lies this far beyond
+  // the flower end of the peduncle along the axis (worlds' open-flower shape: base at -35 mm).
+  double base_to_centre = 0.035;  // m
   // Colour of peduncle tissue, OpenCV HSV (hue 0-180): peduncles are yellow-green (about 49),
   // leaves bluer (about 58); saturation and value floors reject grey, dark and washed pixels.
   int hue_min = 30, hue_max = 54;
@@ -71,18 +74,19 @@ const char* toString(PeduncleStatus s);
 
 struct PeduncleResult {
   PeduncleStatus status = PeduncleStatus::kNotVisible;
-  std::string reason;                 // why not found ("" when found)
-  Vec3 p_Camera_Cut = Vec3::Zero();   // colour optical frame, on the axis
-  Vec3 axis_Camera = Vec3::UnitZ();   // unit, from the stem toward the flower
-  Vec3 p_Camera_Base = Vec3::Zero();  // flower end of the peduncle, on the axis
-  double confidence = 0;              // [0, 1]
-  int points = 0;                     // grown peduncle points
-  int inliers = 0;                    // of the line fit
-  double visible_length = 0;          // m along the axis
-  double rms = 0;                     // m, inliers' distance from the surface line
-  bool occluded_end = false;          // the visible peduncle ends behind nearer petals
-  bool base_from_petals = false;      // base from the flower points (else: peduncle end)
-  cv::Mat mask_depth;                 // CV_8U 0/255 at depth size: the grown peduncle pixels
+  std::string reason;                   // why not found ("" when found)
+  Vec3 p_Camera_Cut = Vec3::Zero();     // colour optical frame, on the axis
+  Vec3 axis_Camera = Vec3::UnitZ();     // unit, from the stem toward the flower
+  Vec3 p_Camera_Base = Vec3::Zero();    // flower end of the peduncle, on the axis
+  Vec3 p_Camera_Centre = Vec3::Zero();  // bloom centre: base_to_centre beyond the base on the axis
+  double confidence = 0;                // [0, 1]
+  int points = 0;                       // grown peduncle points
+  int inliers = 0;                      // of the line fit
+  double visible_length = 0;            // m along the axis
+  double rms = 0;                       // m, inliers' distance from the surface line
+  bool occluded_end = false;            // the visible peduncle ends behind nearer petals
+  bool base_from_petals = false;        // base from the flower points (else: peduncle end)
+  cv::Mat mask_depth;                   // CV_8U 0/255 at depth size: the grown peduncle pixels
 
   bool found() const { return status == PeduncleStatus::kFound; }
 };
@@ -93,5 +97,10 @@ struct PeduncleResult {
 // `map`: depthToColorMap(f) when already computed for the frame.
 PeduncleResult findPeduncle(const Detection& d, const RgbdFrame& f, const PeduncleParams& p,
                             const cv::Mat* map = nullptr);
+
+// Best estimate of the bloom's centre (flower link origin) in the colour optical frame: from
+// the peduncle (base + base_to_centre along the axis) when it was found, else the location's
+// viewing-ray correction (FlowerLocation::p_Camera_Centre).
+Vec3 flowerCentre(const FlowerLocation& location, const PeduncleResult& peduncle);
 
 }  // namespace fiore::perception

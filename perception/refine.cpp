@@ -6,6 +6,8 @@
 #include <opencv2/imgproc.hpp>
 
 #include "core/error.hpp"
+#include "perception/pipeline.hpp"
+#include "perception/segmentation.hpp"
 
 namespace fiore::perception {
 
@@ -18,6 +20,9 @@ void RefineParams::validate() const {
   if (!(std::isfinite(min_major_axis) && min_major_axis >= 0))
     bad("min_major_axis", "must be finite and >= 0");
   if (!(ripe_fraction >= 0 && ripe_fraction <= 1)) bad("ripe_fraction", "must be in [0, 1]");
+  if (!(std::isfinite(max_major_axis) && max_major_axis >= 0))
+    bad("max_major_axis", "must be finite and >= 0");
+  if (!(std::isfinite(split_axis) && split_axis > 0)) bad("split_axis", "must be finite and > 0");
   if (split_depth) depth_split.validate();
 }
 
@@ -59,6 +64,44 @@ double majorAxisPx(const Detection& d) {
   return 4.0 * std::sqrt(std::max(l, 0.0));
 }
 
+// Cuts an oversized detection into k pieces (splitInto) judged by colour as FlowerDetector
+// does; fewer than two pieces when it cannot be cut.
+std::vector<Detection> splitOversized(const Detection& d, const RgbdFrame& f,
+                                      const RefineParams& rp, int k, bool close_view) {
+  Region r;
+  r.mask = d.mask;
+  r.bbox = d.bbox;
+  r.centroid = d.centroid_color;
+  r.area = d.area;
+  const DepthSplitParams& cp = rp.depth_split;
+  std::vector<Region> parts = splitInto(r, k, cp.min_area);
+  std::vector<Detection> out;
+  if (parts.size() < 2) return out;
+  const cv::Mat roi = f.color(d.bbox);
+  const cv::Mat colour =
+      cp.normalize_min_value > 0 ? normalizeBrightness(roi, cp.normalize_min_value) : roi;
+  for (Region& part : parts) {
+    Detection p;
+    p.mask = std::move(part.mask);
+    p.bbox = part.bbox;
+    p.centroid_color = part.centroid;
+    p.area = part.area;
+    const cv::Mat pc = colour(cv::Rect(p.bbox.tl() - d.bbox.tl(), p.bbox.size()));
+    p.identified_fraction = rangeFraction(pc, p.mask, cp.identification);
+    p.ripe_fraction = rangeFraction(pc, p.mask, cp.ripeness);
+    if (close_view) {
+      p.ripe = p.ripe_fraction >= rp.ripe_fraction;
+      p.type = p.ripe ? FlowerType::kOpen : FlowerType::kClosed;
+    } else {
+      p.ripe = false;
+      p.type = d.type;
+    }
+    p.confidence = computeConfidence(p, cp.min_area);
+    out.push_back(std::move(p));
+  }
+  return out;
+}
+
 }  // namespace
 
 std::vector<LocatedDetection> refineDetections(std::vector<Detection> dets, const RgbdFrame& f,
@@ -66,7 +109,17 @@ std::vector<LocatedDetection> refineDetections(std::vector<Detection> dets, cons
                                                bool close_view) {
   rp.validate();
   validateFrame(f);
-  const cv::Mat map = depthToColorMap(f);
+  return refineDetections(std::move(dets), f, lp, rp, close_view, depthToColorMap(f));
+}
+
+std::vector<LocatedDetection> refineDetections(std::vector<Detection> dets, const RgbdFrame& f,
+                                               const LocalizationParams& lp, const RefineParams& rp,
+                                               bool close_view, const cv::Mat& map) {
+  rp.validate();
+  validateFrame(f);
+  if (map.size() != f.depth.size() || map.type() != CV_32SC2)
+    throw Error(ErrorCode::kInvalidArgument, "refineDetections", "map",
+                "depth-to-colour map must be CV_32SC2 of the depth image's size");
   std::vector<char> occluded(dets.size(), 0);
   if (rp.split_depth) {
     std::vector<Detection> split;
@@ -84,6 +137,43 @@ std::vector<LocatedDetection> refineDetections(std::vector<Detection> dets, cons
     occluded.swap(occ);
   }
   auto locs = localizeAll(dets, f, lp, &map);
+  // Blooms touching at similar depth: a detection too large for one bloom is cut apart.
+  std::vector<int> cutGroup(dets.size(), -1);
+  if (rp.max_major_axis > 0) {
+    std::vector<Detection> next;
+    std::vector<std::optional<FlowerLocation>> nextLocs;
+    std::vector<char> nextOcc;
+    std::vector<int> nextGroup;
+    for (std::size_t i = 0; i < dets.size(); ++i) {
+      std::vector<Detection> pieces;
+      if (locs[i]) {
+        const double major =
+            majorAxisPx(dets[i]) * locs[i]->p_Camera_Flower.z() / f.color_intrinsics.fx;
+        if (major > rp.max_major_axis) {
+          const int k = std::clamp(static_cast<int>(std::ceil(major / rp.split_axis)), 2, 4);
+          pieces = splitOversized(dets[i], f, rp, k, close_view);
+        }
+      }
+      if (pieces.size() < 2) {
+        next.push_back(std::move(dets[i]));
+        nextLocs.push_back(locs[i]);
+        nextOcc.push_back(occluded[i]);
+        nextGroup.push_back(-1);
+        continue;
+      }
+      auto pl = localizeAll(pieces, f, lp, &map);
+      for (std::size_t k = 0; k < pieces.size(); ++k) {
+        next.push_back(std::move(pieces[k]));
+        nextLocs.push_back(pl[k]);
+        nextOcc.push_back(occluded[i]);
+        nextGroup.push_back(static_cast<int>(i));
+      }
+    }
+    dets.swap(next);
+    locs.swap(nextLocs);
+    occluded.swap(nextOcc);
+    cutGroup.swap(nextGroup);
+  }
   // Union-find over located pairs closer than merge_distance.
   std::vector<std::size_t> parent(dets.size());
   std::iota(parent.begin(), parent.end(), 0);
@@ -94,7 +184,7 @@ std::vector<LocatedDetection> refineDetections(std::vector<Detection> dets, cons
   };
   for (std::size_t i = 0; i < dets.size(); ++i)
     for (std::size_t j = i + 1; j < dets.size(); ++j)
-      if (locs[i] && locs[j] &&
+      if (locs[i] && locs[j] && (cutGroup[i] < 0 || cutGroup[i] != cutGroup[j]) &&
           (locs[i]->p_Camera_Flower - locs[j]->p_Camera_Flower).norm() < rp.merge_distance)
         parent[root(j)] = root(i);
 

@@ -18,6 +18,13 @@ struct RefineParams {
   double merge_distance = 0.05;  // m; two open blooms touching are >= 0.09 m apart
   double min_major_axis = 0.06;  // m; open male ~0.09 m across, female petals ~0.055 m
   double ripe_fraction = 0.5;    // ripeness rule re-applied to merged masks
+  // A detection whose major axis exceeds max_major_axis is more than one bloom (an open male
+  // is <= ~0.09 m across from any side): blooms touching at similar depth, which neither the
+  // colour split nor the depth split separates. It is cut into ceil(axis / split_axis) pieces
+  // (2-4, splitInto) that are judged, localized and size-checked as detections; pieces of one
+  // cut are never merged back. 0 turns it off.
+  double max_major_axis = 0.12;  // m
+  double split_axis = 0.10;      // m
   // Before localization: detections holding two surfaces separated by a depth jump (a bloom
   // in front of another) are cut into one detection per surface (depth_split.hpp).
   bool split_depth = true;
@@ -41,5 +48,11 @@ struct LocatedDetection {
 std::vector<LocatedDetection> refineDetections(std::vector<Detection> detections,
                                                const RgbdFrame& f, const LocalizationParams& lp,
                                                const RefineParams& rp, bool close_view);
+// Same with the frame's depthToColorMap() already computed (shared with findPeduncle: one
+// reprojection of the depth image per frame). Throws for a map of the wrong size or type.
+std::vector<LocatedDetection> refineDetections(std::vector<Detection> detections,
+                                               const RgbdFrame& f, const LocalizationParams& lp,
+                                               const RefineParams& rp, bool close_view,
+                                               const cv::Mat& map);
 
 }  // namespace fiore::perception

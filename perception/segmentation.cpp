@@ -18,6 +18,53 @@ void requireBinary(const cv::Mat& bw, const char* fn) {
     throw Error(ErrorCode::kInvalidArgument, fn, "bw", "binary image must be CV_8U");
 }
 
+// Priority flood from the labelled seeds of `lab` (CV_32S, padded size) over the foreground of
+// `padded`, highest distance first; ties in insertion order so the result does not depend on
+// the queue's implementation.
+void floodFromSeeds(const cv::Mat& padded, const cv::Mat& dist, cv::Mat& lab) {
+  using Item = std::tuple<float, long, int, int>;  // distance, -order, x, y
+  std::priority_queue<Item> queue;
+  long order = 0;
+  for (int y = 0; y < lab.rows; ++y)
+    for (int x = 0; x < lab.cols; ++x)
+      if (lab.at<int>(y, x) > 0) queue.emplace(dist.at<float>(y, x), -(order++), x, y);
+  while (!queue.empty()) {
+    const auto [d, o, x, y] = queue.top();
+    queue.pop();
+    const int l = lab.at<int>(y, x);
+    for (int dy = -1; dy <= 1; ++dy) {
+      for (int dx = -1; dx <= 1; ++dx) {
+        const int nx = x + dx, ny = y + dy;
+        if ((dx == 0 && dy == 0) || nx < 0 || ny < 0 || nx >= lab.cols || ny >= lab.rows) continue;
+        if (!padded.at<std::uint8_t>(ny, nx) || lab.at<int>(ny, nx) != 0) continue;
+        lab.at<int>(ny, nx) = l;
+        queue.emplace(dist.at<float>(ny, nx), -(order++), nx, ny);
+      }
+    }
+  }
+}
+
+// The flooded labels 1..n of `lab` (padded) as regions of r's image; r itself when a piece is
+// smaller than min_area (a sliver, not a flower).
+std::vector<Region> piecesOf(const Region& r, const cv::Mat& lab, int n, int min_area) {
+  std::vector<Region> pieces;
+  const cv::Mat inner = lab(cv::Rect(1, 1, r.bbox.width, r.bbox.height));
+  for (int s = 1; s <= n; ++s) {
+    cv::Mat m = inner == s;
+    const cv::Rect box = cv::boundingRect(m);
+    if (box.area() == 0) return {r};
+    Region piece;
+    piece.bbox = box + r.bbox.tl();
+    piece.mask = m(box).clone();
+    const cv::Moments mo = cv::moments(piece.mask, true);
+    piece.area = static_cast<int>(mo.m00);
+    if (piece.area < min_area) return {r};
+    piece.centroid = cv::Point2d(piece.bbox.x + mo.m10 / mo.m00, piece.bbox.y + mo.m01 / mo.m00);
+    pieces.push_back(std::move(piece));
+  }
+  return pieces;
+}
+
 }  // namespace
 
 cv::Mat binarizeOtsu(const cv::Mat& bgr, const cv::Mat& cluster_mask) {
@@ -121,45 +168,49 @@ std::vector<Region> splitTouching(const Region& r, const SplitParams& p) {
   const int nSeeds = cv::connectedComponents(seeds, seedLabels, 8, CV_32S) - 1;
   if (nSeeds < 2) return {r};
 
-  // Priority flood from the seeds, highest distance first; ties in insertion order so the
-  // result does not depend on the queue's implementation.
-  using Item = std::tuple<float, long, int, int>;  // distance, -order, x, y
-  std::priority_queue<Item> queue;
-  long order = 0;
   cv::Mat lab = seedLabels.clone();
-  for (int y = 0; y < lab.rows; ++y)
-    for (int x = 0; x < lab.cols; ++x)
-      if (lab.at<int>(y, x) > 0) queue.emplace(dist.at<float>(y, x), -(order++), x, y);
-  while (!queue.empty()) {
-    const auto [d, o, x, y] = queue.top();
-    queue.pop();
-    const int l = lab.at<int>(y, x);
-    for (int dy = -1; dy <= 1; ++dy) {
-      for (int dx = -1; dx <= 1; ++dx) {
-        const int nx = x + dx, ny = y + dy;
-        if ((dx == 0 && dy == 0) || nx < 0 || ny < 0 || nx >= lab.cols || ny >= lab.rows) continue;
-        if (!padded.at<std::uint8_t>(ny, nx) || lab.at<int>(ny, nx) != 0) continue;
-        lab.at<int>(ny, nx) = l;
-        queue.emplace(dist.at<float>(ny, nx), -(order++), nx, ny);
-      }
-    }
-  }
+  floodFromSeeds(padded, dist, lab);
+  return piecesOf(r, lab, nSeeds, p.min_area);
+}
 
-  std::vector<Region> pieces;
-  const cv::Mat inner = lab(cv::Rect(1, 1, r.bbox.width, r.bbox.height));
-  for (int s = 1; s <= nSeeds; ++s) {
-    cv::Mat m = inner == s;
-    const cv::Rect box = cv::boundingRect(m);
-    Region piece;
-    piece.bbox = box + r.bbox.tl();
-    piece.mask = m(box).clone();
-    const cv::Moments mo = cv::moments(piece.mask, true);
-    piece.area = static_cast<int>(mo.m00);
-    if (piece.area < p.min_area) return {r};  // a sliver, not a flower: keep the region whole
-    piece.centroid = cv::Point2d(piece.bbox.x + mo.m10 / mo.m00, piece.bbox.y + mo.m01 / mo.m00);
-    pieces.push_back(std::move(piece));
+std::vector<Region> splitInto(const Region& r, int pieces, int min_area) {
+  if (r.mask.empty() || r.mask.type() != CV_8U || r.mask.size() != r.bbox.size())
+    throw Error(ErrorCode::kInvalidArgument, "splitInto", "region",
+                "mask must be CV_8U of the bbox size");
+  if (pieces < 2 || pieces > 16)
+    throw Error(ErrorCode::kInvalidArgument, "splitInto", "pieces", "must be in [2, 16]");
+  std::vector<cv::Point> px;
+  cv::findNonZero(r.mask, px);
+  if (static_cast<int>(px.size()) < 2 * pieces) return {r};
+  cv::Mat samples(static_cast<int>(px.size()), 2, CV_32F);
+  for (int i = 0; i < samples.rows; ++i) {
+    samples.at<float>(i, 0) = static_cast<float>(px[static_cast<std::size_t>(i)].x);
+    samples.at<float>(i, 1) = static_cast<float>(px[static_cast<std::size_t>(i)].y);
   }
-  return pieces;
+  cv::setRNGSeed(0x5e9);
+  cv::Mat labels;
+  cv::kmeans(samples, pieces, labels,
+             cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 50, 0.1), 3,
+             cv::KMEANS_PP_CENTERS);
+  cv::Mat padded, dist;
+  cv::copyMakeBorder(r.mask, padded, 1, 1, 1, 1, cv::BORDER_CONSTANT, cv::Scalar(0));
+  cv::distanceTransform(padded, dist, cv::DIST_L2, cv::DIST_MASK_PRECISE);
+  // One seed per cluster: its pixel deepest inside the region.
+  std::vector<cv::Point> seed(static_cast<std::size_t>(pieces), cv::Point(-1, -1));
+  std::vector<float> best(static_cast<std::size_t>(pieces), -1.f);
+  for (int i = 0; i < samples.rows; ++i) {
+    const auto k = static_cast<std::size_t>(labels.at<int>(i));
+    const cv::Point q = px[static_cast<std::size_t>(i)] + cv::Point(1, 1);
+    const float d = dist.at<float>(q);
+    if (d > best[k]) best[k] = d, seed[k] = q;
+  }
+  cv::Mat lab = cv::Mat::zeros(padded.size(), CV_32S);
+  for (int k = 0; k < pieces; ++k) {
+    if (seed[static_cast<std::size_t>(k)].x < 0) return {r};
+    lab.at<int>(seed[static_cast<std::size_t>(k)]) = k + 1;
+  }
+  floodFromSeeds(padded, dist, lab);
+  return piecesOf(r, lab, pieces, min_area);
 }
 
 }  // namespace fiore::perception

@@ -44,4 +44,14 @@ struct SplitParams {
 // Returns the region itself when fewer than two seeds are found.
 std::vector<Region> splitTouching(const Region& r, const SplitParams& p);
 
+// Splits a region known to hold `pieces` blobs (e.g. too large for one flower) whose necks are
+// too wide for splitTouching: k-means (K = pieces) on the pixel coordinates gives one seed per
+// blob, the point of its cluster deepest inside the region (distance-transform maximum); the
+// pixels then join the seeds by the same flooding as splitTouching, so the cut follows the
+// narrowest place between the seeds. Returns the region itself when a piece would be smaller
+// than min_area or the region has fewer than 2 * pieces pixels. Deterministic (seeds
+// cv::theRNG() of the calling thread). Throws fiore::Error(kInvalidArgument) for a malformed
+// region or pieces outside [2, 16].
+std::vector<Region> splitInto(const Region& r, int pieces, int min_area);
+
 }  // namespace fiore::perception

@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <ctime>
 #include <filesystem>
 #include <opencv2/imgproc.hpp>
 #include <string>
@@ -74,8 +75,18 @@ Frames render(twin::TwinCamera& cam, const robots::RobotDescription& robot,
   return out;
 }
 
+// CPU time of the process (ms, all threads: OpenCV parallelizes some calls): the machine is
+// shared, so wall time is inflated by load; CPU time is not.
+double cpuMs() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return 1e3 * static_cast<double>(ts.tv_sec) + 1e-6 * static_cast<double>(ts.tv_nsec);
+}
+
 struct Figures {
-  double median = 0, p95 = 0;
+  double median = 0, p95 = 0;                            // wall ms
+  double cpuMedian = 0, cpuP95 = 0;                      // thread CPU ms
+  double detectCpu = 0, refineCpu = 0, peduncleCpu = 0;  // mean CPU ms per frame by stage
   int detections = 0;
 };
 
@@ -84,18 +95,23 @@ Figures time(const std::vector<perception::RgbdFrame>& frames, const perception:
   perception::FlowerDetector det(c);
   const perception::PeduncleParams pp;
   const perception::RefineParams rp;
-  std::vector<double> ms;
+  std::vector<double> ms, cpu;
   Figures fig;
   for (int r = 0; r < repeats; ++r)
     for (const auto& f : frames) {
       const auto t0 = Clock::now();
+      const double c0 = cpuMs();
       auto res = det.detect(f.color, close ? perception::View::kClose : perception::View::kFar);
+      const double c1 = cpuMs();
+      double c2 = c1;
       int n = 0;
       if (fiorePath) {
-        auto located =
-            perception::refineDetections(std::move(res.detections), f, c.localization, rp, close);
+        // One depth-to-colour map per frame, shared by the refinement and the peduncles.
+        const cv::Mat map = perception::depthToColorMap(f);
+        auto located = perception::refineDetections(std::move(res.detections), f, c.localization,
+                                                    rp, close, map);
+        c2 = cpuMs();
         if (close) {
-          const cv::Mat map = perception::depthToColorMap(f);
           for (const auto& ld : located)
             if (ld.detection.ripe && ld.location && ld.location->p_Camera_Flower.z() < 0.8)
               n += perception::findPeduncle(ld.detection, f, pp, &map).found();
@@ -103,13 +119,29 @@ Figures time(const std::vector<perception::RgbdFrame>& frames, const perception:
         n += static_cast<int>(located.size());
       } else {
         n = static_cast<int>(perception::localizeAll(res.detections, f, c.localization).size());
+        c2 = cpuMs();
       }
+      const double c3 = cpuMs();
       ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+      cpu.push_back(c3 - c0);
+      fig.detectCpu += c1 - c0;
+      fig.refineCpu += c2 - c1;
+      fig.peduncleCpu += c3 - c2;
       if (r == 0) fig.detections += n;
     }
+  const double frames_ = static_cast<double>(ms.size());
+  fig.detectCpu /= frames_;
+  fig.refineCpu /= frames_;
+  fig.peduncleCpu /= frames_;
+  auto p95 = [](const std::vector<double>& v) {
+    return v[std::min(v.size() - 1, static_cast<std::size_t>(std::ceil(0.95 * v.size())) - 1)];
+  };
   std::sort(ms.begin(), ms.end());
+  std::sort(cpu.begin(), cpu.end());
   fig.median = ms[ms.size() / 2];
-  fig.p95 = ms[std::min(ms.size() - 1, static_cast<std::size_t>(std::ceil(0.95 * ms.size())) - 1)];
+  fig.p95 = p95(ms);
+  fig.cpuMedian = cpu[cpu.size() / 2];
+  fig.cpuP95 = p95(cpu);
   return fig;
 }
 
@@ -132,8 +164,9 @@ int main(int argc, char** argv) {
 
   std::printf("fiore_bench_perception: %d far + %d close rendered views per size (%s)\n", n, n,
               cam.renderer().description().c_str());
-  std::printf("%-10s %-6s %-7s %12s %12s %6s %8s\n", "size", "view", "config", "median ms",
-              "p95 ms", "dets", "ratio");
+  std::printf("%-10s %-6s %-7s %10s %8s %10s %8s %6s %7s  %s\n", "size", "view", "config",
+              "wall med", "p95", "CPU med", "p95", "dets", "ratio",
+              "CPU ms by stage: detect / refine+localize / peduncle");
   for (const auto& [w, h] : {std::pair{640, 480}, std::pair{1280, 720}}) {
     const Frames fr = render(cam, robot, world, w, h, n);
     for (int close = 0; close < 2; ++close) {
@@ -142,14 +175,19 @@ int main(int argc, char** argv) {
       const Figures fi = time(frames, perception::PipelineConfig::fiore(), close, true, 5);
       char size[16];
       std::snprintf(size, sizeof size, "%dx%d", w, h);
-      std::printf("%-10s %-6s %-7s %12.2f %12.2f %6d %8s\n", size, close ? "close" : "far",
-                  "thesis", th.median, th.p95, th.detections, "1.0x");
+      auto row = [&](const char* name, const Figures& x, const char* ratio) {
+        std::printf("%-10s %-6s %-7s %10.2f %8.2f %10.2f %8.2f %6d %7s  %.2f / %.2f / %.2f\n", size,
+                    close ? "close" : "far", name, x.median, x.p95, x.cpuMedian, x.cpuP95,
+                    x.detections, ratio, x.detectCpu, x.refineCpu, x.peduncleCpu);
+      };
+      row("thesis", th, "1.0x");
       char ratio[16];
-      std::snprintf(ratio, sizeof ratio, "%.1fx", th.median / std::max(fi.median, 1e-9));
-      std::printf("%-10s %-6s %-7s %12.2f %12.2f %6d %8s\n", size, close ? "close" : "far", "fiore",
-                  fi.median, fi.p95, fi.detections, ratio);
+      std::snprintf(ratio, sizeof ratio, "%.1fx", th.cpuMedian / std::max(fi.cpuMedian, 1e-9));
+      row("fiore", fi, ratio);
     }
   }
-  std::printf("goal: fiore < 15 ms per 640x480 frame (ratio: thesis median / fiore median)\n");
+  std::printf(
+      "goal: fiore < 15 ms per 640x480 frame (ms: wall and process CPU time; ratio: thesis CPU "
+      "median / fiore CPU median)\n");
   return 0;
 }

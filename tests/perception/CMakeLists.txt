@@ -8,6 +8,7 @@ fiore_add_gtest(fiore_tests_perception
     test_pipeline.cpp
     test_peduncle.cpp
     test_depth_split.cpp
+    test_touching_centre.cpp
   LIBS fiore::perception)
 
 # The evaluation harness' scoring (apps/perception_eval): pure, no rendering.

@@ -59,6 +59,9 @@ std::vector<LocatedDetection> run(const RgbdFrame& f, bool split = true) {
   auto r = det.detect(f.color, View::kClose);
   RefineParams rp;
   rp.split_depth = split;
+  // These discs are 12-19 cm across, larger than any real bloom: the oversize cut (tested in
+  // test_touching_centre.cpp) stays off so only the depth split is exercised.
+  rp.max_major_axis = 0;
   return refineDetections(std::move(r.detections), f, det.config().localization, rp, true);
 }
 

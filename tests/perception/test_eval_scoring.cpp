@@ -114,6 +114,32 @@ TEST(EvalScoring, CentreAgainstTheVisibleSurfaceWhenKnown) {
   EXPECT_NEAR(m.centerOriginErrMm.median, 0.5 * (toOrigin + 7.0), 1e-9);
 }
 
+TEST(EvalScoring, CorrectedCentreAgainstTheLinkOrigin) {
+  ViewCase v;
+  v.close = true;
+  v.truth = {flower("a", true, 5000, Vec3(0, 0, 1)), flower("b", true, 5000, Vec3(1, 0, 1))};
+  ScoredDetection da = det("a", true, true), db = det("b", true, true), dn = det("", true, true);
+  da.centreCorrected = Vec3(0, 0.004, 1.003);  // 5 mm (3-4-5)
+  dn.centreCorrected = Vec3(0, 0, 0);          // an FP: not scored
+  v.detections = {da, db, dn};                 // b: no estimate, not counted
+  const Metrics m = score({v});
+  ASSERT_EQ(m.centreCorrectedErrMm.count, 1);
+  EXPECT_NEAR(m.centreCorrectedErrMm.median, 5.0, 1e-9);
+}
+
+TEST(EvalScoring, SeedSetsAndTheSplitLabel) {
+  EXPECT_EQ(parseSeeds("tune"), kTuningSeeds);
+  EXPECT_EQ(parseSeeds("test"), kHeldOutSeeds);
+  EXPECT_EQ(parseSeeds("101-103"), (std::vector<std::uint64_t>{101, 102, 103}));
+  EXPECT_EQ(parseSeeds("7,3"), (std::vector<std::uint64_t>{7, 3}));
+  EXPECT_EQ(parseSeeds("42"), (std::vector<std::uint64_t>{42}));
+  for (const char* bad : {"", "x", "5-2", "1,,2", "-3", "1-", "0-5000"})
+    EXPECT_THROW(parseSeeds(bad), Error) << bad;
+  EXPECT_EQ(seedSplitLabel({101, 105}), "held-out (101,105)");
+  EXPECT_EQ(seedSplitLabel(kTuningSeeds), "tuning (1,2,3,4,5)");
+  EXPECT_EQ(seedSplitLabel({1, 101}), "other (1,101)");
+}
+
 TEST(EvalScoring, EmptyAndStats) {
   const Metrics m = score({});
   EXPECT_EQ(m.tp + m.fp + m.fn, 0);

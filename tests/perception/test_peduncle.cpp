@@ -146,6 +146,9 @@ TEST(Peduncle, CutPointAndAxisOnTheRayCastScene) {
   EXPECT_LT(angleDeg(r.axis_Camera, s.dir), 3.0);
   EXPECT_LT((r.p_Camera_Base - s.base).norm(), 0.003);
   EXPECT_LT((r.p_Camera_Cut - s.cut(0.03)).norm(), 0.003);
+  // The bloom's centre: base_to_centre (35 mm) beyond the base along the axis.
+  EXPECT_LT((r.p_Camera_Centre - (s.base + 0.035 * s.dir)).norm(), 0.003);
+  EXPECT_NEAR((r.p_Camera_Centre - r.p_Camera_Base).norm(), 0.035, 1e-9);
   EXPECT_FALSE(r.occluded_end);
   EXPECT_GT(r.confidence, 0.7);
   EXPECT_GT(r.visible_length, 0.03);
