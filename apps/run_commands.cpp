@@ -4,6 +4,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -119,18 +120,38 @@ RunOutcome executeMission(const RunOptions& in) {
   std::string worldDir;
   std::uint64_t seed = o.seed.value_or(1);
   json config;
+  std::optional<coordinator::ResumeState> resumeState;
   if (o.resume) {
     const auto id = journal.resumableMission();
     if (!id)
       throw Error(ErrorCode::kInvalidArgument, journalPath, "--resume",
                   "the journal holds no running mission (the last one finished)");
     const auto row = journal.mission(*id);
+    resumeState = journal.resumeState(*id);
+    // What the mission was planned with cannot change; faults can (they replace the
+    // journaled ones from this session on; `--fault none` clears them).
+    const bool faultsGiven = !o.faults.empty() || !cfg.faultTexts.empty();
+    const std::vector<std::string> newFaults = faultTexts;
+    auto fixed = [&](const std::string& option, const std::string& why) {
+      throw Error(ErrorCode::kInvalidArgument, journalPath, "--resume " + option,
+                  why +
+                      ": the resumed mission keeps what it was started with (faults may "
+                      "change: --fault ..., --fault none)");
+    };
     try {
       config = json::parse(row.info.configJson);
       worldDir = config.at("world_dir").get<std::string>();
       seed = config.at("seed").get<std::uint64_t>();
       faultTexts = config.at("faults").get<std::vector<std::string>>();
-      o.maxPlants = config.at("max_plants").get<int>();
+      if (const auto latest = journal.value(*id, "faults"))
+        faultTexts = json::parse(*latest).get<std::vector<std::string>>();
+      const int plannedPlants = config.at("max_plants").get<int>();
+      if (o.maxPlants != 0 && o.maxPlants != plannedPlants)
+        fixed("--max-plants", "the mission was planned for " + std::to_string(plannedPlants) +
+                                  " plants (0 = all), not " + std::to_string(o.maxPlants));
+      o.maxPlants = plannedPlants;
+      if (in.backend != "twin" && in.backend != config.at("backend").get<std::string>())
+        fixed("--backend", "the mission runs on '" + config.at("backend").get<std::string>() + "'");
       o.backend = config.at("backend").get<std::string>();
       if (config.contains("capacity_wh"))
         cfg.batteryCapacityWh = config["capacity_wh"].get<double>();
@@ -140,6 +161,17 @@ RunOutcome executeMission(const RunOptions& in) {
     } catch (const json::exception& e) {
       throw Error(ErrorCode::kParseError, journalPath, "mission config",
                   std::string("cannot read the first session's settings: ") + e.what());
+    }
+    if (!o.worldDir.empty() || !o.specPath.empty())
+      fixed(o.worldDir.empty() ? "--spec" : "--world", "the mission's world is " + worldDir);
+    if (o.seed && *o.seed != seed)
+      fixed("--seed", "the mission was started with seed " + std::to_string(seed));
+    if (faultsGiven) {
+      const coordinator::FaultPlan given = coordinator::parseFaults(newFaults);
+      std::fprintf(stderr, "fiore run: resume: faults %s (were %s)\n", given.describe().c_str(),
+                   coordinator::parseFaults(faultTexts, journalPath).describe().c_str());
+      faultTexts = newFaults;
+      journal.putValue(*id, "faults", json(faultTexts).dump());
     }
     faults = coordinator::parseFaults(faultTexts, journalPath);
     if (!fs::is_directory(worldDir))
@@ -168,11 +200,14 @@ RunOutcome executeMission(const RunOptions& in) {
   bo.faults = faults;
   bo.batteryCapacityWh = cfg.batteryCapacityWh;
   bo.initialStateOfCharge = cfg.initialStateOfCharge;
+  // A resumed twin starts with the charge the journal last recorded (a live battery is real).
+  if (resumeState && resumeState->lastPose && o.backend == "twin")
+    bo.initialStateOfCharge = std::clamp(resumeState->lastPose->battery, 0.0, 1.0);
   const auto backend = createBackend(bo);
 
   if (o.resume) {
     const auto id = journal.resumableMission();
-    const coordinator::ResumeState rs = journal.resumeState(*id);
+    const coordinator::ResumeState& rs = *resumeState;
     std::optional<Pose2D> truePose;
     if (rs.lastPose) truePose = rs.lastPose->hasTruth ? rs.lastPose->truth : rs.lastPose->estimate;
     // In the box: what the referee saw there at the last finished stop, plus flowers the robot
@@ -191,10 +226,14 @@ RunOutcome executeMission(const RunOptions& in) {
         inBoxSet.insert(f.trueId);
     const std::vector<std::string> inBox(inBoxSet.begin(), inBoxSet.end());
     backend->restore(truePose, inBox);
+    std::size_t stopsDone = 0;
+    for (const auto& [k, v] : rs.values)
+      stopsDone += k.rfind("stop:", 0) == 0;
     std::fprintf(stderr,
                  "fiore run: resuming mission %lld (%zu stops done, %zu flowers back in "
-                 "the box)\n",
-                 static_cast<long long>(*id), rs.values.size(), inBox.size());
+                 "the box, battery %.1f %%)\n",
+                 static_cast<long long>(*id), stopsDone, inBox.size(),
+                 100.0 * backend->robot().battery().battery().stateOfCharge);
   }
 
   coordinator::MissionOptions mo;

@@ -73,6 +73,17 @@ std::string contactKind(const std::string& object) {
   return "other";
 }
 
+std::string phaseGroup(const std::string& phase) {
+  static const std::set<std::string> arm{"survey", "harvest", "arm_safe"};
+  static const std::set<std::string> base{"drive",    "leave_bed", "settle", "turn",
+                                          "approach", "retreat",   "escape", "return_to_dock"};
+  if (arm.count(phase)) return "arm";
+  if (base.count(phase)) return "base";
+  if (phase == "battery_trip" || phase == "charging") return "battery";
+  if (phase == "localize") return "localization";
+  return "other";
+}
+
 MissionReport buildReport(const Journal& journal, std::int64_t missionId, const ReportInputs& in) {
   const MissionRow m = journal.mission(missionId);
   const auto plants = journal.plants(missionId);
@@ -310,6 +321,11 @@ MissionReport buildReport(const Journal& journal, std::int64_t missionId, const 
                perPlant[f.plantId];
       arm.push_back(f.armSeconds);
       total.push_back(f.armSeconds + base);
+      for (auto& o : r.flowers)
+        if (in.judged ? o.id == f.trueId : o.label == f.label) {
+          o.armSeconds = f.armSeconds;
+          o.totalSeconds = f.armSeconds + base;
+        }
     }
     r.armSecondsPerHarvest = statOf(arm);
     r.totalSecondsPerHarvest = statOf(total);
@@ -395,7 +411,17 @@ MissionReport buildReport(const Journal& journal, std::int64_t missionId, const 
       byName[x.name].push_back(x.value);
       lastValue[x.name] = x.value;
     }
+    constexpr const char* kTime = "time.";
+    double booked = 0;
     for (auto& [name, values] : byName) {
+      if (name.rfind(kTime, 0) == 0) {
+        PhaseTime p{name.substr(5), 0.0};
+        for (double v : values)
+          p.seconds += finiteOr(v, 0);
+        booked += p.seconds;
+        r.timeByPhase.push_back(p);
+        continue;
+      }
       MetricSummary s{name, statOf(values), lastValue[name]};
       if (name.rfind("planner.", 0) == 0)
         r.planner.push_back(std::move(s));
@@ -404,6 +430,12 @@ MissionReport buildReport(const Journal& journal, std::int64_t missionId, const 
       else
         r.otherMetrics.push_back(std::move(s));
     }
+    if (!r.timeByPhase.empty() && r.simSeconds - booked > 0.5)
+      r.timeByPhase.push_back({"unaccounted", r.simSeconds - booked});
+    std::stable_sort(r.timeByPhase.begin(), r.timeByPhase.end(),
+                     [](const PhaseTime& a, const PhaseTime& b) { return a.seconds > b.seconds; });
+    for (const auto& p : r.timeByPhase)
+      r.timeByGroup[phaseGroup(p.phase)] += p.seconds;
   }
   return r;
 }
@@ -487,6 +519,21 @@ std::string reportJson(const MissionReport& r) {
   j["time_per_harvested_flower"] = {{"arm", statJson(r.armSecondsPerHarvest)},
                                     {"including_base", statJson(r.totalSecondsPerHarvest)},
                                     {"mission_per_harvested", r.missionSecondsPerHarvest}};
+  {
+    const int n = r.armSecondsPerHarvest.count;
+    const double total = std::max(r.simSeconds, 1e-9);
+    Json phases = Json::object(), groups = Json::object();
+    for (const auto& p : r.timeByPhase)
+      phases[p.phase] = {{"seconds", p.seconds},
+                         {"fraction", p.seconds / total},
+                         {"per_harvested", n > 0 ? Json(p.seconds / n) : Json(nullptr)}};
+    for (const auto& [g, sec] : r.timeByGroup)
+      groups[g] = {{"seconds", sec},
+                   {"fraction", sec / total},
+                   {"per_harvested", n > 0 ? Json(sec / n) : Json(nullptr)}};
+    j["time_by_phase"] = phases;
+    j["time_by_group"] = groups;
+  }
   j["sim_seconds"] = r.simSeconds;
   j["wall_seconds"] = r.wallSeconds;
   j["real_time_factor"] = r.realTimeFactor;
@@ -506,6 +553,8 @@ std::string reportJson(const MissionReport& r) {
     if (f.hasEstimate) o["estimate"] = {f.estimate.x(), f.estimate.y(), f.estimate.z()};
     if (f.hasTruthCenter)
       o["truth_center"] = {f.truthCenter.x(), f.truthCenter.y(), f.truthCenter.z()};
+    if (std::isfinite(f.armSeconds)) o["arm_seconds"] = f.armSeconds;
+    if (std::isfinite(f.totalSeconds)) o["total_seconds"] = f.totalSeconds;
     flowers.push_back(o);
   }
   j["flowers"] = flowers;
@@ -601,6 +650,22 @@ std::string reportText(const MissionReport& r) {
   if (r.missionSecondsPerHarvest > 0)
     o << "  whole mission: " << fmt("%.1f", r.missionSecondsPerHarvest)
       << " s per harvested flower\n";
+  if (!r.timeByPhase.empty()) {
+    const int n = r.armSecondsPerHarvest.count;
+    const double total = std::max(r.simSeconds, 1e-9);
+    o << "Where the simulated time went:";
+    for (const char* g : {"arm", "base", "battery", "localization", "other"}) {
+      const auto it = r.timeByGroup.find(g);
+      if (it == r.timeByGroup.end()) continue;
+      o << " " << g << " " << fmt("%.0f", it->second) << " s ("
+        << fmt("%.0f", 100 * it->second / total) << " %"
+        << (n > 0 ? ", " + fmt("%.1f", it->second / n) + " s/flower" : std::string()) << ")";
+    }
+    o << "\n ";
+    for (const auto& p : r.timeByPhase)
+      o << " " << p.phase << " " << fmt("%.1f", p.seconds) << " s";
+    o << "\n";
+  }
   o << "Distance driven: " << fmt("%.1f", r.distanceDriven) << " m\n";
   o << "Localization error: "
     << (r.localizationError.count ? statLine(r.localizationError, "m", "%.3f") : nj) << "\n";

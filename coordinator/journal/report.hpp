@@ -21,12 +21,21 @@
 // - time per harvested flower: arm = FlowerRecord::armSeconds; including base = arm + the
 //   plant stop's driveSeconds + surveySeconds shared equally by the flowers harvested there.
 //   Only robot-harvested records count (and, when judged, only those the referee put in the box).
+// - time by phase: the mission books every simulated second to one phase and journals the
+//   sums as "time.<phase>" metric deltas (coordinator/mission): drive (roadmap legs, time law),
+//   leave_bed (from the bed side straight to the next stop), settle (after a time law until
+//   within tolerance, coming to rest), turn, approach, retreat, escape, survey, harvest,
+//   arm_safe, localize, battery_trip (legs to the charger), charging, return_to_dock, other.
+//   "unaccounted" = sim time minus their sum (a killed session's unfinished stop). Groups:
+//   arm = survey + harvest + arm_safe; base = the motion phases; battery = battery_trip +
+//   charging; per harvested = seconds / harvested flowers counted in the time per flower.
 // - p95: nearest rank (the ceil(0.95 n)-th smallest value).
 // - localization error: |estimate - truth| in the plane over pose samples with truth.
 // - wall time: per session, first session start to the last row written in it (the finish
 //   time for the last session when finished, or ReportInputs::wallSeconds); sim time: per session,
 //   latest minus earliest sim time of its events and pose samples; real-time factor = sim / wall.
 
+#include <cmath>
 #include <cstdint>
 #include <map>
 #include <string>
@@ -73,6 +82,13 @@ struct ContactKindStats {
 // "stem", "fiore_mm/..." -> "robot").
 std::string contactKind(const std::string& object);
 
+struct PhaseTime {
+  std::string phase;
+  double seconds = 0;
+};
+// The group of a time phase: "arm", "base", "battery", "localization" or "other".
+std::string phaseGroup(const std::string& phase);
+
 struct MetricSummary {
   std::string name;
   Stat stat;
@@ -94,6 +110,9 @@ struct FlowerOutcome {
   Vec3 truthCenter = Vec3::Zero();  // referee's centre at the end
   bool hasEstimate = false;
   Vec3 estimate = Vec3::Zero();  // robot's estimate
+  // Harvested flowers counted in the time per harvested flower: their arm and including-base
+  // seconds (NaN otherwise).
+  double armSeconds = NAN, totalSeconds = NAN;
 };
 
 struct MissionReport {
@@ -131,8 +150,10 @@ struct MissionReport {
   Stat armSecondsPerHarvest, totalSecondsPerHarvest;
   double missionSecondsPerHarvest = 0;  // sim seconds / harvested (0 when none)
   double simSeconds = 0, wallSeconds = 0, realTimeFactor = 0;
-  double distanceDriven = 0;             // m
-  Stat localizationError, headingError;  // m, rad
+  std::vector<PhaseTime> timeByPhase;         // largest first (see time by phase above)
+  std::map<std::string, double> timeByGroup;  // arm, base, battery, localization, other
+  double distanceDriven = 0;                  // m
+  Stat localizationError, headingError;       // m, rad
   // Metrics: "planner.*", "perception.*", and the rest.
   std::vector<MetricSummary> planner, perception, otherMetrics;
   double perceptionMsTotal = 0, planningMsTotal = 0;  // from the flower records

@@ -78,6 +78,11 @@ void addFault(FaultPlan& plan, const std::string& text, const std::string& sourc
     throw Error(ErrorCode::kInvalidArgument, source, element, why);
   };
   if (hasValue && trim(value).empty()) fail("the value after ':' is empty");
+  if (name == "none") {
+    // No fault: lets `--resume --fault none` clear the faults the mission was started with.
+    if (hasValue) fail("'none' takes no value");
+    return;
+  }
   auto probability = [&](double& field, double def) {
     if (field != 0) fail("'" + name + "' is given twice");
     double p = def;

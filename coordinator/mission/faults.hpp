@@ -47,7 +47,8 @@ inline constexpr int kDefaultPlannerTimeouts = 3;
 
 // Adds one fault "name[:value]" to plan. Names: grasp-slip[:p], cut-failure[:p],
 // false-positive[:p], frame-drop[:p] (p in [0, 1]), odometry-drift[:slip] (slip in [0, 0.5]),
-// blocked-aisle[:x,y] (map metres), planner-timeout[:n] (n in [0, 1000]). Throws
+// blocked-aisle[:x,y] (map metres), planner-timeout[:n] (n in [0, 1000]); "none" adds
+// nothing (on `fiore run --resume` it replaces the journaled faults by none). Throws
 // fiore::Error(kInvalidArgument) naming the fault string and what is wrong (unknown name with
 // the known ones, a malformed or out-of-range value, a fault given twice).
 void addFault(FaultPlan& plan, const std::string& text, const std::string& source = "--fault");

@@ -72,6 +72,7 @@ struct Mission::Impl {
   planner::PlatformFootprint footprint;
   double armOffsetX = 0;
   double cruise = 0.5;
+  double fast = 0.72;  // m/s on roadmap legs with room (legSpeed)
 
   std::vector<StopTask> stops;                  // in visiting order
   std::map<std::string, std::string> stopDone;  // key -> "visited" / "skipped: ..."
@@ -97,6 +98,16 @@ struct Mission::Impl {
   double socRef = -1, timeRef = 0;
   std::vector<std::string> overlays;
   std::vector<std::pair<std::string, std::string>> skipped;
+  // Key of the next stop when the base left the bed straight for it (canLeaveBedForNext).
+  std::string leftBedFor;
+
+  // Where the simulated time goes: robot-clock seconds per phase, booked as they pass and
+  // flushed to the journal as "time.<phase>" metric deltas at every finished stop, after a
+  // recharge and at the end (a kill loses at most the unfinished stop's share).
+  std::map<std::string, double> phaseTotal, phaseFlushed;
+  std::string phase = "other";
+  std::string legContext;  // "" or the phase all base motion is booked to (battery trip, dock)
+  double phaseSince = 0;
 
   Impl(RobotInterface& r, const robots::RobotDescription& d, const worlds::LoadedWorld& w,
        Journal& j, const Referee* ref, MissionOptions o, MissionHooks h)
@@ -114,10 +125,12 @@ struct Mission::Impl {
     map = known.data.floorMap;
     if (!(opt.controlPeriod > 0 && opt.laserPeriod > 0 && opt.posePeriod > 0 &&
           opt.approachSpeed > 0 && opt.positionTolerance > 0 && opt.maxLegAttempts >= 1 &&
-          opt.lowBattery >= 0 && opt.lowBattery < opt.resumeBattery && opt.resumeBattery <= 1 &&
-          opt.batterySafety >= 1 && opt.maxPlants >= 0))
+          opt.turnRateFraction > 0 && opt.turnRateFraction <= 1 && opt.lowBattery >= 0 &&
+          opt.lowBattery < opt.resumeBattery && opt.resumeBattery <= 1 && opt.batterySafety >= 1 &&
+          opt.maxPlants >= 0))
       throw Error(ErrorCode::kInvalidArgument, "mission", "options",
                   "periods, speeds and tolerances must be > 0, maxLegAttempts >= 1, "
+                  "0 < turnRateFraction <= 1, "
                   "0 <= lowBattery < resumeBattery <= 1, batterySafety >= 1, maxPlants >= 0");
     footprint = planner::footprintOf(desc);
     roadmapOptions.footprint = footprint;
@@ -126,6 +139,7 @@ struct Mission::Impl {
     tracking.mecanum = desc.mecanum;
     tracking.limits = desc.base;
     cruise = opt.cruiseSpeed > 0 ? opt.cruiseSpeed : desc.base.cruiseSpeed;
+    fast = std::max(cruise, opt.fastSpeed > 0 ? opt.fastSpeed : 0.9 * desc.base.maxSpeed);
     armOffsetX = desc.X_Base_ArmBase.translation().x();
     harvester = std::make_unique<Harvester>(robot, desc, known, opt.harvest,
                                             [this] { return localizer->estimate(); });
@@ -244,6 +258,36 @@ struct Mission::Impl {
     log::info("mission: " + name + " " + e.detail);
   }
 
+  // ------------------------------------------------------------------ time per phase
+  void enterPhase(const std::string& next) {
+    const double t = robot.clock().now();
+    if (t > phaseSince) phaseTotal[phase] += t - phaseSince;
+    phaseSince = t;
+    phase = next;
+  }
+  // Books the time of a scope to a phase and restores the previous one (also on exceptions).
+  struct PhaseScope {
+    Impl& m;
+    std::string previous;
+    PhaseScope(Impl& impl, const std::string& p) : m(impl), previous(impl.phase) {
+      m.enterPhase(p);
+    }
+    ~PhaseScope() { m.enterPhase(previous); }
+    PhaseScope(const PhaseScope&) = delete;
+    PhaseScope& operator=(const PhaseScope&) = delete;
+  };
+  // A motion phase, unless the whole leg is booked to its purpose (battery trip, dock).
+  std::string motion(const char* kind) const { return legContext.empty() ? kind : legContext; }
+  void flushPhases() {
+    enterPhase(phase);
+    for (const auto& [name, total] : phaseTotal) {
+      const double d = total - phaseFlushed[name];
+      if (d <= 1e-9) continue;
+      journal.recordMetric(mission, "time." + name, d, now());
+      phaseFlushed[name] = total;
+    }
+  }
+
   // ------------------------------------------------------------------ localization
   void predict() {
     const Odometry od = robot.base().odometry();
@@ -282,16 +326,23 @@ struct Mission::Impl {
   }
 
   void stopBase() {
+    PhaseScope ph(*this, motion("settle"));
     robot.base().stop();
-    // Let it come to rest while keeping the filter fed.
-    for (int k = 0; k < 3; ++k)
+    // Let it come to rest while keeping the filter fed: until the odometry says it stands
+    // (the time law ends at zero speed, so usually one control period), at most 3 periods.
+    for (int k = 0; k < 3; ++k) {
       tick();
+      const Twist2D& tw = lastOdom.twist;
+      if (std::hypot(tw.vx, tw.vy) < 0.01 && std::abs(tw.wz) < 0.01) break;
+    }
   }
 
   // ------------------------------------------------------------------ base motion
   // Follows a polyline at a held heading with the tracking law closed around the estimate.
+  // kind: the phase its time is booked to ("drive", "approach", ...; after the time law:
+  // "settle").
   FollowResult follow(const std::vector<Vec2>& points, double heading, double speed,
-                      bool corridorCheck, std::optional<CorridorBlock>* block = nullptr) {
+                      bool corridorCheck, std::optional<CorridorBlock>* block, const char* kind) {
     planner::TimeLawOptions tl;
     tl.cruiseSpeed = speed;
     tl.maxAcceleration = desc.base.maxAcceleration;
@@ -300,14 +351,14 @@ struct Mission::Impl {
     tl.maxYawRate = desc.base.maxYawRate;
     const planner::BaseTrajectory traj(points, tl);
     return track([&](double t) { return traj.sample(std::min(t, traj.duration())); },
-                 traj.duration(), corridorCheck ? &points : nullptr, block);
+                 traj.duration(), corridorCheck ? &points : nullptr, block, kind);
   }
 
   // Rotation in place at the current position to `yaw` (trapezoid on the yaw angle).
   FollowResult rotateTo(double yaw) {
     const Pose2D e = localizer->estimate();
     const double d = planner::wrapAngle(yaw - e.yaw);
-    const double rate = 0.6 * desc.base.maxYawRate;
+    const double rate = opt.turnRateFraction * desc.base.maxYawRate;
     const planner::TrapezoidalProfile prof(std::abs(d), rate, desc.base.maxYawAcceleration);
     const double sign = d >= 0 ? 1.0 : -1.0;
     return track(
@@ -320,16 +371,19 @@ struct Mission::Impl {
           s.yawAcceleration = sign * prof.sdd(tc);
           return s;
         },
-        prof.duration(), nullptr, nullptr);
+        prof.duration(), nullptr, nullptr, "turn");
   }
 
   template <class Ref>
   FollowResult track(const Ref& reference, double duration, const std::vector<Vec2>* corridor,
-                     std::optional<CorridorBlock>* block) {
+                     std::optional<CorridorBlock>* block, const char* kind) {
+    PhaseScope ph(*this, motion(kind));
+    const std::string settle = motion("settle");
     double t = 0;
     predict();
     correctIfDue(true);
     while (true) {
+      if (t >= duration && phase != settle) enterPhase(settle);
       const planner::TrajectorySample ref = reference(t);
       if (correctIfDue() && corridor) {
         const Pose2D now2 = localizer->estimate();
@@ -422,7 +476,7 @@ struct Mission::Impl {
     if (best < 0 || bestD > 1.5) return;
     const Vec2 target(e.x, g.cellCenter(best).y());
     note("escape", stop, {{"why", why}, {"to", {target.x(), target.y()}}});
-    follow({Vec2(e.x, e.y), target}, e.yaw, opt.approachSpeed, false);
+    follow({Vec2(e.x, e.y), target}, e.yaw, opt.approachSpeed, false, nullptr, "escape");
   }
 
   // Drives to goal (position and heading) along the roadmap, re-planning around what it finds.
@@ -460,7 +514,8 @@ struct Mission::Impl {
         return {false, "unreachable: " + err.reason()};
       }
       std::optional<CorridorBlock> block;
-      const FollowResult r = follow(path.points, heading, cruise, true, &block);
+      const double speed = legSpeed(path.minFootprintClearance, cruise, fast);
+      const FollowResult r = follow(path.points, heading, speed, true, &block, "drive");
       if (r == FollowResult::kBlocked && block) {
         ++replans;
         addObstacle(*block, stop);
@@ -529,12 +584,16 @@ struct Mission::Impl {
 
   void recharge(const StopTask* next) {
     transition("return_to_charge", 21, next);
+    leftBedFor.clear();
+    legContext = "battery_trip";
     const LegResult r = driveLeg(dockPose(), nullptr);
+    legContext.clear();
     if (!r.ok) {
       note("charge_failed", next, {{"why", "cannot reach the dock: " + r.reason}});
       return;
     }
     transition("charging", 0, nullptr);
+    PhaseScope ph(*this, "charging");
     const double t0 = robot.clock().now();
     bool charging = false;
     while (robot.clock().now() - t0 < opt.chargeTimeout) {
@@ -558,6 +617,7 @@ struct Mission::Impl {
           {"seconds", robot.clock().now() - t0},
           {"why", charging ? "" : "the dock does not charge"}});
     resetConsumption();
+    flushPhases();
     transition("resume_after_charge", 2, next);
   }
 
@@ -596,6 +656,7 @@ struct Mission::Impl {
     }
     stopSecondsSum += robot.clock().now() - t0;
     ++stopsTimed;
+    flushPhases();
   }
 
   std::string labelFor(const StopTask& s, const std::string& harvesterLabel) const {
@@ -639,6 +700,7 @@ struct Mission::Impl {
         }
     }
     journal.recordFlower(mission, r);
+    recordPose();  // the charge used so far, for a resume after a kill
     for (const auto& o : a.overlays)
       overlays.push_back(o);
     if (a.attempts > 0) ++attempted;
@@ -647,7 +709,24 @@ struct Mission::Impl {
     progress();
   }
 
-  void visitStop(const StopTask& s) {
+  // Drives from the bed side of the previous stop straight to s (canLeaveBedForNext said so);
+  // the roadmap leg (which first escapes to the aisle line) when that does not arrive.
+  LegResult leaveBedTo(const StopTask& s) {
+    const Pose2D e = localizer->estimate();
+    std::optional<CorridorBlock> block;
+    const FollowResult r = follow({Vec2(e.x, e.y), s.X_MapStop.position()}, s.X_MapStop.theta,
+                                  cruise, true, &block, "leave_bed");
+    if (r == FollowResult::kArrived) return {true, ""};
+    ++replans;
+    if (r == FollowResult::kBlocked && block)
+      addObstacle(*block, &s);
+    else
+      note("leg_retry", &s, {{"attempt", 0}, {"why", std::string("leave bed: ") + toString(r)}});
+    return driveLeg(s.X_MapStop, &s);
+  }
+
+  // next: the stop visited after s (nullptr for the last one).
+  void visitStop(const StopTask& s, const StopTask* next) {
     const double t0 = robot.clock().now();
     PlantRecord& rec = plants[s.plantId];
     rec.status = "visiting";
@@ -658,9 +737,12 @@ struct Mission::Impl {
       finishStop(s, "skipped", s.skipReason, t0);
       return;
     }
-    transition("drive_to_stop", 2, &s);
+    const bool fromBed = leftBedFor == s.key;
+    leftBedFor.clear();
+    transition("drive_to_stop", 2, &s,
+               fromBed ? json{{"stop", s.key}, {"from_bed", true}}.dump() : std::string());
     const double tDrive = robot.clock().now();
-    const LegResult leg = driveLeg(s.X_MapStop, &s);
+    const LegResult leg = fromBed ? leaveBedTo(s) : driveLeg(s.X_MapStop, &s);
     rec.driveSeconds += robot.clock().now() - tDrive;
     if (!leg.ok) {
       transition("stop_skipped", 19, &s, json{{"stop", s.key}, {"why", leg.reason}}.dump());
@@ -677,6 +759,7 @@ struct Mission::Impl {
     const double tSurvey = robot.clock().now();
     PlantSurvey sv;
     try {
+      PhaseScope ph(*this, "survey");
       sv = harvester->survey(s.plantId, s.side);
     } catch (const Error& e) {
       sv.failure = e.what();
@@ -716,7 +799,8 @@ struct Mission::Impl {
     try {
       const planner::LateralApproach la = planner::lateralApproach(map, footprint, start, s.side);
       std::vector<Vec2> pts{start.position(), la.X_MapApproach.position()};
-      const FollowResult r = follow(pts, s.X_MapStop.theta, opt.approachSpeed, false);
+      const FollowResult r =
+          follow(pts, s.X_MapStop.theta, opt.approachSpeed, false, nullptr, "approach");
       approached = r == FollowResult::kArrived;
       rec.approached = rec.approached || approached;
       rec.approachDistance = la.travel;
@@ -733,19 +817,30 @@ struct Mission::Impl {
     } else {
       transition("harvest", 7, &s);
       try {
+        PhaseScope ph(*this, "harvest");
         harvester->harvest(s.plantId, s.side, [&](const FlowerAttempt& a) { recordAttempt(s, a); });
       } catch (const Error& err) {
         note("harvest_error", &s, {{"why", err.what()}});
         safeArm();
       }
     }
-    // Retreat to the aisle line.
+    // Retreat to the aisle line, or leave the bed straight for the next stop of this aisle.
     if (!back.empty()) {
-      transition("retreat", 8, &s);
-      const double tRetreat = robot.clock().now();
-      const FollowResult r = follow(back, s.X_MapStop.theta, opt.approachSpeed, false);
-      if (r != FollowResult::kArrived) note("retreat_incomplete", &s, {{"why", toString(r)}});
-      rec.driveSeconds += robot.clock().now() - tRetreat;
+      const Pose2D here = localizer->estimate();
+      std::string why;
+      if (opt.leaveBedDirect && next && !skipHarvest && !cancelNow() &&
+          canLeaveBedForNext(map, footprint, s, {here.x, here.y, here.yaw}, *next, 1.5, 0.005,
+                             &why)) {
+        transition("retreat", 8, &s, json{{"stop", s.key}, {"into_drive_to", next->key}}.dump());
+        leftBedFor = next->key;
+      } else {
+        transition("retreat", 8, &s, why.empty() ? "" : json{{"stop", s.key}, {"why", why}}.dump());
+        const double tRetreat = robot.clock().now();
+        const FollowResult r =
+            follow(back, s.X_MapStop.theta, opt.approachSpeed, false, nullptr, "retreat");
+        if (r != FollowResult::kArrived) note("retreat_incomplete", &s, {{"why", toString(r)}});
+        rec.driveSeconds += robot.clock().now() - tRetreat;
+      }
     }
     if (skipHarvest)
       finishStop(s, "skipped", "mission cancelled", t0);
@@ -754,6 +849,7 @@ struct Mission::Impl {
   }
 
   void safeArm() {
+    PhaseScope ph(*this, "arm_safe");
     try {
       harvester->safeState();
     } catch (const Error& e) {
@@ -826,26 +922,36 @@ struct Mission::Impl {
       transition("start", 1, nullptr,
                  json{{"stops", stops.size()}, {"plants", plants.size()}}.dump());
     }
-    predict();
-    for (int k = 0; k < 3; ++k) {
-      robot.clock().sleep(opt.laserPeriod);
+    phaseSince = robot.clock().now();
+    {
+      PhaseScope ph(*this, "localize");
       predict();
-      correctIfDue(true);
+      for (int k = 0; k < 3; ++k) {
+        robot.clock().sleep(opt.laserPeriod);
+        predict();
+        correctIfDue(true);
+      }
     }
     resetConsumption();
   }
 
   MissionResult run() {
     start();
-    for (const auto& s : stops) {
+    for (std::size_t i = 0; i < stops.size(); ++i) {
+      const StopTask& s = stops[i];
       if (stopDone.count(s.key)) continue;
       if (cancelNow()) break;
       if (s.skipReason.empty()) checkBattery(s);
+      const StopTask* next = nullptr;
+      for (std::size_t k = i + 1; k < stops.size() && !next; ++k)
+        if (!stopDone.count(stops[k].key)) next = &stops[k];
       try {
-        visitStop(s);
+        visitStop(s, next);
       } catch (const Error& e) {
         // A step that failed beyond its own recovery: record, make safe, go on.
         note("stop_error", &s, {{"why", e.what()}});
+        leftBedFor.clear();  // where the base is now is for the next leg to find out
+        legContext.clear();
         robot.base().stop();
         safeArm();
         if (!stopDone.count(s.key))
@@ -854,7 +960,10 @@ struct Mission::Impl {
     }
     // Back to the dock (21) and a safe state (22).
     transition("return_to_dock", 21, nullptr);
+    leftBedFor.clear();
+    legContext = "return_to_dock";
     LegResult home = driveLeg(dockPose(), nullptr);
+    legContext.clear();
     if (!home.ok) note("return_failed", nullptr, {{"why", home.reason}});
     safeArm();
     robot.base().stop();
@@ -862,6 +971,7 @@ struct Mission::Impl {
     robot.cutter().open();
     robot.clock().sleep(0.5);
     predict();
+    flushPhases();
     const Pose2D e = localizer->estimate();
     const auto d = dockPose();
     MissionResult res;

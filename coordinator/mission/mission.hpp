@@ -51,11 +51,22 @@ struct MissionOptions {
   Pose X_Base_Laser = Pose(Eigen::Translation3d(0.42, 0.0, 0.30));
 
   // ---- base control
-  double controlPeriod = 0.05;        // s, tracking controller + odometry prediction
-  double laserPeriod = 0.15;          // s between laser corrections (~7 Hz)
-  double posePeriod = 1.0;            // s between journaled pose samples
-  double cruiseSpeed = 0.0;           // m/s; <= 0: the robot description's cruise speed
-  double approachSpeed = 0.25;        // m/s for the lateral approach and retreat
+  double controlPeriod = 0.05;  // s, tracking controller + odometry prediction
+  double laserPeriod = 0.15;    // s between laser corrections (~7 Hz)
+  double posePeriod = 1.0;      // s between journaled pose samples
+  double cruiseSpeed = 0.0;     // m/s; <= 0: the robot description's cruise speed
+  // m/s on roadmap legs whose platform clearance allows it (legSpeed: cruise below 0.25 m of
+  // clearance, this from 0.45 m); <= 0: 0.9 x the description's maximum speed (the tracking
+  // law keeps the rest to correct errors). Set it to the cruise speed to never exceed it.
+  double fastSpeed = 0.0;
+  // m/s for the lateral approach and retreat (about 0.6 m: the base's acceleration limit, not
+  // this speed, bounds their time; 0.25 took 0.75 s longer each way).
+  double approachSpeed = 0.5;
+  // After the harvest, leave the bed straight for the next stop of the same aisle (one
+  // diagonal move) instead of retreating to the aisle line and driving on from there, when
+  // canLeaveBedForNext allows it (the platform never gets closer to an obstacle than at the bed).
+  bool leaveBedDirect = true;
+  double turnRateFraction = 0.9;      // of the maximum yaw rate for turns in place (was 0.6)
   double positionTolerance = 0.03;    // m at the end of a leg
   double headingTolerance = 0.03;     // rad
   double settleTimeout = 6.0;         // s after the time law ends

@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "core/error.hpp"
+#include "planner/base/stops.hpp"
 #include "planner/base/voronoi_roadmap.hpp"
 
 namespace fiore::coordinator {
@@ -230,6 +231,60 @@ std::optional<CorridorBlock> corridorBlocked(const std::vector<Vec2>& unexplaine
   b.polygon = {corner(t0, n0), corner(t1, n0), corner(t1, n1), corner(t0, n1)};
   b.center = corner(0.5 * (t0 + t1), 0.5 * (n0 + n1));
   return b;
+}
+
+double segmentFootprintDistance(const worlds::FloorMap& map,
+                                const planner::PlatformFootprint& footprint, const Vec2& from,
+                                const Vec2& to, double heading, double step) {
+  if (!(from.allFinite() && to.allFinite() && std::isfinite(heading) && step > 0))
+    throw Error(ErrorCode::kInvalidArgument, "mission", "segment footprint distance",
+                "needs finite end points and heading and a step > 0");
+  const double length = (to - from).norm();
+  const int n = std::max(1, static_cast<int>(std::ceil(length / step)));
+  double best = std::numeric_limits<double>::infinity();
+  for (int k = 0; k <= n; ++k) {
+    const Vec2 p = from + (to - from) * (static_cast<double>(k) / n);
+    const std::vector<Vec2> rect = footprint.corners({p.x(), p.y(), heading});
+    for (const auto& o : map.obstacles) {
+      best = std::min(best, planner::polygonDistance(rect, o.vertices));
+      if (best <= 0) return 0.0;
+    }
+  }
+  return best;
+}
+
+bool canLeaveBedForNext(const worlds::FloorMap& map, const planner::PlatformFootprint& footprint,
+                        const StopTask& current, const planner::Pose2& approachPose,
+                        const StopTask& next, double maxAlong, double tolerance, std::string* why) {
+  auto no = [&](const std::string& reason) {
+    if (why) *why = reason;
+    return false;
+  };
+  if (!next.skipReason.empty()) return no("the next stop is not drivable");
+  if (next.aisle != current.aisle) return no("the next stop is in another aisle");
+  if (std::abs(planner::wrapAngle(next.X_MapStop.theta - current.X_MapStop.theta)) > 1e-6 ||
+      std::abs(planner::wrapAngle(approachPose.theta - current.X_MapStop.theta)) > 0.05)
+    return no("the headings differ");
+  const Vec2 from = approachPose.position(), to = next.X_MapStop.position();
+  const Vec2 along(std::cos(current.X_MapStop.theta), std::sin(current.X_MapStop.theta));
+  if (std::abs((to - from).dot(along)) > maxAlong)
+    return no("the next stop is more than " + fmt(maxAlong) + " m further");
+  const double here = segmentFootprintDistance(map, footprint, from, from, approachPose.theta);
+  const double path = segmentFootprintDistance(map, footprint, from, to, approachPose.theta);
+  if (path < here - tolerance)
+    return no("the straight way comes within " + fmt(path) + " m of an obstacle (" + fmt(here) +
+              " m at the bed)");
+  return true;
+}
+
+double legSpeed(double minFootprintClearance, double cruise, double fast, double slowBelow,
+                double fastAbove) {
+  if (!(cruise > 0 && fast >= cruise && slowBelow < fastAbove && std::isfinite(fast)))
+    throw Error(ErrorCode::kInvalidArgument, "mission", "leg speed",
+                "needs 0 < cruise <= fast and slowBelow < fastAbove");
+  if (!(minFootprintClearance > slowBelow)) return cruise;  // NaN: the cautious speed
+  if (minFootprintClearance >= fastAbove) return fast;
+  return cruise + (fast - cruise) * (minFootprintClearance - slowBelow) / (fastAbove - slowBelow);
 }
 
 double returnChargeNeeded(double distance, double socPerMetre, double socPerSecond,

@@ -79,6 +79,31 @@ std::optional<CorridorBlock> corridorBlocked(const std::vector<Vec2>& unexplaine
                                              const CorridorOptions& options = {},
                                              const std::vector<std::vector<Vec2>>& ignore = {});
 
+// Smallest exact distance (planner::polygonDistance) between the platform rectangle and the
+// map's obstacles (every kind, the canopy included) along the straight segment from -> to at a
+// fixed heading, sampled every `step` metres with both ends included; 0 when it overlaps one.
+// Throws kInvalidArgument for a non-finite pose or step <= 0.
+double segmentFootprintDistance(const worlds::FloorMap& map,
+                                const planner::PlatformFootprint& footprint, const Vec2& from,
+                                const Vec2& to, double heading, double step = 0.02);
+
+// Whether the base may leave the bed side of `current` (after its lateral approach, at
+// `approachPose`) straight for the next stop instead of retreating to the aisle line first
+// and driving on from there: both stops in the same aisle with the same heading, the next one
+// drivable and at most maxAlong metres further along the aisle, and the straight segment never
+// brings the platform closer to an obstacle than it already is at the approach pose (less
+// `tolerance`). `why` (optional) gets the reason when not.
+bool canLeaveBedForNext(const worlds::FloorMap& map, const planner::PlatformFootprint& footprint,
+                        const StopTask& current, const planner::Pose2& approachPose,
+                        const StopTask& next, double maxAlong = 1.5, double tolerance = 0.005,
+                        std::string* why = nullptr);
+
+// Cruise speed for a roadmap leg: `cruise` when the platform comes within `slowBelow` m of an
+// obstacle along it (min footprint clearance), `fast` from `fastAbove` m on, linear between.
+// Throws kInvalidArgument unless 0 < cruise <= fast and slowBelow < fastAbove.
+double legSpeed(double minFootprintClearance, double cruise, double fast, double slowBelow = 0.25,
+                double fastAbove = 0.45);
+
 // State of charge the robot needs to reach the dock from a point `distance` metres of path away,
 // given a measured consumption (state of charge per metre driven and per second spent) and a
 // cruise speed; multiplied by `safety` (>= 1).

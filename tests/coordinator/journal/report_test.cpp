@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <random>
@@ -443,6 +444,21 @@ TEST(Report, JsonParsesAndCarriesTheFigures) {
   EXPECT_EQ(d["perception"]["perception.survey_ms"]["count"], 1);
   EXPECT_EQ(d["flowers"].size(), 12u);
   EXPECT_EQ(d["overlay_images"][0], "close_view_L1.png");
+  {
+    // The harvested flowers carry the times the per-flower statistics are made of.
+    std::vector<double> arm, total;
+    for (const auto& f : d["flowers"])
+      if (f.contains("arm_seconds")) {
+        // In the box by the robot's hand: ripe (harvested) or not (wrongly picked).
+        EXPECT_TRUE(f["outcome"] == "harvested" || f["outcome"] == "wrongly_picked") << f;
+        arm.push_back(f["arm_seconds"].get<double>());
+        total.push_back(f["total_seconds"].get<double>());
+      }
+    const Stat a = statOf(arm), t = statOf(total);
+    EXPECT_EQ(a.count, d["time_per_harvested_flower"]["arm"]["count"].get<int>());
+    EXPECT_DOUBLE_EQ(a.mean, d["time_per_harvested_flower"]["arm"]["mean"].get<double>());
+    EXPECT_DOUBLE_EQ(t.p95, d["time_per_harvested_flower"]["including_base"]["p95"].get<double>());
+  }
 
   const std::string text = reportText(r);
   for (const char* part :
@@ -726,4 +742,72 @@ TEST(RunPng, DefaultWorldThroughJournalAndReport) {
                      outcomeColor("harvested"), 0))
         << f.id << " " << pixelAt(img, w, 50, f.truthCenter.x(), f.truthCenter.y());
   }
+}
+
+// The mission books its simulated time to phases ("time.<phase>" metric deltas, possibly
+// several per phase and session); the report sums them, groups them, puts the sim time nobody
+// booked under "unaccounted" and keeps them out of the other metrics.
+TEST(Report, TimeByPhaseSumsTheBookedDeltasAndNamesTheRest) {
+  const std::string path = freshPath("phases.db");
+  Journal j = Journal::open(path);
+  MissionInfo info;
+  info.worldName = "phases";
+  const auto id = j.beginMission(info);
+  JournalEvent e;
+  e.state = "start";
+  e.simTime = 0;
+  j.recordEvent(id, e);
+  e.state = "done";
+  e.simTime = 100;
+  j.recordEvent(id, e);
+  std::mt19937 rng(17);
+  std::uniform_real_distribution<double> u(0.1, 1.0);
+  // Random splits of known totals into deltas, as the mission flushes them stop by stop.
+  const std::map<std::string, double> totals{{"drive", 12.5},   {"settle", 2.5},
+                                             {"survey", 20.0},  {"harvest", 55.0},
+                                             {"charging", 4.0}, {"localize", 0.5}};
+  double booked = 0;
+  for (const auto& [phase, total] : totals) {
+    double left = total;
+    while (left > 1e-9) {
+      const double d = std::min(left, u(rng) * total / 3);
+      j.recordMetric(id, "time." + phase, d, 50);
+      left -= d;
+    }
+    booked += total;
+  }
+  j.recordMetric(id, "base.replans", 2, 50);
+  const MissionReport r = buildReport(j, id, ReportInputs{});
+  ASSERT_DOUBLE_EQ(r.simSeconds, 100.0);
+  std::map<std::string, double> got;
+  for (const auto& p : r.timeByPhase)
+    got[p.phase] = p.seconds;
+  ASSERT_EQ(got.size(), totals.size() + 1) << "every phase and 'unaccounted'";
+  for (const auto& [phase, total] : totals)
+    EXPECT_NEAR(got[phase], total, 1e-9) << phase;
+  EXPECT_NEAR(got["unaccounted"], 100.0 - booked, 1e-9);
+  for (std::size_t k = 1; k < r.timeByPhase.size(); ++k)
+    EXPECT_GE(r.timeByPhase[k - 1].seconds, r.timeByPhase[k].seconds) << "largest first";
+  EXPECT_NEAR(r.timeByGroup.at("arm"), 75.0, 1e-9);
+  EXPECT_NEAR(r.timeByGroup.at("base"), 15.0, 1e-9);
+  EXPECT_NEAR(r.timeByGroup.at("battery"), 4.0, 1e-9);
+  EXPECT_NEAR(r.timeByGroup.at("localization"), 0.5, 1e-9);
+  EXPECT_NEAR(r.timeByGroup.at("other"), 100.0 - booked, 1e-9);
+  for (const auto& m : r.otherMetrics)
+    EXPECT_NE(m.name.rfind("time.", 0), 0u) << m.name << " belongs to the time by phase";
+  const json d = json::parse(reportJson(r));
+  EXPECT_NEAR(d["time_by_phase"]["harvest"]["seconds"].get<double>(), 55.0, 1e-9);
+  EXPECT_NEAR(d["time_by_phase"]["harvest"]["fraction"].get<double>(), 0.55, 1e-9);
+  EXPECT_TRUE(d["time_by_phase"]["harvest"]["per_harvested"].is_null()) << "nothing harvested";
+  EXPECT_NEAR(d["time_by_group"]["base"]["seconds"].get<double>(), 15.0, 1e-9);
+  EXPECT_TRUE(d["metrics"].contains("base.replans"));
+  EXPECT_FALSE(d["metrics"].contains("time.drive"));
+  EXPECT_NE(reportText(r).find("Where the simulated time went: arm 75 s (75 %)"), std::string::npos)
+      << reportText(r);
+  for (const char* p :
+       {"drive", "leave_bed", "settle", "approach", "retreat", "turn", "escape", "return_to_dock"})
+    EXPECT_EQ(phaseGroup(p), "base") << p;
+  EXPECT_EQ(phaseGroup("battery_trip"), "battery");
+  EXPECT_EQ(phaseGroup("survey"), "arm");
+  EXPECT_EQ(phaseGroup("something new"), "other");
 }

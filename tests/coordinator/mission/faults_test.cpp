@@ -87,6 +87,11 @@ TEST(Faults, EachFaultWithDefaultsAndValues) {
   EXPECT_TRUE(b.blockedAisle);
   EXPECT_FALSE(b.blockedAt.has_value());
   EXPECT_EQ(parseFaults({"planner-timeout"}).plannerTimeouts, kDefaultPlannerTimeouts);
+  // "none" adds nothing (`fiore run --resume --fault none` clears the journaled faults).
+  EXPECT_TRUE(parseFaults({"none"}).empty());
+  EXPECT_EQ(parseFaults({" none "}).describe(), "none");
+  const FaultPlan n = parseFaults({"none", "grasp-slip:0.2"});
+  EXPECT_DOUBLE_EQ(n.graspSlip, 0.2);
 }
 
 TEST(Faults, DescribeRoundTrips) {
@@ -151,6 +156,8 @@ TEST(Faults, MalformedStringsAreNamedErrors) {
             ErrorCode::kInvalidArgument);
   EXPECT_NE(what.find("twice"), std::string::npos) << what;
   EXPECT_EQ(codeOf([] { parseFaults({""}); }), ErrorCode::kInvalidArgument);
+  EXPECT_EQ(codeOf([] { parseFaults({"none:1"}); }, &what), ErrorCode::kInvalidArgument);
+  EXPECT_NE(what.find("'none' takes no value"), std::string::npos) << what;
 }
 
 TEST(MissionConfig, ParsesAndRejects) {

@@ -2,12 +2,14 @@
 // the return-charge estimate.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 #include <set>
 
 #include "coordinator/mission/mission_plan.hpp"
 #include "core/error.hpp"
+#include "planner/base/stops.hpp"
 #include "planner/base/voronoi_roadmap.hpp"
 #include "worlds/spec.hpp"
 #include "worlds/world.hpp"
@@ -178,4 +180,124 @@ TEST(ReturnCharge, ClosedFormAndBadInput) {
   EXPECT_THROW(returnChargeNeeded(1, 0, 0, 0.0), Error);
   EXPECT_THROW(returnChargeNeeded(1, 0, 0, 0.5, 0.5), Error);
   EXPECT_THROW(returnChargeNeeded(std::nan(""), 0, 0, 0.5), Error);
+}
+
+// Against the closed form for axis-aligned rectangles (the gap per axis, hypot of the positive
+// ones), in randomly rotated and shifted frames: the rectangle distance is invariant.
+TEST(SegmentFootprintDistance, MatchesTheRectangleGapAlongTheSegment) {
+  std::mt19937_64 rng(23);
+  std::uniform_real_distribution<double> ang(-3.1, 3.1), off(-4, 4), u(-2.0, 2.0), sz(0.1, 1.0);
+  const planner::PlatformFootprint fp;  // 0.80 x 0.56
+  int overlapping = 0, clear = 0;
+  for (int trial = 0; trial < 60; ++trial) {
+    const double a = ang(rng);
+    const Vec2 o(off(rng), off(rng));
+    auto T = [&](const Vec2& p) { return Vec2(o + rot(p, a)); };
+    const Vec2 c(u(rng), u(rng));
+    const Vec2 half(sz(rng), sz(rng));
+    worlds::FloorMap map;
+    worlds::MapPolygon box;
+    box.name = "box";
+    box.kind = "tub";
+    box.vertices = {T(c - half), T({c.x() + half.x(), c.y() - half.y()}), T(c + half),
+                    T({c.x() - half.x(), c.y() + half.y()})};
+    map.obstacles.push_back(box);
+    const Vec2 from(u(rng) + 2.5, u(rng)), to(u(rng) + 2.5, u(rng));
+    auto gap = [&](const Vec2& p) {
+      const double gx = std::abs(p.x() - c.x()) - half.x() - 0.5 * fp.length;
+      const double gy = std::abs(p.y() - c.y()) - half.y() - 0.5 * fp.width;
+      return std::hypot(std::max(0.0, gx), std::max(0.0, gy));
+    };
+    double fine = 1e9;
+    for (int k = 0; k <= 4000; ++k)
+      fine = std::min(fine, gap(from + (to - from) * (k / 4000.0)));
+    const double step = 0.02;
+    const double got = segmentFootprintDistance(map, fp, T(from), T(to), a, step);
+    // The sampled minimum is never below the true one and at most one step above it.
+    EXPECT_GE(got, fine - 1e-9) << trial;
+    EXPECT_LE(got, fine + step) << trial;
+    (fine == 0 ? overlapping : clear)++;
+    if (fine == 0) {
+      EXPECT_EQ(got, 0.0) << trial;
+    }
+    // A single point: exactly the closed form.
+    EXPECT_NEAR(segmentFootprintDistance(map, fp, T(from), T(from), a), gap(from), 1e-9);
+  }
+  EXPECT_GT(overlapping, 0);
+  EXPECT_GT(clear, 0);
+  worlds::FloorMap empty;
+  EXPECT_TRUE(std::isinf(segmentFootprintDistance(empty, fp, {0, 0}, {1, 0}, 0)));
+  EXPECT_THROW(segmentFootprintDistance(empty, fp, {0, 0}, {1, 0}, 0, 0.0), Error);
+  EXPECT_THROW(segmentFootprintDistance(empty, fp, {std::nan(""), 0}, {1, 0}, 0), Error);
+}
+
+// After the lateral approach of a stop, straight to the next one of the same aisle: allowed
+// when that moves away from the bed, refused (with a reason) otherwise.
+TEST(LeaveBed, StraightToTheNextStopOnlyWhenItGetsNoCloserToAnything) {
+  const worlds::WorldData w = smallWorld(2, 5);
+  const planner::VoronoiRoadmap roadmap(w.floorMap);
+  auto stops = planStops(roadmap, w, kArm);
+  const auto order = orderStops(stops, w.floorMap, kArm);
+  const planner::PlatformFootprint fp;
+  int allowed = 0, otherAisle = 0;
+  for (std::size_t k = 0; k + 1 < order.size(); ++k) {
+    const StopTask& s = stops[order[k]];
+    const StopTask& next = stops[order[k + 1]];
+    const planner::LateralApproach la =
+        planner::lateralApproach(w.floorMap, fp, s.X_MapStop, s.side);
+    std::string why;
+    const bool ok = canLeaveBedForNext(w.floorMap, fp, s, la.X_MapApproach, next, 1.5, 0.005, &why);
+    if (next.aisle != s.aisle) {
+      EXPECT_FALSE(ok);
+      EXPECT_NE(why.find("another aisle"), std::string::npos) << why;
+      ++otherAisle;
+      continue;
+    }
+    EXPECT_TRUE(ok) << s.key << " -> " << next.key << ": " << why;
+    allowed += ok;
+    // The straight way is as clear as the bed side (it moves away from the bed).
+    const double here = segmentFootprintDistance(w.floorMap, fp, la.X_MapApproach.position(),
+                                                 la.X_MapApproach.position(), s.X_MapStop.theta);
+    EXPECT_GE(segmentFootprintDistance(w.floorMap, fp, la.X_MapApproach.position(),
+                                       next.X_MapStop.position(), s.X_MapStop.theta),
+              here - 0.005);
+    // Too far along, not drivable, another heading, or a goal closer to the bed: refused.
+    const double along = std::abs(next.X_MapStop.x - la.X_MapApproach.x);
+    if (along > 0.05) {  // (the other bed's plant of the same column is 0 m along)
+      EXPECT_FALSE(canLeaveBedForNext(w.floorMap, fp, s, la.X_MapApproach, next, along - 0.01));
+    }
+    StopTask bad = next;
+    bad.skipReason = "blocked";
+    EXPECT_FALSE(canLeaveBedForNext(w.floorMap, fp, s, la.X_MapApproach, bad));
+    bad = next;
+    bad.X_MapStop.theta += 3.14159265358979323846;
+    EXPECT_FALSE(canLeaveBedForNext(w.floorMap, fp, s, la.X_MapApproach, bad));
+    bad = next;
+    const Vec2 toBed = (la.X_MapApproach.position() - s.X_MapStop.position()).normalized();
+    bad.X_MapStop.x = la.X_MapApproach.x + 0.05 * toBed.x() + 0.3 * std::cos(s.X_MapStop.theta);
+    bad.X_MapStop.y = la.X_MapApproach.y + 0.05 * toBed.y();
+    why.clear();
+    EXPECT_FALSE(canLeaveBedForNext(w.floorMap, fp, s, la.X_MapApproach, bad, 1.5, 0.005, &why));
+    EXPECT_NE(why.find("comes within"), std::string::npos) << why;
+  }
+  EXPECT_GT(allowed, 10);
+  EXPECT_GT(otherAisle, 0);
+}
+
+TEST(LegSpeed, CruiseNearObstaclesFastWithRoomLinearBetween) {
+  EXPECT_DOUBLE_EQ(legSpeed(0.10, 0.5, 0.72), 0.5);
+  EXPECT_DOUBLE_EQ(legSpeed(0.25, 0.5, 0.72), 0.5);
+  EXPECT_DOUBLE_EQ(legSpeed(0.45, 0.5, 0.72), 0.72);
+  EXPECT_DOUBLE_EQ(legSpeed(3.0, 0.5, 0.72), 0.72);
+  EXPECT_NEAR(legSpeed(0.35, 0.5, 0.72), 0.61, 1e-12);
+  EXPECT_DOUBLE_EQ(legSpeed(std::nan(""), 0.5, 0.72), 0.5);  // unknown: cautious
+  double last = 0;
+  for (double c = -0.1; c < 1.0; c += 0.01) {
+    const double v = legSpeed(c, 0.5, 0.72);
+    EXPECT_GE(v, last);
+    last = v;
+  }
+  EXPECT_THROW(legSpeed(1, 0.0, 0.72), Error);
+  EXPECT_THROW(legSpeed(1, 0.8, 0.72), Error);
+  EXPECT_THROW(legSpeed(1, 0.5, 0.72, 0.5, 0.5), Error);
 }

@@ -10,6 +10,7 @@
 
 #include <fcntl.h>
 
+#include <algorithm>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
@@ -301,11 +302,18 @@ TEST(MissionScenario, BadInputIsAClearError) {
   EXPECT_NE(e4.find("resume"), std::string::npos) << e4;
 }
 
+// Killed (-9) after its first harvested flower and resumed: no stop visited twice, no outcome
+// lost, the battery continues from the journaled charge (a small battery makes the drain
+// visible), and faults given on the resume replace the journaled ones (no faults at first,
+// forced planner timeouts after) while the planned settings cannot change.
 TEST(MissionScenario, KillNineAndResume) {
   const fs::path out = scratch() / "resume";
   fs::create_directories(out);
+  const fs::path cfg = scratch() / "resume_battery.json";
+  std::ofstream(cfg) << R"({"battery": {"capacity_wh": 40.0}})";
   const std::vector<std::string> args{
-      "run", "--world", worldDir().string(), "--out", out.string(), "--seed", "5", "--quiet"};
+      "run",    "--world", worldDir().string(), "--out",    out.string(),
+      "--seed", "5",       "--quiet",           "--config", cfg.string()};
   const pid_t pid = spawn(args, out / "first");
   ASSERT_GT(pid, 0);
   // Kill once the journal holds a flower outcome (or a finished stop) and the run is not over.
@@ -346,8 +354,28 @@ TEST(MissionScenario, KillNineAndResume) {
   }
   ASSERT_TRUE(killed) << "the mission ended before an outcome was journaled";
   ASSERT_FALSE(flowersBefore.empty());
-  const pid_t pid2 = spawn({"run", "--resume", "--out", out.string(), "--quiet"}, out / "second");
+  // What the mission was planned with cannot change on a resume.
+  const pid_t bad =
+      spawn({"run", "--resume", "--out", out.string(), "--quiet", "--seed", "6"}, out / "bad_seed");
+  EXPECT_EQ(waitExit(bad), 3);
+  EXPECT_NE(readText(out / "bad_seed.err").find("started with seed 5"), std::string::npos)
+      << readText(out / "bad_seed.err");
+  double batteryAtKill = -1;
+  {
+    coordinator::JournalOptions o;
+    o.readOnly = true;
+    auto j = coordinator::Journal::open(jpath.string(), o);
+    const auto rs = j.resumeState(j.missions().back().id);
+    ASSERT_TRUE(rs.lastPose.has_value());
+    batteryAtKill = rs.lastPose->battery;
+  }
+  ASSERT_LT(batteryAtKill, 0.995) << "the first session drained too little to tell";
+  const pid_t pid2 =
+      spawn({"run", "--resume", "--out", out.string(), "--quiet", "--fault", "planner-timeout:2"},
+            out / "second");
   ASSERT_EQ(waitExit(pid2), 0) << readText(out / "second.err");
+  const std::string err2 = readText(out / "second.err");
+  EXPECT_NE(err2.find("resume: faults planner-timeout:2 (were none)"), std::string::npos) << err2;
   const json rep = json::parse(readText(out / "report.json"));
   EXPECT_EQ(rep["sessions"], 2);
   EXPECT_EQ(rep["status"], "finished");
@@ -356,6 +384,20 @@ TEST(MissionScenario, KillNineAndResume) {
   o.readOnly = true;
   auto j = coordinator::Journal::open(jpath.string(), o);
   const auto id = j.missions().back().id;
+  {
+    SCOPED_TRACE("the battery: the second session starts with the charge the first one left");
+    const auto poses = j.poses(id);
+    const auto first2 =
+        std::find_if(poses.begin(), poses.end(),
+                     [](const coordinator::PoseSample& p) { return p.session == 2; });
+    ASSERT_NE(first2, poses.end());
+    EXPECT_NEAR(first2->battery, batteryAtKill, 0.002);
+  }
+  {
+    SCOPED_TRACE("faults given on the resume: journaled and applied in the second session");
+    // (Whether a forced plan times out depends on OMPL: a free direct edge succeeds at once.)
+    EXPECT_EQ(j.value(id, "faults").value_or(""), R"(["planner-timeout:2"])");
+  }
   // No stop finished before the kill was driven to again in the second session.
   for (const auto& e : j.events(id)) {
     if (e.session != 2 || e.state != "drive_to_stop") continue;
