@@ -169,6 +169,8 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   twinRosCmd->add_option("--cmd-vel-timeout", tros.cmdVelTimeout, "Driver watchdog, s")
       ->capture_default_str();
+  twinRosCmd->add_flag("--sim-time", tros.simTime, "Publish /clock, set /use_sim_time");
+  twinRosCmd->add_option("--state", tros.statePath, "State file: written, restored if present");
 
   // fiore serve / fiore call
   ServeOptions serveOpt;
@@ -255,6 +257,8 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::Range(1, 10000));
   pevCmd->add_option("--seed", pev.seed, "Worlds and views seed")->capture_default_str();
+  pevCmd->add_option("--seeds", pev.seeds,
+                     "Seed set: tune (1-5), test (held-out 101-105), A-B, a,b");
   pevCmd->add_option("--out", pev.outDir, "Overlay PNGs and worlds")->capture_default_str();
   pevCmd->add_option("--config", pev.config, "thesis, fiore or both")
       ->capture_default_str()
