@@ -62,6 +62,18 @@ const char* toString(PlanErrorCode c) {
 
 namespace {
 
+// A tool pose drawn inside the goal's tolerances: position in the box of half-width
+// positionTolerance / sqrt(3) per axis, orientation within orientationTolerance about a random
+// axis.
+Pose withinTolerance(const PlanGoal& G, std::mt19937_64& rng,
+                     std::uniform_real_distribution<double>& u) {
+  Pose X = G.X_MapTip;
+  X.translation() += G.positionTolerance * Vec3(u(rng), u(rng), u(rng)) / std::sqrt(3.0);
+  const Vec3 axis = Vec3(u(rng), u(rng), u(rng)).normalized();
+  X.linear() = Eigen::AngleAxisd(G.orientationTolerance * std::abs(u(rng)), axis) * X.linear();
+  return X;
+}
+
 using Clock = std::chrono::steady_clock;
 
 // Validity of a group configuration: the rest of the robot stays as in the start state. The
@@ -599,14 +611,8 @@ MotionPlanResponse ArmPlanner::plan(const MotionPlanRequest& req, CollisionWorks
     for (int k = 0; k <= options_.tolerance_samples && goals.empty(); ++k) {
       if (k == 1 && lazy) break;  // the deferred ones first
       if (cancellable && cancelled()) return preempted("while solving the goal pose's IK");
-      Pose X_MapTip = G.X_MapTip;
-      if (k > 0) {  // inside the tolerance box / cone, only when the exact pose gives nothing
-        X_MapTip.translation() +=
-            G.positionTolerance * Vec3(u(rng), u(rng), u(rng)) / std::sqrt(3.0);
-        const Vec3 axis = Vec3(u(rng), u(rng), u(rng)).normalized();
-        X_MapTip.linear() =
-            Eigen::AngleAxisd(G.orientationTolerance * std::abs(u(rng)), axis) * X_MapTip.linear();
-      }
+      // Inside the tolerance box / cone, only when the exact pose gives nothing.
+      const Pose X_MapTip = k > 0 ? withinTolerance(G, rng, u) : G.X_MapTip;
       for (const Eigen::VectorXd& q : ik_(X_MapChainBase.inverse() * X_MapTip)) {
         if (q.size() != n || !inBounds(q)) continue;
         ++solutions;
@@ -620,12 +626,7 @@ MotionPlanResponse ArmPlanner::plan(const MotionPlanRequest& req, CollisionWorks
       return fail(PlanErrorCode::kNoIkSolution, "no IK solution for the goal pose", t0);
     sampleTolerance = [&, X_MapChainBase, rng, u]() mutable {
       for (int k = 1; k <= options_.tolerance_samples && goals.empty(); ++k) {
-        Pose X_MapTip = G.X_MapTip;
-        X_MapTip.translation() +=
-            G.positionTolerance * Vec3(u(rng), u(rng), u(rng)) / std::sqrt(3.0);
-        const Vec3 axis = Vec3(u(rng), u(rng), u(rng)).normalized();
-        X_MapTip.linear() =
-            Eigen::AngleAxisd(G.orientationTolerance * std::abs(u(rng)), axis) * X_MapTip.linear();
+        const Pose X_MapTip = withinTolerance(G, rng, u);
         for (const Eigen::VectorXd& q : ik_(X_MapChainBase.inverse() * X_MapTip)) {
           if (q.size() == n && inBounds(q) && valid(q)) goals.push_back(q);
         }
