@@ -65,7 +65,11 @@ struct MissionOptions {
   // After the harvest, leave the bed straight for the next stop of the same aisle (one
   // diagonal move) instead of retreating to the aisle line and driving on from there, when
   // canLeaveBedForNext allows it (the platform never gets closer to an obstacle than at the bed).
-  bool leaveBedDirect = true;
+  // Off by default: with an obstacle dropped on the catwalk ahead (blocked-aisle fault) the
+  // diagonal leg ends overlapping the detected obstacle and the return to the dock is then
+  // unreachable (MissionScenario.BlockedAisleIsDetectedAndReplanned fails every run with it on).
+  // The diagonal leg must check the corridor against newly detected obstacles before this is on.
+  bool leaveBedDirect = false;
   double turnRateFraction = 0.9;      // of the maximum yaw rate for turns in place (was 0.6)
   double positionTolerance = 0.03;    // m at the end of a leg
   double headingTolerance = 0.03;     // rad
