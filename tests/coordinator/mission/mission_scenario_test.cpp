@@ -197,9 +197,15 @@ TEST(MissionScenario, SmallGreenhouseEndToEnd) {
 // class would multiply the suite's time); each class is checked for its own evidence of the
 // fault and of the recovery. Two plants (four stops) are enough to meet every fault.
 TEST(MissionScenario, ArmFaultsGraspSlipCutFailurePlannerTimeoutRecover) {
-  const MissionRun& r =
-      runMission("arm_faults", {"--max-plants", "3", "--fault", "grasp-slip:0.5", "--fault",
-                                "cut-failure:0.4", "--fault", "planner-timeout:3"});
+  // Cut failures get their own run: sharing one, a failed cut leaves no carry for the slip to
+  // show in, and a slip-free run leaves no cut to fail (one of the two was missing in 5 of 6
+  // runs of the shared version).
+  const MissionRun& r = runMission("arm_faults", {"--max-plants", "3", "--fault", "grasp-slip:0.5",
+                                                  "--fault", "planner-timeout:3"});
+  const MissionRun& cuts =
+      runMission("cut_faults", {"--max-plants", "3", "--fault", "cut-failure:0.8"});
+  expectEndedAtDock(cuts);
+  expectSound(cuts);
   expectEndedAtDock(r);
   expectSound(r);
   {
@@ -212,8 +218,9 @@ TEST(MissionScenario, ArmFaultsGraspSlipCutFailurePlannerTimeoutRecover) {
         << r.report.dump(2);
   }
   {
+    // 0.8: a run whose two or three cuts all succeed (no retry to see) is about 1 % likely.
     SCOPED_TRACE("cut failure: the harvester cuts again");
-    EXPECT_GT(metric(r.report, "metrics", "harvest.cut_retries"), 0) << r.report["metrics"];
+    EXPECT_GT(metric(cuts.report, "metrics", "harvest.cut_retries"), 0) << cuts.report["metrics"];
   }
   {
     // The first three plans get 0.1 ms each; one whose direct edge is free still succeeds in
