@@ -941,8 +941,11 @@ struct Harvester::Impl {
       // A re-grasp after a miss reaches deeper, then shallower: the jaws missed the peduncle in
       // the approach direction (the close view's depth error), nothing else changed.
       static constexpr double kRegraspDepth[] = {0.0, 0.012, -0.012};
-      const std::string r =
-          graspAndCut(a, cut, axis, viewDir, object, opt.graspDepth + kRegraspDepth[grasp % 3]);
+      const double depth = opt.graspDepth + kRegraspDepth[grasp % 3];
+      std::string r = graspAndCut(a, cut, axis, viewDir, object, depth, 0.08);
+      // Every 8 cm straight approach blocked (a leaf-free line is rarely the issue: stems, tubs
+      // and other blooms are): a pre-grasp half as far out needs half the free line.
+      if (r == "approach_blocked") r = graspAndCut(a, cut, axis, viewDir, object, depth, 0.04);
       if (r.empty()) {
         a.result = "harvested";
         a.reason.clear();
@@ -960,10 +963,10 @@ struct Harvester::Impl {
     }
   }
 
-  // One grasp-cut-drop cycle. "" on success, else the reason.
+  // One grasp-cut-drop cycle from a pre-grasp dPre behind the grasp. "" on success, else the
+  // reason.
   std::string graspAndCut(FlowerAttempt& a, const Vec3& cut, const Vec3& axis, const Vec3& viewDir,
-                          const std::string& object, double depth) {
-    const double dPre = 0.08;
+                          const std::string& object, double depth, double dPre) {
     const planner::RobotState s0 = state();
     const Pose X_MapArm = X_Map_ArmBase();
     const Vec3 shoulder = X_MapArm.translation();
