@@ -3,8 +3,6 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <cstdio>
-#include <cstdlib>
 #include <filesystem>
 #include <limits>
 #include <map>
@@ -432,14 +430,6 @@ struct Harvester::Impl {
           X_Map_Camera.linear() * Eigen::AngleAxisd(roll, Vec3::UnitZ()).toRotationMatrix();
       for (const auto& sol : kin.inverse(X_ArmMap * toolForCamera(X))) {
         const double t = moveTime(qNow, sol.q);
-        if (std::getenv("FIORE_HARVEST_IKDEBUG")) {
-          char buf[200];
-          std::snprintf(buf, sizeof buf,
-                        "camera ik roll %d t %.2f q %.2f %.2f %.2f %.2f %.2f %.2f %s", k, t,
-                        sol.q[0], sol.q[1], sol.q[2], sol.q[3], sol.q[4], sol.q[5],
-                        inCollision(withArm(s, sol.q), a) ? "COLLIDES" : "free");
-          log::debug(buf);
-        }
         if (t >= bestT || inCollision(withArm(s, sol.q), a)) continue;
         bestT = t;
         best = Eigen::VectorXd(sol.q);

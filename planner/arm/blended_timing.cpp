@@ -155,6 +155,10 @@ JointTrajectory sampleAll(const std::vector<Piece>& pieces, const std::vector<st
     p.time_from_start = t;
     traj.points.push_back(std::move(p));
   };
+  std::size_t count = 1;
+  for (const Piece& p : pieces)
+    count += static_cast<std::size_t>(std::ceil((p.end() - p.start()) / period)) + 1;
+  traj.points.reserve(count);
   const Eigen::VectorXd zero = Eigen::VectorXd::Zero(q0.size());
   push(q0, zero, zero, 0.0);
   double offset = 0;
