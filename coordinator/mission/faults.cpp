@@ -14,7 +14,7 @@ namespace {
 
 const char* const kFaultNames =
     "grasp-slip, cut-failure, false-positive, frame-drop, odometry-drift, blocked-aisle, "
-    "planner-timeout";
+    "planner-timeout, none (clears the faults, e.g. on a resume)";
 
 std::string trim(const std::string& s) {
   const auto b = s.find_first_not_of(" \t");
