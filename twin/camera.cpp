@@ -1,10 +1,18 @@
 // Scene upload, per-frame poses, lighting from the world spec, depth noise.
 #include "twin/camera.hpp"
 
+#include <pthread.h>
+#include <time.h>
+
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <condition_variable>
+#include <exception>
+#include <functional>
 #include <map>
+#include <mutex>
+#include <thread>
 #include <tuple>
 #include <utility>
 
@@ -89,6 +97,83 @@ class DepthNoise {
   std::uint64_t s_[4];
 };
 
+// One thread that owns the OSMesa context: every GL call (context creation, render, the
+// context's destruction) runs on it, one job at a time; post() returns at once, wait() blocks
+// until the job is done and rethrows what it threw.
+class RenderThread {
+ public:
+  RenderThread() : thread_([this] { loop(); }) {}
+  ~RenderThread() {
+    {
+      std::lock_guard<std::mutex> l(m_);
+      stop_ = true;
+    }
+    cv_.notify_all();
+    thread_.join();
+  }
+  void post(std::function<void()> job) {
+    wait();
+    {
+      std::lock_guard<std::mutex> l(m_);
+      job_ = std::move(job);
+      pending_ = true;
+    }
+    cv_.notify_all();
+  }
+  void wait() {
+    std::unique_lock<std::mutex> l(m_);
+    done_.wait(l, [&] { return !pending_; });
+    if (error_) {
+      std::exception_ptr e = error_;
+      error_ = nullptr;
+      std::rethrow_exception(e);
+    }
+  }
+  void run(std::function<void()> job) {
+    post(std::move(job));
+    wait();
+  }
+  // CPU seconds this thread has used (0 where the clock is unavailable).
+  double cpuSeconds() {
+    clockid_t id;
+    timespec ts{};
+    if (pthread_getcpuclockid(thread_.native_handle(), &id) != 0 || clock_gettime(id, &ts) != 0)
+      return 0.0;
+    return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+  }
+
+ private:
+  void loop() {
+    for (;;) {
+      std::function<void()> job;
+      {
+        std::unique_lock<std::mutex> l(m_);
+        cv_.wait(l, [&] { return pending_ || stop_; });
+        if (!pending_) return;
+        job = std::move(job_);
+      }
+      std::exception_ptr error;
+      try {
+        job();
+      } catch (...) {
+        error = std::current_exception();
+      }
+      {
+        std::lock_guard<std::mutex> l(m_);
+        error_ = error;
+        pending_ = false;
+      }
+      done_.notify_all();
+    }
+  }
+  std::mutex m_;
+  std::condition_variable cv_, done_;
+  std::function<void()> job_;
+  bool pending_ = false, stop_ = false;
+  std::exception_ptr error_;
+  std::thread thread_;
+};
+
 }  // namespace
 
 struct TwinCamera::Impl {
@@ -107,8 +192,45 @@ struct TwinCamera::Impl {
   std::map<const TriangleMesh*, int> meshCache;
   std::map<std::tuple<int, double, double, double, double, double>, int> primCache;
 
+  std::unique_ptr<RenderThread> thread;  // owns r's GL context (CameraOptions::renderThread)
+  RgbdImage pending;                     // startCapture's image (metadata), until finished
+  bool inFlight = false;
+
   Impl(Twin& t, std::unique_ptr<render::Renderer> rr, const CameraOptions& o)
-      : twin(t), r(std::move(rr)), opt(o), noise(o.seed) {}
+      : twin(t), r(std::move(rr)), opt(o), noise(o.seed) {
+    if (!r) {
+      if (opt.renderThread) {
+        thread = std::make_unique<RenderThread>();
+        thread->run([this] { r = render::makeOsmesaRenderer(); });
+      } else {
+        r = render::makeOsmesaRenderer();
+      }
+    }
+  }
+  ~Impl() {
+    if (!thread) return;
+    try {
+      thread->wait();
+    } catch (...) {  // a failed frame nobody collected: the context goes anyway
+    }
+    try {
+      thread->run([this] { r.reset(); });
+    } catch (...) {
+    }
+  }
+
+  // Renderer state (poses, meshes, frames, the noise stream) is touched only while the render
+  // thread is idle.
+  void idle() {
+    if (thread) thread->wait();
+  }
+  // Runs a job with the GL context: on the render thread (blocking) or here.
+  void withContext(const std::function<void()>& job) {
+    if (thread)
+      thread->run(job);
+    else
+      job();
+  }
 
   // Uploads the visual items not uploaded yet and applies visibility changes (runtime
   // obstacles, split peduncles): the twin's item list only grows.
@@ -142,15 +264,29 @@ struct TwinCamera::Impl {
                                          s.size.z(), s.radius, s.length);
         auto it = primCache.find(key);
         if (it == primCache.end()) {
-          render::MeshData md;
-          switch (s.type) {
-            case ShapeType::kBox: md = render::boxMesh(s.size); break;
-            case ShapeType::kCylinder: md = render::cylinderMesh(s.radius, s.length); break;
-            case ShapeType::kSphere: md = render::sphereMesh(s.radius); break;
-            case ShapeType::kCapsule: md = render::capsuleMesh(s.radius, s.length); break;
-            case ShapeType::kMesh: break;
+          auto tessellate = [&](int segments) {
+            switch (s.type) {
+              case ShapeType::kBox: return render::boxMesh(s.size);
+              case ShapeType::kCylinder: return render::cylinderMesh(s.radius, s.length, segments);
+              case ShapeType::kSphere: return render::sphereMesh(s.radius, segments);
+              case ShapeType::kCapsule: return render::capsuleMesh(s.radius, s.length, segments);
+              case ShapeType::kMesh: break;
+            }
+            return render::MeshData{};
+          };
+          const int exact = r->addMesh(tessellate(16));
+          it = primCache.emplace(key, exact).first;
+          if (s.type != ShapeType::kBox && opt.levelOfDetail) {
+            // Round shapes far away: fewer segments around, where the chord's sag r (1 -
+            // cos(pi / n)) stays under half a pixel: 8 below 6.6 px of projected radius, 4
+            // below 1.7 px (stems, strings and peduncles down the aisle). Near ones stay exact.
+            int finer = exact;
+            for (const auto& [segments, pixels] : {std::pair{8, 6.6}, std::pair{4, 1.7}}) {
+              const int coarse = r->addMesh(tessellate(segments));
+              r->setLevelOfDetail(finer, coarse, s.radius, pixels);
+              finer = coarse;
+            }
           }
-          it = primCache.emplace(key, r->addMesh(md)).first;
         }
         mesh = it->second;
       }
@@ -232,8 +368,7 @@ CameraIntrinsics toIntrinsics(const robots::PinholeIntrinsics& p) {
 
 TwinCamera::TwinCamera(Twin& twin, std::unique_ptr<render::Renderer> renderer,
                        const CameraOptions& options)
-    : impl_(std::make_unique<Impl>(
-          twin, renderer ? std::move(renderer) : render::makeOsmesaRenderer(), options)) {
+    : impl_(std::make_unique<Impl>(twin, std::move(renderer), options)) {
   impl_->upload();
 }
 TwinCamera::~TwinCamera() = default;
@@ -278,15 +413,17 @@ render::Lighting TwinCamera::lighting(bool* flashUsed) const {
 void TwinCamera::renderView(const Pose& X_Map_Optical, const CameraIntrinsics& K, double nearClip,
                             double farClip, render::Frame& frame, bool color, bool depth, bool ids,
                             bool noisy) {
-  impl_->updatePoses();
+  auto& I = *impl_;
+  I.idle();
+  I.updatePoses();
   render::View v;
   v.X_Map_Optical = X_Map_Optical;
   v.intrinsics = K;
   v.nearClip = nearClip;
   v.farClip = farClip;
   v.lighting = lighting();
-  impl_->r->render(v, frame, color, depth, ids);
-  if (depth && noisy) impl_->applyNoise(frame);
+  I.withContext([&] { I.r->render(v, frame, color, depth, ids); });
+  if (depth && noisy) I.applyNoise(frame);
 }
 
 RgbdImage TwinCamera::capture() {
@@ -296,8 +433,19 @@ RgbdImage TwinCamera::capture() {
 }
 
 void TwinCamera::capture(RgbdImage& img) {
+  startCapture();
+  finishCapture(img);
+}
+
+void TwinCamera::startCapture() {
   auto& I = *impl_;
+  if (I.inFlight)
+    throw Error(ErrorCode::kInvalidArgument, "twin camera", "startCapture",
+                "the previous capture has not been collected with finishCapture()");
+  I.idle();
+  I.updatePoses();
   const auto& cam = I.twin.robot().camera;
+  RgbdImage& img = I.pending;
   img.stamp = I.twin.time();
   img.colorFrame = cam.color.frame;
   img.depthFrame = cam.depth.frame;
@@ -305,20 +453,69 @@ void TwinCamera::capture(RgbdImage& img) {
   img.depthIntrinsics = depthIntrinsics();
   img.X_Map_ColorOptical = I.twin.X_Map_ColorOptical();
   img.X_Map_DepthOptical = I.twin.X_Map_DepthOptical();
-  lighting(&img.flashUsed);
-  renderView(img.X_Map_ColorOptical, img.colorIntrinsics, cam.colorNear, cam.colorFar, I.colorFrame,
-             true, false, I.opt.instanceIds, false);
-  if (!I.opt.instanceIds) I.colorFrame.ids.clear();
+  render::View vc, vd;
+  vc.lighting = vd.lighting = lighting(&img.flashUsed);
+  vc.X_Map_Optical = img.X_Map_ColorOptical;
+  vc.intrinsics = img.colorIntrinsics;
+  vc.nearClip = cam.colorNear;
+  vc.farClip = cam.colorFar;
   // Depth: clip a little beyond the valid range, then the range gate inside the noise model.
-  renderView(img.X_Map_DepthOptical, img.depthIntrinsics, 0.05, cam.depthMaxRange + 1.0,
-             I.depthFrame, false, true, false, true);
+  vd.X_Map_Optical = img.X_Map_DepthOptical;
+  vd.intrinsics = img.depthIntrinsics;
+  vd.nearClip = 0.05;
+  vd.farClip = cam.depthMaxRange + 1.0;
+  // The depth noise of a capture depends on the seed and the twin's step only, not on how many
+  // frames came before: a mission that takes one capture more or less (a retry, a timing
+  // difference) still sees the same noise in every later frame.
+  I.noise = DepthNoise(
+      I.opt.seed ^ (0xD1B54A32D192ED03ull * static_cast<std::uint64_t>(I.twin.stepCount() + 1)));
+  // The job reads only the renderer's copy of the scene (poses set above), its own frames and
+  // the noise stream: the twin may step on meanwhile.
+  auto job = [&I, vc, vd] {
+    I.r->render(vc, I.colorFrame, true, false, I.opt.instanceIds);
+    if (!I.opt.instanceIds) I.colorFrame.ids.clear();
+    I.r->render(vd, I.depthFrame, false, true, false);
+    I.applyNoise(I.depthFrame);
+  };
+  I.inFlight = true;
+  if (I.thread)
+    I.thread->post(job);
+  else
+    job();
+}
+
+void TwinCamera::finishCapture(RgbdImage& img) {
+  auto& I = *impl_;
+  if (!I.inFlight)
+    throw Error(ErrorCode::kInvalidArgument, "twin camera", "finishCapture",
+                "no capture in flight: call startCapture() first");
+  I.inFlight = false;
+  I.idle();  // rethrows the render thread's error, if any
+  const RgbdImage& p = I.pending;
+  img.stamp = p.stamp;
+  img.colorFrame = p.colorFrame;
+  img.depthFrame = p.depthFrame;
+  img.colorIntrinsics = p.colorIntrinsics;
+  img.depthIntrinsics = p.depthIntrinsics;
+  img.X_Map_ColorOptical = p.X_Map_ColorOptical;
+  img.X_Map_DepthOptical = p.X_Map_DepthOptical;
+  img.flashUsed = p.flashUsed;
   // Hand the buffers over instead of copying them: the frames get the image's old ones, which
   // the next capture refills (allocation-free when the caller keeps its image).
   std::swap(img.color, I.colorFrame.rgb);
   std::swap(img.depth, I.depthFrame.depth);
 }
 
+bool TwinCamera::captureInFlight() const {
+  return impl_->inFlight;
+}
+
+double TwinCamera::renderThreadCpuSeconds() const {
+  return impl_->thread ? impl_->thread->cpuSeconds() : 0.0;
+}
+
 const std::vector<std::uint32_t>& TwinCamera::lastInstanceIds() const {
+  impl_->idle();
   return impl_->colorFrame.ids;
 }
 const std::vector<std::string>& TwinCamera::instanceNames() const {

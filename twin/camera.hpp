@@ -18,6 +18,13 @@ struct CameraOptions {
   bool depthNoise = true;   // sigma(z), dropouts and quantisation of the camera file
   std::uint64_t seed = 7;   // own stream: rendering never perturbs the physics noise
   bool instanceIds = true;  // render ids with every capture (evaluation only; costs ~15 %)
+  // Coarser round primitives where they project small (under half a pixel of sag; near
+  // objects stay exact). Off: every object at full detail.
+  bool levelOfDetail = true;
+  // The default OSMesa renderer lives on a thread of its own (its GL context with it): a
+  // capture started with startCapture() renders while the caller steps the twin on. Results
+  // equal those without it. Ignored for a renderer passed in (it stays on the caller's thread).
+  bool renderThread = true;
 };
 
 class TwinCamera {
@@ -32,10 +39,22 @@ class TwinCamera {
   CameraIntrinsics colorIntrinsics() const;
   CameraIntrinsics depthIntrinsics() const;
 
-  // Colour + depth from the robot's current optical frames, stamped with twin time.
+  // Colour + depth from the robot's current optical frames, stamped with twin time. The depth
+  // noise is drawn from (seed, twin step): the same state gives the same image, whatever was
+  // captured or rendered before.
   RgbdImage capture();
   // Same, into a caller-kept image: its buffers are reused (no per-frame allocation).
   void capture(RgbdImage& image);
+  // The same capture in two halves: startCapture() takes the scene as it is now (poses,
+  // lighting, stamp) and renders it on the render thread; the twin may step meanwhile;
+  // finishCapture() waits for it and hands it over (equal to capture() at the start's state).
+  // Throws kInvalidArgument: start while one is in flight, finish with none. Other camera calls
+  // wait for the frame in flight first. lastInstanceIds() is the finished capture's.
+  void startCapture();
+  void finishCapture(RgbdImage& image);
+  bool captureInFlight() const;
+  // CPU seconds used by the render thread so far (0 without one), for benchmarks.
+  double renderThreadCpuSeconds() const;
   // Instance ids of the last capture's colour image (0 = background; empty when
   // CameraOptions::instanceIds is off); evaluation only.
   const std::vector<std::uint32_t>& lastInstanceIds() const;

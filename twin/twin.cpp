@@ -31,6 +31,8 @@ namespace {
 constexpr double kBladeClosed = 0.95;      // rad, blade_joint upper limit in fiore_mm.urdf
 constexpr double kBladeEdgeLength = 0.08;  // m, along +z of blade_edge (URDF comment)
 constexpr double kGripFriction = 0.8;
+constexpr double kJawLossTime = 0.1;    // s without rigid jaw contact: the object has left
+constexpr double kJawTouchGap = 0.001;  // m: a contact point this close counts as a touch
 
 enum class ObjKind { kRobotLink, kStatic, kLeaf, kFlower };
 
@@ -127,10 +129,11 @@ struct Flower {
   double restTime = 0;
   bool touchLeft = false, touchRight = false;
   int obj = -1;
-  double slipDelay = -1;        // fault: s after the carry starts it slips out (< 0: never)
-  double carryStart = -1;       // time the held flower was cut (or grasped free)
-  bool slipping = false;        // slipped: passes through the jaws until clear of them
-  std::vector<int> pedVisuals;  // visual items of the whole peduncle
+  double slipDelay = -1;              // fault: s after the carry starts it slips out (< 0: never)
+  double carryStart = -1;             // time the held flower was cut (or grasped free)
+  bool slipping = false;              // slipped: passes through the jaws until clear of them
+  Vec3 externalForce = Vec3::Zero();  // applyFlowerForce, N, map
+  std::vector<int> pedVisuals;        // visual items of the whole peduncle
   btCompoundShape* shape = nullptr;
   bool splittable = false;  // one cylinder along z over [0, L], visual and collision
 };
@@ -191,7 +194,13 @@ struct Twin::Impl {
   // Gripper / cutter.
   double gripTarget = 0.04, gripForce = 20.0;
   double stallTime = 0, openingRate = 0;
+  // Holding latches once the jaws stall closing on an object and stays set while they stay
+  // stalled on it: jitter of the jaws during a fast carry does not clear it; an opening
+  // command, the jaws losing their object (no rigid contact for kJawLossTime) or reaching the
+  // commanded opening (nothing left between them) does.
   bool holding = false;
+  bool jawTouchL = false, jawTouchR = false;  // rigid contact this step (recordContacts)
+  double jawLossTime = 0;
   int held = -1;
   bool bladeCmdClosed = false;
   bool cutAttempt = false;
@@ -567,6 +576,7 @@ struct Twin::Impl {
     linkColor = M.linkIndex(robot.camera.color.frame);
     linkDepth = M.linkIndex(robot.camera.depth.frame);
     linkArm6 = M.linkIndex("arm_link_6");
+    findJawBoxes();
 
     // Start: home pose if the SRDF has it, jaws open, blade open.
     robots::Joints6 q0 = robots::Joints6::Zero();
@@ -953,7 +963,7 @@ struct Twin::Impl {
     return block;
   }
 
-  void noteContact(int a, int b, double force, double depth) {
+  std::size_t contactRecord(int a, int b) {
     std::size_t r = 0;
     while (r < contactKeys.size() && contactKeys[r] != std::make_pair(a, b))
       ++r;
@@ -961,13 +971,47 @@ struct Twin::Impl {
       contactKeys.emplace_back(a, b);
       const bool self = objects[b].kind == ObjKind::kRobotLink;
       contacts.push_back({objects[a].name, self ? "fiore_mm/" + objects[b].name : objects[b].name,
-                          t, t, 0.0, 0.0, 0});
+                          t, t, 0.0, 0.0, 0, 0.0});
+      impulseWindows.emplace_back();
     }
-    ContactRecord& rec = contacts[r];
+    return r;
+  }
+
+  void noteContact(int a, int b, double force, double depth) {
+    ContactRecord& rec = contacts[contactRecord(a, b)];
     rec.lastTime = t;
+    rec.force = force;
     rec.maxForce = std::max(rec.maxForce, force);
     rec.maxPenetration = std::max(rec.maxPenetration, depth);
     ++rec.steps;
+  }
+
+  // Per contact record: the impulses of the last kForceWindow steps (ring), for the mean force.
+  struct ImpulseWindow {
+    std::array<double, 12> ring{};  // 12 steps = 50 ms at 1/240 s
+    std::int64_t lastStep = -1000;
+    int head = 0;
+  };
+  std::vector<ImpulseWindow> impulseWindows;  // parallel to contacts
+
+  // A rigid contact's impulse this step: the record's force is the mean over the window.
+  void noteImpulse(int a, int b, double impulse, double depth) {
+    const std::size_t r = contactRecord(a, b);
+    ImpulseWindow& w = impulseWindows[r];
+    const int n = static_cast<int>(w.ring.size());
+    // Steps without contact since the last note count as zero impulse.
+    const std::int64_t gap = std::min<std::int64_t>(steps - w.lastStep, n);
+    for (std::int64_t k = 1; k < gap; ++k) {
+      w.head = (w.head + 1) % n;
+      w.ring[static_cast<std::size_t>(w.head)] = 0.0;
+    }
+    w.head = (w.head + 1) % n;
+    w.ring[static_cast<std::size_t>(w.head)] = impulse;
+    w.lastStep = steps;
+    double sum = 0;
+    for (double v : w.ring)
+      sum += v;
+    noteContact(a, b, sum / (n * opt.timeStep), depth);
   }
 
   // Exact SE(2) motion under a constant body twist for dt.
@@ -1096,8 +1140,23 @@ struct Twin::Impl {
     // The opening's speed, low-passed over ~50 ms: contacts on a springy peduncle jitter.
     openingRate += (vL + vR - openingRate) * std::min(1.0, dt / 0.05);
     const bool stalled = std::abs(openingRate) < 0.01 && opening > 0.001;
-    stallTime = closing && stalled ? stallTime + dt : 0.0;
-    holding = stallTime > 0.05;
+    if (!holding) {
+      stallTime = closing && stalled ? stallTime + dt : 0.0;
+      holding = stallTime > 0.05;
+      jawLossTime = 0;
+    } else {
+      // A held flower counts as in the jaws while its peduncle passes between them (its contacts
+      // come and go: the cut lets it settle a fraction of a millimetre off the pads).
+      const bool inJaws = jawTouchL || jawTouchR || (held >= 0 && peduncleInJaws(held));
+      jawLossTime = inJaws ? 0.0 : jawLossTime + dt;
+      const bool openCommand = gripTarget > opening + 0.001;
+      const bool reachedTarget = opening <= gripTarget + 0.0005;  // e.g. closed fully
+      if (openCommand || reachedTarget || jawLossTime > kJawLossTime) {
+        holding = false;
+        stallTime = 0;
+      }
+    }
+    if (held >= 0 && !holding) release();  // opened, or the object left the jaws
     if (held < 0 && holding) {
       for (std::size_t i = 0; i < flowers.size(); ++i) {
         Flower& f = flowers[i];
@@ -1108,7 +1167,6 @@ struct Twin::Impl {
         break;
       }
     }
-    if (held >= 0 && !closing && gripTarget > opening + 0.001) release();
     if (held >= 0 && flowers[held].slipDelay >= 0 && flowers[held].carryStart >= 0 &&
         flowerStates[held].status == FlowerStatus::kHeld &&
         t >= flowers[held].carryStart + flowers[held].slipDelay)
@@ -1116,6 +1174,57 @@ struct Twin::Impl {
     if (held >= 0 && flowers[held].grasp)
       flowers[held].grasp->setMaxAppliedImpulse(
           btScalar(2.0 * kGripFriction * std::min(gripForce, fingerL.effort) * dt));
+  }
+
+  // The jaws' collision boxes (finger link frames) for peduncleInJaws(); empty when a finger
+  // has no box collision (then only contacts tell).
+  std::vector<std::pair<int, std::pair<Pose, Vec3>>> jawBoxes;  // link, (X_Link_Box, half size)
+
+  void findJawBoxes() {
+    for (int l : {linkFingerL, linkFingerR})
+      for (const auto& c : robot.model.links[static_cast<std::size_t>(l)].collisions)
+        if (c.shape.type == ShapeType::kBox)
+          jawBoxes.push_back({l, {c.X_LinkGeom, c.shape.size / 2}});
+  }
+
+  // True when the part of flower i's peduncle that rides with it (above the cut) passes within
+  // its radius + 2 mm of the region spanned by the jaws (the box around both jaw pads, in
+  // tool0 coordinates): it is still between them.
+  bool peduncleInJaws(int i) const {
+    if (jawBoxes.empty()) return false;
+    const Pose X_Tool_Map = linkPose(linkTool0).inverse();
+    Vec3 lo = Vec3::Constant(1e9), hi = -lo;
+    for (const auto& [l, box] : jawBoxes) {
+      const Pose X = X_Tool_Map * linkPose(l) * box.first;
+      for (int k = 0; k < 8; ++k) {
+        const Vec3 corner((k & 1) ? box.second.x() : -box.second.x(),
+                          (k & 2) ? box.second.y() : -box.second.y(),
+                          (k & 4) ? box.second.z() : -box.second.z());
+        lo = lo.cwiseMin(X * corner);
+        hi = hi.cwiseMax(X * corner);
+      }
+    }
+    const FlowerState& st = flowerStates[static_cast<std::size_t>(i)];
+    const double grow = st.peduncleRadius + 0.002;
+    lo.array() -= grow;
+    hi.array() += grow;
+    const Pose X = X_Tool_Map * st.X_Map_Peduncle;
+    const Vec3 p0 = X * Vec3(0, 0, st.cutAt), p1 = X * Vec3(0, 0, st.peduncleLength);
+    // Segment against the box, slab by slab (Liang-Barsky).
+    double s0 = 0, s1 = 1;
+    const Vec3 d = p1 - p0;
+    for (int a = 0; a < 3; ++a) {
+      if (std::abs(d[a]) < 1e-12) {
+        if (p0[a] < lo[a] || p0[a] > hi[a]) return false;
+        continue;
+      }
+      double u = (lo[a] - p0[a]) / d[a], v = (hi[a] - p0[a]) / d[a];
+      if (u > v) std::swap(u, v);
+      s0 = std::max(s0, u);
+      s1 = std::min(s1, v);
+      if (s0 > s1) return false;
+    }
+    return true;
   }
 
   void grasp(int i) {
@@ -1202,11 +1311,21 @@ struct Twin::Impl {
     visuals.push_back(
         {cylinder(L - cutAt), whole.rgba, whole.instance, anchor, alongZ(0.5 * (cutAt + L))});
     ++visualsRev;
-    // Physics: child 0 of the body's compound is the peduncle (added first in buildFlower).
-    f.shape->removeChildShapeByIndex(0);
-    f.shape->addChildShape(
+    // Physics: child 0 of the body's compound is the peduncle (added first in buildFlower). A
+    // new compound replaces the old one: editing a compound in place left Bullet's cached
+    // contact algorithms of the held flower blind (no jaw contacts until it was let go).
+    auto* cutShape = new btCompoundShape(true, f.shape->getNumChildShapes());
+    own(cutShape);
+    for (int c = 1; c < f.shape->getNumChildShapes(); ++c)
+      cutShape->addChildShape(f.shape->getChildTransform(c), f.shape->getChildShape(c));
+    cutShape->addChildShape(
         toBt(f.X_Body_Ped * alongZ(0.5 * (cutAt + L))),
         own(new btCylinderShapeZ(btVector3(btScalar(r), btScalar(r), btScalar((L - cutAt) / 2)))));
+    if (btBroadphaseProxy* proxy = f.body->getBroadphaseHandle())
+      dw->getBroadphase()->getOverlappingPairCache()->cleanProxyFromPairs(proxy, dispatcher.get());
+    f.body->setCollisionShape(cutShape);
+    f.shape = cutShape;
+    if (f.body->getBroadphaseHandle()) dw->updateSingleAabb(f.body);
     auto stub = std::make_unique<btCollisionObject>();
     stub->setCollisionShape(
         own(new btCylinderShapeZ(btVector3(btScalar(r), btScalar(r), btScalar(cutAt / 2)))));
@@ -1362,9 +1481,9 @@ struct Twin::Impl {
   }
 
   void recordContacts() {
-    const double dt = opt.timeStep;
     for (auto& f : flowers)
       f.touchLeft = f.touchRight = false;
+    jawTouchL = jawTouchR = false;
     const int nm = dispatcher->getNumManifolds();
     for (int m = 0; m < nm; ++m) {
       btPersistentManifold* pm = dispatcher->getManifoldByIndexInternal(m);
@@ -1375,24 +1494,50 @@ struct Twin::Impl {
       if (objects[a].kind != ObjKind::kRobotLink) std::swap(a, b);
       if (objects[a].kind != ObjKind::kRobotLink) continue;
       double impulse = 0, depth = 0;
+      bool near = false;
       for (int k = 0; k < nc; ++k) {
         const btManifoldPoint& p = pm->getContactPoint(k);
-        if (p.getDistance() > 0.0005) continue;
         impulse += p.getAppliedImpulse();
+        if (p.getDistance() > 0.0005) continue;
+        near = true;
         depth = std::max(depth, double(-p.getDistance()));
       }
       const ObjInfo& other = objects[b];
+      if ((a == objFingerL || a == objFingerR) && other.kind != ObjKind::kLeaf &&
+          other.kind != ObjKind::kRobotLink) {
+        bool touch = false;
+        for (int k = 0; k < nc && !touch; ++k)
+          touch = pm->getContactPoint(k).getDistance() < kJawTouchGap;
+        (a == objFingerL ? jawTouchL : jawTouchR) |= touch;
+      }
       if (other.kind == ObjKind::kFlower) {
         // Woken after the loop: waking re-adds the body, which would release manifolds here.
         flowers[other.flower].wakeRequest = true;
         if (a == objFingerL) flowers[other.flower].touchLeft = true;
         if (a == objFingerR) flowers[other.flower].touchRight = true;
       }
-      const double force = other.kind == ObjKind::kLeaf ? opt.leafStiffness * depth : impulse / dt;
-      if (other.kind == ObjKind::kLeaf && depth <= 0) continue;
-      noteContact(a, b, force, depth);
+      if (other.kind == ObjKind::kLeaf) {
+        if (depth > 0) noteContact(a, b, opt.leafStiffness * depth, depth);
+        continue;
+      }
+      if (!near && impulse <= 0) continue;
+      // One pair may have several manifolds (compound children): their impulses add up.
+      std::size_t k = 0;
+      while (k < stepPairs.size() && (stepPairs[k].a != a || stepPairs[k].b != b))
+        ++k;
+      if (k == stepPairs.size()) stepPairs.push_back({a, b, 0.0, 0.0});
+      stepPairs[k].impulse += impulse;
+      stepPairs[k].depth = std::max(stepPairs[k].depth, depth);
     }
+    for (const auto& sp : stepPairs)
+      noteImpulse(sp.a, sp.b, sp.impulse, sp.depth);
+    stepPairs.clear();
   }
+  struct StepPair {
+    int a, b;
+    double impulse, depth;
+  };
+  std::vector<StepPair> stepPairs;  // recordContacts scratch
 
   void wakeTouched() {
     for (std::size_t i = 0; i < flowers.size(); ++i)
@@ -1419,9 +1564,20 @@ struct Twin::Impl {
     soc = std::clamp(soc + net * dt / (B.capacityWh * 3600.0), 0.0, 1.0);
   }
 
+  void applyExternalForces() {
+    for (std::size_t i = 0; i < flowers.size(); ++i) {
+      Flower& f = flowers[i];
+      if (f.externalForce.isZero() || flowerStates[i].status == FlowerStatus::kInBox) continue;
+      wake(static_cast<int>(i));
+      f.body->activate(true);
+      f.body->applyCentralForce(toBt(f.externalForce));
+    }
+  }
+
   void step() {
     stepBase();
     stepArm();
+    applyExternalForces();
     dw->stepSimulation(btScalar(opt.timeStep), 0);
     t += opt.timeStep;
     ++steps;
@@ -1690,6 +1846,16 @@ void Twin::releaseFlower(const std::string& id) {
     impl_->flowerStates[i].cut = true;
     impl_->freeFlower(i, FlowerStatus::kFree);
   }
+}
+void Twin::applyFlowerForce(const std::string& id, const Vec3& force) {
+  const int i = flowerIndex(id);
+  if (i < 0)
+    throw Error(ErrorCode::kInvalidArgument, "twin", "flower '" + id + "'",
+                "unknown flower: cannot apply a force to it");
+  if (!force.allFinite())
+    throw Error(ErrorCode::kInvalidArgument, "twin", "flower '" + id + "'",
+                "the applied force must be finite");
+  impl_->flowers[static_cast<std::size_t>(i)].externalForce = force;
 }
 int Twin::flowersInBox() const {
   return impl_->inBox;

@@ -112,9 +112,15 @@ struct ContactRecord {
   // self-collisions (pairs the SRDF does not disable) "fiore_mm/<link>".
   std::string object;
   double firstTime = 0, lastTime = 0;
-  double maxForce = 0;        // N (leaves: stiffness x penetration)
+  // N. Rigid contacts: the contact impulse per step averaged over the last 50 ms (a rigid
+  // solver's per-step impulse / dt has no physical peak: it holds the position correction of
+  // the penetration and an impact's whole momentum in one 4 ms step; over a window the
+  // momentum balance makes the mean exact, e.g. m g for a resting mass). Leaves: stiffness x
+  // penetration. Platform bumper: mass x speed / 0.1 s.
+  double maxForce = 0;
   double maxPenetration = 0;  // m
   int steps = 0;
+  double force = 0;  // N, the same estimate at lastTime
 };
 
 // What the renderer needs to draw one visual: geometry + colour + instance, anchored to a
@@ -175,7 +181,11 @@ class Twin {
   // ----------------------------------------------------------------- end effector
   void commandGripper(double opening, double maxForce);  // m between jaw faces, N
   double gripperOpening() const;
-  bool gripperHolding() const;     // jaws stalled on an object
+  // Set once the jaws stall closing on an object; latched while they stay on it (jitter in a
+  // fast carry does not clear it); cleared by an opening command, by the object leaving the
+  // jaws (no jaw contact and, for a held flower, its peduncle out of the jaw region for 0.1 s)
+  // or by the jaws reaching their commanded opening (nothing left between them).
+  bool gripperHolding() const;
   std::string heldFlower() const;  // "" when none
   void commandCutter(bool close);
   double bladeAngle() const;  // rad, 0 = open
@@ -188,6 +198,11 @@ class Twin {
   // Detaches a hanging flower as if its peduncle had been cut (scripted scenarios, tests).
   // Throws kInvalidArgument for an unknown id.
   void releaseFlower(const std::string& id);
+  // An external force on a flower's centre of mass (map frame, N), applied every step until
+  // changed (zero ends it): a snag, a tug, a gust. It wakes a dormant flower; a hanging one
+  // may tear off, a held one may be pulled out of the jaws. Ignored while in the box.
+  // Throws kInvalidArgument for an unknown id or a non-finite force.
+  void applyFlowerForce(const std::string& id, const Vec3& force);
   int flowersInBox() const;
   // Puts a flower into the collection box as if harvested before (resuming a mission after a
   // crash): cut, in the box, riding with the platform, counted. No-op when already in the box.

@@ -2,9 +2,12 @@
 // moving; without rendering and with one RGB-D pair every 0.2 s of simulated time), the cost
 // per physics step, the CPU time per capture, and the renderer's frame rates at the colour and
 // depth resolutions. Goals (issue #3): physics >= 100x real time; with the camera at 5 Hz
-// >= 10x, i.e. a frame pair plus 48 physics steps within 20 ms (capture <= ~17 ms CPU).
-// Every figure is given as wall clock and as CPU time: on a shared machine the wall-clock
-// ones inflate with the load (printed), CPU time much less.
+// >= 10x, i.e. a frame pair plus 48 physics steps within 20 ms; aimed at 15x of CPU time
+// (13.3 ms per pair) so that an idle 2-core machine shows 10x by the wall clock. In the 5 Hz
+// run each pair renders on the camera's render thread while the twin steps on (startCapture /
+// finishCapture). Every figure is given as wall clock and as CPU time (process, main thread,
+// render thread, llvmpipe's rasteriser threads): on a shared machine the wall-clock ones
+// inflate with the load (printed), CPU time much less.
 #include <time.h>
 #include <unistd.h>
 #include <algorithm>
@@ -47,11 +50,22 @@ void command(fiore::twin::Twin& twin, const fiore::robots::Joints6& home, double
 
 struct Run {
   double wall = 0, sim = 0;
-  double threadCpu = 0, processCpu = 0;
+  double threadCpu = 0, processCpu = 0, renderThreadCpu = 0;
   int frames = 0;
-  double captureCpu = 0, captureWall = 0, captureCpuMax = 0;  // process CPU, all threads
+  // captureCpu: the render thread's CPU per pair (llvmpipe's own rasteriser threads not
+  // included); captureWall: time the main thread spent starting and collecting pairs.
+  double captureCpu = 0, captureWall = 0, captureCpuMax = 0;
   fiore::Pose worstColor = fiore::Pose::Identity(), worstDepth = fiore::Pose::Identity();
 };
+
+void noteFrame(Run& r, const fiore::RgbdImage& image, double cpu) {
+  r.captureCpu += cpu;
+  if (cpu > r.captureCpuMax) {
+    r.captureCpuMax = cpu;
+    r.worstColor = image.X_Map_ColorOptical;
+    r.worstDepth = image.X_Map_DepthOptical;
+  }
+}
 
 Run simulate(fiore::twin::Twin& twin, fiore::twin::TwinCamera* cam, double simSeconds) {
   const auto home = twin.armPositions();
@@ -59,26 +73,34 @@ Run simulate(fiore::twin::Twin& twin, fiore::twin::TwinCamera* cam, double simSe
   const int frameEvery = static_cast<int>(std::lround(0.2 / twin.options().timeStep));
   Run r;
   fiore::RgbdImage image;
+  double renderCpu0 = 0;
+  const double render0 = cam ? cam->renderThreadCpuSeconds() : 0.0;
   const auto t0 = Clock::now();
   const double c0 = cpuSeconds(CLOCK_THREAD_CPUTIME_ID), p0 = cpuSeconds(CLOCK_PROCESS_CPUTIME_ID);
   for (int n = 0; n < steps; ++n) {
     if (n % 24 == 0) command(twin, home, twin.time());  // 10 Hz command rate
     twin.step();
     if (cam && n % frameEvery == 0) {
-      const double q0 = cpuSeconds(CLOCK_PROCESS_CPUTIME_ID);
+      // Collect the previous pair (rendered on the camera's thread while the twin stepped),
+      // then start the next one from the current state.
       const auto w0 = Clock::now();
-      cam->capture(image);
-      const double dc = cpuSeconds(CLOCK_PROCESS_CPUTIME_ID) - q0;
-      r.captureCpu += dc;
-      if (dc > r.captureCpuMax) {
-        r.captureCpuMax = dc;
-        r.worstColor = image.X_Map_ColorOptical;
-        r.worstDepth = image.X_Map_DepthOptical;
+      if (cam->captureInFlight()) {
+        cam->finishCapture(image);
+        noteFrame(r, image, cam->renderThreadCpuSeconds() - renderCpu0);
       }
+      renderCpu0 = cam->renderThreadCpuSeconds();
+      cam->startCapture();
       r.captureWall += secondsSince(w0);
       ++r.frames;
     }
   }
+  if (cam && cam->captureInFlight()) {
+    const auto w0 = Clock::now();
+    cam->finishCapture(image);
+    noteFrame(r, image, cam->renderThreadCpuSeconds() - renderCpu0);
+    r.captureWall += secondsSince(w0);
+  }
+  if (cam) r.renderThreadCpu = cam->renderThreadCpuSeconds() - render0;
   r.wall = secondsSince(t0);
   r.threadCpu = cpuSeconds(CLOCK_THREAD_CPUTIME_ID) - c0;
   r.processCpu = cpuSeconds(CLOCK_PROCESS_CPUTIME_ID) - p0;
@@ -150,21 +172,26 @@ int main() {
   const Run withCam = simulate(twin, &cam, 10.0);
   const double camRtf = withCam.sim / withCam.wall, camCpuRtf = withCam.sim / withCam.processCpu;
   const double capCpu = 1e3 * withCam.captureCpu / withCam.frames;
+  const double pairCpu = 1e3 * withCam.processCpu / withCam.frames;
   std::printf(
       "  physics + RGB-D pair every 0.2 s of sim time (%d pairs, colour %dx%d + depth "
       "%dx%d):\n",
       withCam.frames, robot.camera.color.width, robot.camera.color.height, robot.camera.depth.width,
       robot.camera.depth.height);
-  std::printf("    wall clock                %8.1f x real time  (%.1f ms wall per capture)\n",
-              camRtf, 1e3 * withCam.captureWall / withCam.frames);
   std::printf(
-      "    CPU time                  %8.1f x real time  (process CPU incl. llvmpipe's "
-      "threads; main thread alone %.1f x)\n",
-      camCpuRtf, withCam.sim / withCam.threadCpu);
+      "    wall clock                %8.1f x real time  (main thread waits %.1f ms per pair: "
+      "rendered on the camera's thread while physics steps)\n",
+      camRtf, 1e3 * withCam.captureWall / withCam.frames);
   std::printf(
-      "    CPU per capture           %8.1f ms mean, %.1f ms max over the run (%.1f ms per "
-      "pair with its 48 physics steps)\n",
-      capCpu, 1e3 * withCam.captureCpuMax, 1e3 * withCam.processCpu / withCam.frames);
+      "    CPU time                  %8.1f x real time  (process CPU, all threads; main "
+      "thread %.1f x, render thread %.1f x, llvmpipe's rasteriser threads %.1f x)\n",
+      camCpuRtf, withCam.sim / withCam.threadCpu, withCam.sim / withCam.renderThreadCpu,
+      withCam.sim /
+          std::max(1e-9, withCam.processCpu - withCam.threadCpu - withCam.renderThreadCpu));
+  std::printf(
+      "    CPU per pair              %8.1f ms process CPU with its 48 physics steps; render "
+      "thread %.1f ms mean, %.1f ms max\n",
+      1e3 * withCam.processCpu / withCam.frames, capCpu, 1e3 * withCam.captureCpuMax);
 
   // Renderer alone, from the robot's camera at home and from the run's most expensive view
   // (looking down the aisle: most of the greenhouse in view), at each stream's resolution.
@@ -199,6 +226,35 @@ int main() {
           c.what, K.width, K.height, n / dt, 1e3 * dc / n, 1e3 * dm / n);
     }
   }
+  {
+    // Level of detail against full detail on the most expensive view, interleaved so that the
+    // machine's load affects both alike.
+    twin::CameraOptions exactOptions = co;
+    exactOptions.levelOfDetail = false;
+    twin::TwinCamera exact(twin, nullptr, exactOptions);
+    const CameraIntrinsics K = cam.colorIntrinsics();
+    twin::render::Frame a, b;
+    exact.renderView(withCam.worstColor, K, 0.05, camp.colorFar, b, true, false, false, false);
+    cam.renderView(withCam.worstColor, K, 0.05, camp.colorFar, a, true, false, false, false);
+    double lodCpu = 0, exactCpu = 0;
+    for (int i = 0; i < 20; ++i) {
+      double c0 = cpuSeconds(CLOCK_PROCESS_CPUTIME_ID);
+      cam.renderView(withCam.worstColor, K, 0.05, camp.colorFar, a, true, false, false, false);
+      double c1 = cpuSeconds(CLOCK_PROCESS_CPUTIME_ID);
+      exact.renderView(withCam.worstColor, K, 0.05, camp.colorFar, b, true, false, false, false);
+      double c2 = cpuSeconds(CLOCK_PROCESS_CPUTIME_ID);
+      lodCpu += c1 - c0;
+      exactCpu += c2 - c1;
+    }
+    std::size_t differ = 0;
+    for (std::size_t i = 0; i + 2 < a.rgb.size(); i += 3)
+      differ +=
+          a.rgb[i] != b.rgb[i] || a.rgb[i + 1] != b.rgb[i + 1] || a.rgb[i + 2] != b.rgb[i + 2];
+    std::printf(
+        "    level of detail, worst colour view: %.1f ms CPU with, %.1f ms at full detail "
+        "(%.2f %% of the pixels differ)\n",
+        1e3 * lodCpu / 20, 1e3 * exactCpu / 20, 100.0 * differ / (a.rgb.size() / 3));
+  }
   RgbdImage image;
   cam.capture(image);
   t0 = Clock::now();
@@ -208,13 +264,15 @@ int main() {
   std::printf("    capture() pair, home pose %8.1f ms wall, %.1f ms CPU\n",
               1e3 * secondsSince(t0) / 20, 1e3 * (cpuSeconds(CLOCK_PROCESS_CPUTIME_ID) - pc0) / 20);
   std::printf("  robot contacts recorded: %zu pairs\n", twin.contacts().size());
-  const double rtfGoal = 100.0, camGoal = 10.0, capGoal = 17.0;
+  const double rtfGoal = 100.0, camGoal = 10.0, capGoal = 13.3;
   std::printf("  goals: physics >= %.0fx real time: %s by wall clock, %s by CPU time\n", rtfGoal,
               verdict(physRtf >= rtfGoal), verdict(physCpuRtf >= rtfGoal));
   std::printf("         with the 5 Hz camera >= %.0fx: %s by wall clock, %s by CPU time\n", camGoal,
               verdict(camRtf >= camGoal), verdict(camCpuRtf >= camGoal));
-  std::printf("         capture <= %.0f ms CPU per pair (mean over the run): %s\n", capGoal,
-              verdict(capCpu <= capGoal));
+  std::printf(
+      "         15x by CPU time for margin (<= %.1f ms process CPU per pair with its 48 "
+      "steps): %s\n",
+      capGoal, verdict(pairCpu <= capGoal));
   std::printf("  load average at the end: %.1f\n", loadAverage());
   return 0;
 }

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <optional>
 
+#include "core/error.hpp"
 #include "robots/kinematics/arm_kinematics.hpp"
 #include "tests/twin/cut_util.hpp"
 #include "tests/twin/twin_test_util.hpp"
@@ -149,6 +150,166 @@ TEST(TwinContacts, ArmSweepingThroughAPlantRecordsContacts) {
     EXPECT_GE(c.lastTime, c.firstTime);
   }
   EXPECT_TRUE(plant) << twin.contacts().size() << " contact records";
+}
+
+// Grasped, cut and carried fast from the plant to "home" and on to "drop", the bloom shaking:
+// the jaws jitter on the peduncle, yet holdingObject() must stay set the whole way (the
+// coordinator watches it to detect a flower dropped in transit; it used to drop out for
+// hundreds of steps whenever the jaws moved).
+TEST(TwinGripper, HoldingStaysSetThroughAFastCarry) {
+  std::optional<CutPose> on;
+  const worlds::FlowerTruth* f = reachableFlower(&on);
+  ASSERT_NE(f, nullptr);
+  Twin twin(robotDescription(), smallWorld());
+  placeAt(twin, *on);
+  twin.advance(0.2);
+  twin.commandGripper(0.0, 15.0);
+  twin.advance(0.6);
+  ASSERT_TRUE(twin.gripperHolding());
+  twin.commandCutter(true);
+  twin.advance(0.5);
+  ASSERT_FALSE(twin.cutEvents().empty());
+  ASSERT_TRUE(twin.cutEvents().back().success);
+  twin.commandCutter(false);
+  const int i = twin.flowerIndex(f->id);
+  ASSERT_EQ(twin.flowers()[i].status, FlowerStatus::kHeld);
+  // Out of the plant to "home", then on to "drop" over the box, as fast as the joints go.
+  const auto& R = robotDescription();
+  const NamedState* h = R.srdf.findState("home", "arm");
+  const NamedState* d = R.srdf.findState("drop", "arm");
+  ASSERT_TRUE(h && d);
+  JointTrajectory tr;
+  tr.jointNames.assign(twin.armJointNames().begin(), twin.armJointNames().end());
+  double t = 0;
+  for (const auto& [state, duration] : {std::pair{h, 0.6}, std::pair{d, 0.4}}) {
+    JointTrajectoryPoint p;
+    for (const auto& name : tr.jointNames)
+      p.positions.push_back(state->jointValues.at(name));
+    t += duration;
+    p.timeFromStart = t;
+    tr.points.push_back(p);
+  }
+  twin.executeTrajectory(tr);
+  int notHolding = 0, steps = 0;
+  double maxSpeed = 0;
+  while (twin.trajectoryActive() || steps < 300) {
+    // The bloom shakes in transit: a 1 N tug across the jaws, reversing every 25 ms (well
+    // below what the jaws' friction holds) makes the jaws jitter on the peduncle.
+    const Vec3 across = twin.robotLinkPose("tool0").linear().col(0);
+    twin.applyFlowerForce(f->id, ((steps / 6) % 2 ? 1.0 : -1.0) * across);
+    twin.step();
+    ++steps;
+    notHolding += !twin.gripperHolding();
+    maxSpeed = std::max(maxSpeed, twin.armVelocities().cwiseAbs().maxCoeff());
+  }
+  twin.applyFlowerForce(f->id, Vec3::Zero());
+  EXPECT_GT(maxSpeed, 1.0) << "the carry was meant to be fast";
+  EXPECT_EQ(notHolding, 0) << "holding dropped for " << notHolding << " of " << steps
+                           << " steps while the flower stayed in the jaws";
+  EXPECT_EQ(twin.flowers()[i].status, FlowerStatus::kHeld);
+  EXPECT_EQ(twin.heldFlower(), f->id);
+  // Opening clears it.
+  twin.commandGripper(0.04, 15.0);
+  twin.step();
+  EXPECT_FALSE(twin.gripperHolding()) << twin.gripperOpening() << " held " << twin.heldFlower();
+  twin.advance(0.5);
+  EXPECT_FALSE(twin.gripperHolding());
+  EXPECT_TRUE(twin.heldFlower().empty());
+}
+
+// Held lightly and pulled out of the jaw mouth (along tool0 +z) harder than the jaws' friction
+// can resist: holdingObject() clears, the flower is let go and ends up out of the jaws.
+TEST(TwinGripper, HoldingClearsWhenTheFlowerIsPulledOut) {
+  std::optional<CutPose> on;
+  const worlds::FlowerTruth* f = reachableFlower(&on);
+  ASSERT_NE(f, nullptr);
+  Twin twin(robotDescription(), smallWorld());
+  EXPECT_THROW(twin.applyFlowerForce("no_such_flower", Vec3::UnitX()), Error);
+  EXPECT_THROW(twin.applyFlowerForce(f->id, Vec3(NAN, 0, 0)), Error);
+  placeAt(twin, *on);
+  twin.advance(0.2);
+  twin.commandGripper(0.0, 2.0);  // 2 N: friction holds about 2 x 0.8 x 2 N
+  twin.advance(0.8);
+  twin.commandCutter(true);
+  twin.advance(0.5);
+  ASSERT_TRUE(twin.cutEvents().back().success);
+  twin.commandCutter(false);
+  twin.advance(0.3);
+  const int i = twin.flowerIndex(f->id);
+  ASSERT_EQ(twin.flowers()[i].status, FlowerStatus::kHeld);
+  ASSERT_TRUE(twin.gripperHolding());
+  // A light tug first (below the friction limit): still held.
+  const Vec3 out = twin.robotLinkPose("tool0").linear().col(2);
+  twin.applyFlowerForce(f->id, 0.5 * out);
+  twin.advance(0.3);
+  EXPECT_TRUE(twin.gripperHolding());
+  EXPECT_EQ(twin.heldFlower(), f->id);
+  // Then a hard pull.
+  twin.applyFlowerForce(f->id, 12.0 * out);
+  double clearedAt = -1;
+  for (int n = 0; n < 120 && clearedAt < 0; ++n) {
+    twin.step();
+    if (!twin.gripperHolding()) clearedAt = n / 240.0;
+  }
+  twin.applyFlowerForce(f->id, Vec3::Zero());
+  EXPECT_GE(clearedAt, 0.0) << "holding stayed set with the flower pulled out";
+  EXPECT_LT(clearedAt, 0.3);
+  EXPECT_TRUE(twin.heldFlower().empty());
+  EXPECT_EQ(twin.flowers()[i].status, FlowerStatus::kFree);
+  twin.advance(0.3);
+  const Vec3 tool = twin.robotLinkPose("tool0").translation();
+  EXPECT_GT((twin.flowers()[i].X_Map_Flower.translation() - tool).norm(), 0.08);
+  EXPECT_FALSE(twin.gripperHolding());  // the jaws closed on nothing: no new grasp
+}
+
+// Closed form for the contact force estimate: a freed flower dropped onto the platform's deck
+// comes to rest there, and the force the deck reports then equals its weight m g (the sum
+// over the robot links it rests on; before the fix it was each step's impulse / dt, which
+// also carries the penetration correction). The impact itself stays in a physical range.
+TEST(TwinContacts, AFlowerRestingOnTheDeckWeighsMG) {
+  const auto& world = smallWorld();
+  const worlds::FlowerTruth* pick = nullptr;
+  for (const auto& f : world.data.truth.flowers)
+    if (f.center.z() > 0.8 && f.aisle == 0 && f.type == worlds::FlowerType::kMaleOpen) {
+      pick = &f;
+      break;
+    }
+  ASSERT_NE(pick, nullptr);
+  double mass = 0;
+  for (std::size_t m = 0; m < world.models.size(); ++m)
+    if (world.data.models[m].name == pick->model)
+      for (const auto& l : world.models[m].links)
+        if ((l.name == pick->link || l.name == pick->peduncleLink) && l.inertial)
+          mass += l.inertial->mass;
+  ASSERT_GT(mass, 0.0);
+  Twin twin(robotDescription(), smallWorld());
+  // Under the flower's centre of mass: a free patch of the deck (top at z = 0.40 in base_link)
+  // beside the collection box, clear of the arm pedestal, on the side towards the bed (aisle 0
+  // lies at -y of its bed), so the platform stands in the aisle.
+  const Vec3 com = 0.5 * (pick->peduncleStart + pick->center);
+  const Vec3 deck(0.02, 0.22, 0.40);
+  twin.setBasePose({com.x() - deck.x(), com.y() - deck.y(), 0.0});
+  twin.releaseFlower(pick->id);
+  twin.advance(3.0);
+  const int i = twin.flowerIndex(pick->id);
+  const Vec3 p0 = twin.flowers()[i].X_Map_Flower.translation();
+  twin.advance(0.5);
+  const Vec3 p1 = twin.flowers()[i].X_Map_Flower.translation();
+  ASSERT_EQ(twin.flowers()[i].status, FlowerStatus::kFree);
+  ASSERT_LT((p1 - p0).norm(), 1e-3) << "not at rest";
+  ASSERT_NEAR(p1.z(), 0.42, 0.06) << "not on the deck " << p1.transpose();
+  double resting = 0, peak = 0;
+  for (const auto& c : twin.contacts()) {
+    if (c.object != pick->id) continue;
+    peak = std::max(peak, c.maxForce);
+    if (c.lastTime >= twin.time() - 1e-9) resting += c.force;
+  }
+  const double g = twin.options().gravity;
+  EXPECT_NEAR(resting, mass * g, 0.03 * mass * g) << "m = " << mass << " kg";
+  // Landing from ~0.5 m: momentum m v = m sqrt(2 g h) spread over the 50 ms window is
+  // m sqrt(2 g h) / 0.05 ~ 0.6 N for 10 g; a few times that at most.
+  const double v = std::sqrt(2.0 * g * (com.z() - 0.40));
+  EXPECT_LT(peak, 3.0 * mass * v / 0.05 + mass * g) << "impact peak " << peak << " N";
 }
 
 }  // namespace

@@ -10,6 +10,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "core/error.hpp"
 #include "tests/twin/twin_test_util.hpp"
 #include "twin/camera.hpp"
 #include "twin/render/renderer.hpp"
@@ -198,6 +199,100 @@ TEST(TwinCamera, CaptureGivesBothStreamsAtTheirResolutions) {
   cv::Mat bgr;
   cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
   EXPECT_TRUE(cv::imwrite((dir / "home_color.png").string(), bgr));
+}
+
+// Reproducibility (perception runs must repeat exactly): two captures of the same twin state
+// by cameras with the same seed give identical colour, depth (noise included) and ids, bit for
+// bit; the same camera repeats its colour and ids exactly, its depth noise moves on with its
+// stream; a camera with another seed differs only in the noise. Views down a plant row (many
+// small triangles, level of detail in play) and the robot's own camera.
+TEST(TwinCamera, CapturesOfTheSameStateAreIdentical) {
+  Twin twin(robotDescription(), smallWorld());
+  const auto& fl = smallWorld().data.truth.flowers.front();
+  CameraOptions o;
+  TwinCamera a(twin, nullptr, o), b(twin, nullptr, o);
+  o.seed = 8;
+  TwinCamera c(twin, nullptr, o);
+  {
+    const RgbdImage x = a.capture(), y = b.capture();
+    EXPECT_EQ(x.color, y.color);
+    EXPECT_EQ(x.depth, y.depth);
+    EXPECT_EQ(a.lastInstanceIds(), b.lastInstanceIds());
+  }
+  const std::vector<Pose> views = {
+      lookAt(fl.center + 0.4 * fl.peduncleAxis + Vec3(0, 0, 0.05), fl.center),
+      lookAt(fl.center + Vec3(-3.0, 0.0, 0.3), fl.center + Vec3(1.0, 0.0, 0.0))};
+  for (const Pose& X : views) {
+    for (bool depth : {false, true}) {
+      const CameraIntrinsics K = depth ? a.depthIntrinsics() : a.colorIntrinsics();
+      render::Frame fa1, fa2, fb, fc;
+      a.renderView(X, K, 0.05, 10.0, fa1, !depth, depth, !depth, true);
+      a.renderView(X, K, 0.05, 10.0, fa2, !depth, depth, !depth, true);
+      b.renderView(X, K, 0.05, 10.0, fb, !depth, depth, !depth, true);
+      c.renderView(X, K, 0.05, 10.0, fc, !depth, depth, !depth, true);
+      if (!depth) {
+        EXPECT_EQ(fa1.rgb, fa2.rgb);
+        EXPECT_EQ(fa1.rgb, fb.rgb);
+        EXPECT_EQ(fa1.rgb, fc.rgb);
+        EXPECT_EQ(fa1.ids, fb.ids);
+        const auto lit =
+            std::count_if(fa1.ids.begin(), fa1.ids.end(), [](std::uint32_t id) { return id != 0; });
+        EXPECT_GT(lit, static_cast<long>(fa1.ids.size() / 20));  // the view shows the plants
+      } else {
+        EXPECT_EQ(fa1.depth, fb.depth);  // same seed, same draws: bit for bit
+        const auto valid =
+            std::count_if(fa1.depth.begin(), fa1.depth.end(), [](float z) { return z > 0; });
+        if (valid > 100) {  // in the depth stream's range (the close view is too close)
+          EXPECT_NE(fa1.depth, fa2.depth);  // the stream moved on
+          EXPECT_NE(fa1.depth, fc.depth);   // another seed
+        }
+      }
+    }
+  }
+  // A capture depends on the state and the seed only, not on the camera's history: `a` has
+  // rendered a dozen noisy views since, `d` none.
+  twin.advance(0.1);
+  TwinCamera d(twin, nullptr, CameraOptions{});
+  const RgbdImage x = a.capture(), y = d.capture(), z = c.capture();
+  EXPECT_EQ(x.color, y.color);
+  EXPECT_EQ(x.depth, y.depth);
+  EXPECT_NE(x.depth, z.depth);  // another seed
+  twin.step();
+  EXPECT_NE(d.capture().depth, x.depth);  // the next step draws other noise
+}
+
+// The render thread: a capture started at one state and finished after the twin stepped on
+// (arm and base moving) equals the synchronous capture of that state by a camera without a
+// render thread, bit for bit; misuse is rejected.
+TEST(TwinCamera, AThreadedCaptureEqualsTheSynchronousOne) {
+  Twin twin(robotDescription(), smallWorld());
+  CameraOptions threaded, inline_;
+  inline_.renderThread = false;
+  TwinCamera a(twin, nullptr, threaded), b(twin, nullptr, inline_);
+  RgbdImage x, y;
+  EXPECT_THROW(a.finishCapture(x), Error);
+  twin.commandTwist({0.3, 0.0, 0.2});
+  robots::Joints6 q = twin.armPositions();
+  q[0] += 0.5;
+  twin.commandArmPositions(q);
+  twin.advance(0.5);
+  b.capture(y);
+  const std::vector<std::uint32_t> idsB = b.lastInstanceIds();
+  a.startCapture();
+  EXPECT_TRUE(a.captureInFlight());
+  EXPECT_THROW(a.startCapture(), Error);
+  const Pose before = twin.X_Map_ColorOptical();
+  twin.advance(0.2);  // physics goes on while the frame renders
+  ASSERT_GT((twin.X_Map_ColorOptical().translation() - before.translation()).norm(), 0.01);
+  a.finishCapture(x);
+  EXPECT_FALSE(a.captureInFlight());
+  EXPECT_EQ(x.stamp, y.stamp);
+  EXPECT_TRUE(x.X_Map_ColorOptical.isApprox(y.X_Map_ColorOptical, 0.0));
+  EXPECT_EQ(x.color, y.color);
+  EXPECT_EQ(x.depth, y.depth);
+  EXPECT_EQ(a.lastInstanceIds(), idsB);
+  EXPECT_GT(a.renderThreadCpuSeconds(), 0.0);
+  EXPECT_EQ(b.renderThreadCpuSeconds(), 0.0);
 }
 
 // ---- The fast renderer against the images of the original one ----------------------------

@@ -59,6 +59,16 @@ TEST(TwinScenario, GraspCutAndDropIntoTheBox) {
   twin.advance(3.0);
   EXPECT_EQ(twin.flowersInBox(), 1);
   EXPECT_EQ(twin.flowers()[twin.flowerIndex(f->id)].status, FlowerStatus::kInBox);
+  // The contact forces on the picked flower stay in a physical range: the jaws squeeze it with
+  // their 15 N, the deck catches a 10 g flower (no more kN from impulse / dt).
+  int onFlower = 0;
+  for (const auto& c : twin.contacts()) {
+    if (c.object != f->id) continue;
+    ++onFlower;
+    EXPECT_GT(c.maxForce, 0.0) << c.robotLink;
+    EXPECT_LT(c.maxForce, 1.5 * 15.0) << c.robotLink;
+  }
+  EXPECT_GE(onFlower, 2);  // both jaws at least
 }
 
 }  // namespace

@@ -20,6 +20,7 @@
 #endif
 
 #include <algorithm>
+#include <array>
 #include <bit>
 #include <cmath>
 #include <cstddef>
@@ -178,6 +179,8 @@ struct GpuMesh {
   GLsizei outerCount = 0, bothCount = 0;
   Vec3 centre = Vec3::Zero();  // bounding sphere, mesh frame (view-frustum culling)
   double radius = 0;
+  int coarser = -1;  // level of detail (setLevelOfDetail)
+  double featureSize = 0, maxPixels = 0;
 };
 
 // True when every directed edge of the triangles occurs once and its reverse once: a closed
@@ -397,8 +400,18 @@ class OsmesaRenderer final : public Renderer {
     std::vector<std::uint32_t> tris;  // provoking vertex last, wound outward when closed
     tris.reserve(mesh.indices.size());
     const bool flip = closed && !outward;
+    // An open mesh draws every triangle in both windings anyway: a triangle the mesh already
+    // lists in the other winding (double-sided leaves) would only be drawn twice over.
+    std::vector<std::array<std::uint32_t, 3>> seen;
+    if (!closed) seen.reserve(mesh.indices.size() / 3);
     for (std::size_t t = 0; t < mesh.indices.size(); t += 3) {
       std::uint32_t v[3] = {mesh.indices[t], mesh.indices[t + 1], mesh.indices[t + 2]};
+      if (!closed) {
+        std::array<std::uint32_t, 3> key{v[0], v[1], v[2]};
+        std::sort(key.begin(), key.end());
+        if (std::find(seen.begin(), seen.end(), key) != seen.end()) continue;
+        seen.push_back(key);
+      }
       if (flip) std::swap(v[1], v[2]);
       const Vec3 a = vertex(v[0]), b = vertex(v[1]), c = vertex(v[2]);
       const Vec3 cr = (b - a).cross(c - a);
@@ -475,6 +488,17 @@ class OsmesaRenderer final : public Renderer {
     objects_.at(static_cast<std::size_t>(object)).visible = visible;
   }
   int objectCount() const override { return static_cast<int>(objects_.size()); }
+  void setLevelOfDetail(int mesh, int coarser, double featureSize, double maxPixels) override {
+    const int n = static_cast<int>(meshes_.size());
+    if (mesh < 0 || mesh >= n || coarser < 0 || coarser >= n || coarser == mesh ||
+        !(featureSize > 0) || !(maxPixels >= 0))
+      throw Error(ErrorCode::kInvalidArgument, "osmesa renderer", "level of detail",
+                  "needs two distinct known meshes, a positive feature size and pixels >= 0");
+    GpuMesh& m = meshes_[static_cast<std::size_t>(mesh)];
+    m.coarser = coarser;
+    m.featureSize = featureSize;
+    m.maxPixels = maxPixels;
+  }
   std::string description() const override { return description_; }
 
   void render(const View& view, Frame& frame, bool color, bool depth, bool ids) override {
@@ -569,6 +593,7 @@ class OsmesaRenderer final : public Renderer {
     const double nearReach = n * std::sqrt(1.0 + std::pow(std::max(K.cx, W - K.cx) / K.fx, 2) +
                                            std::pow(std::max(K.cy, H - K.cy) / K.fy, 2));
     const Vec3 eye = view.X_Map_Optical.translation();
+    const double focal = std::max(K.fx, K.fy);
     // One multi-draw for all objects, in order: llvmpipe pays a state update per draw whose
     // uniforms changed (~4 us), so each object's matrix, colour and id come from the instance
     // buffer, and the draws differ only in their ranges.
@@ -576,8 +601,17 @@ class OsmesaRenderer final : public Renderer {
     commands_.resize(order_.size());
     for (std::size_t k = 0; k < order_.size(); ++k) {
       const Object& o = objects_[static_cast<std::size_t>(order_[k].second)];
-      const GpuMesh& m = meshes_[static_cast<std::size_t>(o.mesh)];
-      const bool outer = m.outerCount > 0 && (o.centre - eye).norm() > m.radius + nearReach;
+      const GpuMesh* exact = &meshes_[static_cast<std::size_t>(o.mesh)];
+      const double reach = (o.centre - eye).norm();
+      // Level of detail from the nearest point of the exact mesh's bounding sphere.
+      const double dist = std::max(reach - exact->radius, n);
+      const GpuMesh* lod = exact;
+      for (int guard = 0;
+           lod->coarser >= 0 && guard < 8 && focal * lod->featureSize < lod->maxPixels * dist;
+           ++guard)
+        lod = &meshes_[static_cast<std::size_t>(lod->coarser)];
+      const GpuMesh& m = *lod;
+      const bool outer = m.outerCount > 0 && reach > exact->radius + nearReach;
       Instance& in = instances_[k];
       std::memcpy(in.model, o.model, sizeof in.model);
       std::memcpy(in.rgba, o.rgba, sizeof in.rgba);

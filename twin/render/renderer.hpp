@@ -53,6 +53,16 @@ class Renderer {
   virtual void setPose(int object, const Pose& X_Map_Object) = 0;
   virtual void setVisible(int object, bool visible) = 0;
   virtual int objectCount() const = 0;
+  // Level of detail: objects of `mesh` whose feature (e.g. a cylinder's radius, m) projects
+  // smaller than maxPixels, seen from the nearest point of the mesh's bounding sphere, are
+  // drawn with `coarser` (same frame and bounds; it may have a coarser level of its own).
+  // Renderers may ignore it (always exact). Throws kInvalidArgument for unknown handles.
+  virtual void setLevelOfDetail(int mesh, int coarser, double featureSize, double maxPixels) {
+    (void)mesh;
+    (void)coarser;
+    (void)featureSize;
+    (void)maxPixels;
+  }
   // Renders what `what` asks for into frame (resized as needed; allocation-free when sizes
   // repeat). Throws fiore::Error(kInternal) when the GL context fails.
   virtual void render(const View& view, Frame& frame, bool color, bool depth, bool ids) = 0;
