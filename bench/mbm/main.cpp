@@ -14,7 +14,8 @@ void usage() {
       "usage: fiore_bench_mbm [--data DIR] [--cache DIR] [--out DIR] [--scene NAME]...\n"
       "                       [--limit N] [--time-limit S] [--edge-resolution RAD] [--range R]\n"
       "                       [--recheck-resolution RAD] [--sphere-resolution M]\n"
-      "                       [--cluster-resolution M] [--with-sphere-checker]\n"
+      "                       [--cluster-resolution M] [--with-sphere-checker] [--with-tight]\n"
+      "                       [--fast-cell M] [--fast-cluster-cell M]\n"
       "                       [--certify-resolution RAD (0: off)] [--no-direct]\n"
       "                       [--max-spheres N] [--seed N] [--no-baseline] [--verbose]\n");
 }
@@ -59,6 +60,12 @@ int main(int argc, char** argv) {
         o.certifyResolution = std::stod(value());
       else if (a == "--no-direct")
         o.directConnect = false;
+      else if (a == "--with-tight")
+        o.withTight = true;
+      else if (a == "--fast-cell")
+        o.fastCell = std::stod(value());
+      else if (a == "--fast-cluster-cell")
+        o.fastClusterCell = std::stod(value());
       else if (a == "--with-sphere-checker")
         o.withSphereChecker = true;
       else if (a == "--max-spheres")

@@ -16,8 +16,10 @@
 #include "core/error.hpp"
 #include "planner/arm/arm_planner.hpp"
 #include "planner/collision/sphere_checker.hpp"
+#include "planner/moveit/chain_sphere_checker.hpp"
 #include "planner/moveit/moveit_io.hpp"
 #include "planner/moveit/sphere_model.hpp"
+#include "planner/moveit/sphere_rrt.hpp"
 #include "planner/moveit/tight_sphere_checker.hpp"
 
 #include <ompl/config.h>
@@ -67,22 +69,6 @@ class SegmentChecker {
     for (std::size_t i = 0; i < qIndex_.size(); ++i)
       probe_.q[qIndex_[i]] = q[static_cast<Eigen::Index>(i)];
     return !ws_.inCollision(probe_, qo_);
-  }
-  // Interior states only; endpoints are the caller's.
-  bool segmentFree(const Eigen::VectorXd& a, const Eigen::VectorXd& b, double res) {
-    const int n = std::max(1, static_cast<int>(std::ceil((b - a).norm() / res)));
-    if (n < 2) return true;
-    // Breadth-first bisection of (0, n).
-    std::vector<std::pair<int, int>> queue{{0, n}};
-    for (std::size_t k = 0; k < queue.size(); ++k) {
-      const auto [lo, hi] = queue[k];
-      if (hi - lo < 2) continue;
-      const int mid = (lo + hi) / 2;
-      if (!stateFree(a + (b - a) * (static_cast<double>(mid) / n))) return false;
-      queue.emplace_back(lo, mid);
-      queue.emplace_back(mid, hi);
-    }
-    return true;
   }
   // Dense check of every state along a path (endpoints included) at step res: the first
   // colliding state, or -1.
@@ -330,7 +316,7 @@ int runMbm(const MbmOptions& o) {
   to.clusterCell = o.clusterResolution;
   moveit::TightSphereOptions spheresOnly = to;
   spheresOnly.exactConfirm = false;
-  {
+  if (o.withTight || o.withSphereChecker) {
     const ScenePtr bare = CollisionScene::create(robot.model, robot.srdf, {});
     const CheckerPtr c = moveit::makeTightSphereChecker(bare, to);
     std::size_t n = 0;
@@ -356,9 +342,40 @@ int runMbm(const MbmOptions& o) {
   // trajectory of a raw RRT path costs more than the plan itself (tested in the unit tests).
   po.trajectory_period = 1e6;
 
+  // Our default: RRT-Connect over the chain sphere checker, robot side built once here (the
+  // environment per problem, microseconds; timed below and reported apart, like the FCL
+  // checker's build for the baseline).
+  moveit::ChainSphereOptions co;
+  co.cell = o.fastCell;
+  co.clusterCell = o.fastClusterCell;
+  const auto tr0 = Clock::now();
+  const auto sphereRobot = moveit::SphereRobot::build(robot.model, robot.srdf, "panda_arm", co);
+  const double robotBuild = std::chrono::duration<double>(Clock::now() - tr0).count();
+  std::printf(
+      "chain sphere robot (built once, %.0f ms): %zu spheres in %zu clusters, surface voxel %.3g "
+      "m; Lipschitz bounds (m/rad):",
+      robotBuild * 1e3, sphereRobot->sphereCount(), sphereRobot->clusterCount(), o.fastCell);
+  for (std::size_t l = 0; l < robot.model->links.size(); ++l) {
+    if (sphereRobot->lipschitz(static_cast<int>(l)) > 0)
+      std::printf(" %s %.2f", robot.model->links[l].name.c_str(),
+                  sphereRobot->lipschitz(static_cast<int>(l)));
+  }
+  std::printf("\n");
+  moveit::SphereRrtOptions fo;
+  fo.resolution = o.edgeResolution;
+  fo.range = o.range;
+  fo.time_limit = o.timeLimit;
+  fo.direct_connect = o.directConnect;
+  fo.seed = o.seed;
+
   std::vector<PlannerSetup> planners;
-  planners.push_back(
-      {"fiore_RRTConnect_tight", "fiore sphere checker + exact FCL confirmation", {}});
+  planners.push_back({"fiore_SphereRRTConnect",
+                      "fiore chain sphere checker (enclosing spheres, continuous edges)",
+                      {}});
+  if (o.withTight) {
+    planners.push_back(
+        {"fiore_RRTConnect_tight", "fiore sphere checker + exact FCL confirmation", {}});
+  }
   if (o.withSphereChecker) {
     planners.push_back(
         {"fiore_RRTConnect_spheres", "fiore sphere checker alone (conservative)", {}});
@@ -388,7 +405,7 @@ int runMbm(const MbmOptions& o) {
       o.edgeResolution, o.range > 0 ? std::to_string(o.range).c_str() : "OMPL default",
       o.recheckResolution);
   bool anyCollided = false, anyError = false;
-  double buildSphere = 0, buildFcl = 0;
+  double buildSphere = 0, buildFcl = 0, buildFast = 0;
   int built = 0;
   for (const std::string& scene : scenes) {
     const auto t0 = Clock::now();
@@ -410,7 +427,8 @@ int runMbm(const MbmOptions& o) {
         const MotionPlanRequest req = moveit::toPlanRequest(rq, *S, &ps, conv);
         const CheckerPtr fcl = makeFclChecker(S);
         const auto tb1 = Clock::now();
-        const CheckerPtr tight = moveit::makeTightSphereChecker(S, to);
+        CheckerPtr tight;
+        if (o.withTight) tight = moveit::makeTightSphereChecker(S, to);
         CheckerPtr spheres;
         if (o.withSphereChecker) spheres = moveit::makeTightSphereChecker(S, spheresOnly);
         const auto tb2 = Clock::now();
@@ -438,6 +456,53 @@ int runMbm(const MbmOptions& o) {
 
         for (PlannerSetup& p : planners) {
           Run r = base;
+          if (p.name == "fiore_SphereRRTConnect") {
+            const auto tp0 = Clock::now();
+            moveit::SphereProblem problem(sphereRobot, *S, req.start_state, &acm);
+            buildFast += std::chrono::duration<double>(Clock::now() - tp0).count();
+            const double c1 = threadCpuSeconds();
+            const moveit::SphereRrtResult res = moveit::planSphereRrt(problem, start, goal, fo);
+            r.cpuTime = threadCpuSeconds() - c1;
+            r.code = res.code;
+            r.planTime = res.plan_time;
+            r.profile.solve = res.plan_time;
+            r.profile.simplify = res.simplify_time;
+            r.profile.state_checks = res.state_checks;
+            r.profile.motion_checks = res.edge_checks;
+            r.profile.solved_direct = res.solved_direct;
+            if (res.code == PlanErrorCode::kSuccess) {
+              r.initialLength = res.initial_length;
+              r.initialWaypoints = static_cast<int>(res.raw_path.size());
+              r.simplifyTime = res.simplify_time;
+              r.simplifiedLength = res.length;
+              r.simplifiedWaypoints = static_cast<int>(res.path.size());
+              std::vector<CollisionPair> pairs;
+              const double hit = exact.firstCollision(res.path, o.recheckResolution, &pairs);
+              if (hit >= 0) {
+                r.collided = true;
+                anyCollided = true;
+                std::printf(
+                    "!!! PATH IN COLLISION: %s problem %d, planner %s: returned path, segment "
+                    "%.3f: %s\n",
+                    scene.c_str(), i, p.name.c_str(), hit,
+                    pairs.empty() ? "?" : describe(*S, pairs.front()).c_str());
+              } else {
+                r.solved = true;
+              }
+            }
+            if (o.verbose) {
+              std::printf(
+                  "%s %03d %-26s valid=%d %-26s plan %s simp %s cpu %s len %.2f -> %.2f states "
+                  "%ld edges %ld exact %ld/%ld nodes %d direct %d %s\n",
+                  scene.c_str(), i, p.name.c_str(), r.valid, toString(r.code),
+                  fmtUs(r.planTime).c_str(), fmtUs(r.simplifyTime).c_str(),
+                  fmtUs(r.cpuTime).c_str(), r.initialLength, r.simplifiedLength, res.state_checks,
+                  res.edge_checks, res.exact_rescues, res.exact_queries, res.tree_nodes,
+                  res.solved_direct, res.message.c_str());
+            }
+            p.runs.push_back(r);
+            continue;
+          }
           const CheckerPtr& checker = p.name == "fiore_RRTConnect_tight"     ? tight
                                       : p.name == "fiore_RRTConnect_spheres" ? spheres
                                                                              : fcl;
@@ -529,9 +594,10 @@ int runMbm(const MbmOptions& o) {
   }
   if (built > 0) {
     std::printf(
-        "scene build per problem (not in planning time): FCL %s, sphere checker (x2 with "
-        "--with-sphere-checker) %s\n",
-        fmtUs(buildFcl / built).c_str(), fmtUs(buildSphere / built).c_str());
+        "scene build per problem (not in planning time): FCL %s, chain sphere problem %s, "
+        "tight sphere checker (--with-tight; x2 with --with-sphere-checker) %s\n",
+        fmtUs(buildFcl / built).c_str(), fmtUs(buildFast / built).c_str(),
+        fmtUs(buildSphere / built).c_str());
   }
   std::printf("OMPL benchmark logs: %s/mbm_<scene>.log\n", o.outDir.c_str());
   return (anyCollided || anyError) ? 1 : 0;

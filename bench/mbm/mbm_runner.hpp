@@ -1,6 +1,7 @@
 #pragma once
 // MotionBenchMaker (Panda, 7 scenes x 100 problems) through fiore's MoveIt input: our default
-// planner (RRTConnect + sphere checker with exact confirmation) and the OMPL RRTConnect + FCL
+// planner (planner/moveit/sphere_rrt.hpp: RRT-Connect over the chain sphere checker, robot side
+// built once per run, edges certified continuously) and the OMPL RRTConnect + FCL
 // baseline configured as MoveIt would, on every problem in the same run. Every returned path is
 // re-checked densely with FCL against the exact meshes; a colliding path is a failure, printed
 // loudly. Shared by the fiore_bench_mbm executable and `fiore bench mbm`.
@@ -27,12 +28,18 @@ struct MbmOptions {
   // certify the returned path at this resolution (rad; 0 = off) with repair.
   bool directConnect = true;
   double certifyResolution = 0.005;
-  // Our default checker: planner/collision's sphere checker with surface covers of the meshes,
-  // clusters and exact FCL confirmation (planner/moveit/tight_sphere_checker.hpp).
+  // The OMPL planner with planner/collision's sphere checker (surface covers, clusters, exact
+  // FCL confirmation; planner/moveit/tight_sphere_checker.hpp), run with withTight.
   double sphereResolution = 0.03;   // m, surface cover voxel
   double clusterResolution = 0.08;  // m, cluster voxel
   // Also run the same sphere checker without the exact confirmation (spheres alone).
   bool withSphereChecker = false;
+  // Our default planner: RRT-Connect over the chain sphere checker (planner/moveit/
+  // sphere_rrt.hpp; robot side built once, edges certified continuously). The OMPL planner
+  // with the tight sphere checker (above) runs too when withTight is set.
+  bool withTight = false;
+  double fastCell = 0.01;           // m, mesh cover voxel of the chain sphere checker
+  double fastClusterCell = 0.08;    // m, its cluster voxel
   int maxSpheresPerGeometry = 256;  // unused (the surface voxel decides); kept for the CLI
   std::uint64_t seed = 1;
   bool verbose = false;  // one line per problem

@@ -1,0 +1,55 @@
+#pragma once
+// RRT-Connect over a SphereProblem (chain_sphere_checker.hpp): the straight edge start -> goal
+// first, then two trees grown toward uniform samples and connected greedily (Kuffner & LaValle
+// 2000, OMPL's RRTConnect: same default range, 0.2 x the joint-space diagonal), then path
+// simplification (greedy vertex reduction, random shortcuts, reduction again). Every edge of
+// the trees and of the simplified path is certified free continuously by edgeFree(), so the
+// returned path is collision-free for the exact geometry along its whole length, as long as
+// the start state's constant pairs were checked (see chain_sphere_checker.hpp).
+//
+// No OMPL: the planner is a few hundred lines over flat arrays, so its overhead per problem is
+// microseconds. Wall-clock time limit; cooperative cancellation through a flag.
+
+#include <atomic>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "planner/arm/arm_planner.hpp"
+#include "planner/moveit/chain_sphere_checker.hpp"
+
+namespace fiore::planner::moveit {
+
+struct SphereRrtOptions {
+  double resolution = 0.01;  // rad, largest L2 spacing of edge samples (continuous guarantee)
+  double range = 0.0;        // rad, extension step; 0 = OMPL's default (0.2 x diagonal)
+  double time_limit = 1.0;   // s, wall clock, planning and simplification together
+  bool direct_connect = true;
+  bool simplify = true;
+  int shortcut_attempts = 0;  // random shortcuts; 0 = 2 x the waypoints after reduction (>= 8)
+  std::uint64_t seed = 1;
+  const std::atomic<bool>* cancel = nullptr;
+};
+
+struct SphereRrtResult {
+  PlanErrorCode code = PlanErrorCode::kPlanningFailed;
+  std::string message;
+  std::vector<Eigen::VectorXd> path;  // simplified (or raw, simplify off), start and goal included
+  std::vector<Eigen::VectorXd> raw_path;
+  double plan_time = 0.0;                     // s, wall clock up to the raw path
+  double simplify_time = 0.0;                 // s, wall clock of the simplification
+  double initial_length = 0.0, length = 0.0;  // L2 joint space
+  bool solved_direct = false;
+  int tree_nodes = 0;
+  long state_checks = 0, edge_checks = 0;
+  long exact_queries = 0, exact_rescues = 0;  // FCL fallback (chain_sphere_checker.hpp)
+};
+
+// start / goal: dof() group joint values. Codes: kSuccess; kInvalidRobotState (wrong size,
+// non-finite or outside the joint limits); kStartStateInCollision / kGoalInCollision (the
+// spheres flag them: a true collision or a false alarm within the cover's overshoot);
+// kTimedOut; kPreempted. Never throws for a bad request.
+SphereRrtResult planSphereRrt(SphereProblem& problem, const Eigen::VectorXd& start,
+                              const Eigen::VectorXd& goal, const SphereRrtOptions& options = {});
+
+}  // namespace fiore::planner::moveit

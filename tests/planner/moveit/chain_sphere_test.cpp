@@ -1,0 +1,380 @@
+// planner/moveit: the chain sphere checker (enclosing covers, Lipschitz bounds, agreement with
+// exact FCL on states and whole edges) and the RRT-Connect over it, on the MBM Panda.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <random>
+#include <string>
+
+#include "core/error.hpp"
+#include "planner/moveit/chain_sphere_checker.hpp"
+#include "planner/moveit/moveit_io.hpp"
+#include "planner/moveit/sphere_rrt.hpp"
+
+namespace fs = std::filesystem;
+using namespace fiore;
+using namespace fiore::planner;
+using namespace fiore::planner::moveit;
+
+namespace {
+
+const std::string kData = FIORE_TEST_DATA_DIR;
+const std::string kPanda = "/work/shared/benchmarks/mbm-panda";
+
+bool havePanda() {
+  return fs::exists(kPanda + "/panda.urdf") && fs::exists(kPanda + "/panda.srdf");
+}
+
+const RobotDescription& panda() {
+  static const RobotDescription d =
+      loadRobotDescription(kPanda + "/panda.urdf", kPanda + "/panda.srdf");
+  return d;
+}
+
+// Coarser than the defaults so the robot side builds in about a second; the guarantees do not
+// depend on the resolutions.
+ChainSphereOptions testOptions() {
+  ChainSphereOptions o;
+  o.cell = 0.02;
+  o.fineCell = 0.008;
+  o.fieldCell = 0.008;
+  o.fineFieldCell = 0.006;
+  o.tableStep = 0.05;
+  return o;
+}
+
+const std::shared_ptr<const SphereRobot>& pandaSpheres() {
+  static const auto r = SphereRobot::build(panda().model, panda().srdf, "panda_arm", testOptions());
+  return r;
+}
+
+// The test scene (table plate, post, ball) and its request.
+struct Fixture {
+  PlanningSceneMsg ps;
+  MotionPlanRequestMsg rq;
+  ScenePtr scene;
+  MotionPlanRequest req;
+  Eigen::VectorXd start, goal;
+};
+
+Fixture fixture() {
+  Fixture f;
+  f.ps = loadPlanningSceneFile(kData + "/scene_small.yaml");
+  f.rq = loadMotionPlanRequestFile(kData + "/request_small.yaml");
+  f.scene = makeCollisionScene(panda(), f.ps);
+  f.req = toPlanRequest(f.rq, *f.scene, &f.ps);
+  const SphereRobot& R = *pandaSpheres();
+  f.start.resize(R.dof());
+  f.goal.resize(R.dof());
+  for (int k = 0; k < R.dof(); ++k) {
+    f.start[k] = f.req.start_state.q[R.qIndices()[k]];
+    f.goal[k] = f.req.goal.joints.at(panda().model->joints[R.jointIndices()[k]].name);
+  }
+  return f;
+}
+
+// Exact FCL state query for group values q.
+struct Exact {
+  explicit Exact(const Fixture& f)
+      : checker(makeFclChecker(f.scene)),
+        ws(checker->makeWorkspace()),
+        acm(*f.scene, f.req.allowed),
+        state(f.req.start_state) {
+    qo.allowed = &acm;
+  }
+  bool collides(const Eigen::VectorXd& q) {
+    const SphereRobot& R = *pandaSpheres();
+    for (int k = 0; k < R.dof(); ++k)
+      state.q[R.qIndices()[k]] = q[k];
+    return ws->inCollision(state, qo);
+  }
+  CheckerPtr checker;
+  std::unique_ptr<CollisionWorkspace> ws;
+  AllowedMatrix acm;
+  RobotState state;
+  QueryOptions qo;
+};
+
+Eigen::VectorXd randomState(std::mt19937_64& rng) {
+  const SphereRobot& R = *pandaSpheres();
+  Eigen::VectorXd q(R.dof());
+  for (int k = 0; k < R.dof(); ++k)
+    q[k] = std::uniform_real_distribution<double>(R.lower()[k], R.upper()[k])(rng);
+  return q;
+}
+
+}  // namespace
+
+TEST(ChainSpheres, CoversEncloseSampledMeshSurfaces) {
+  if (!havePanda()) GTEST_SKIP() << "no Panda at " << kPanda;
+  const SphereRobot& R = *pandaSpheres();
+  const Model& m = *panda().model;
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> u(0, 1);
+  int links = 0;
+  for (std::size_t li = 0; li < m.links.size(); ++li) {
+    if (m.links[li].collisions.empty()) continue;
+    const std::vector<Sphere> spheres = R.linkSpheres(static_cast<int>(li));
+    ASSERT_FALSE(spheres.empty()) << m.links[li].name;
+    ++links;
+    for (const Geometry& g : m.links[li].collisions) {
+      ASSERT_TRUE(g.shape.mesh) << m.links[li].name;
+      const TriangleMesh& mesh = *g.shape.mesh;
+      for (int s = 0; s < 3000; ++s) {
+        const auto& t = mesh.triangles[rng() % mesh.triangles.size()];
+        double a = u(rng), b = u(rng);
+        if (a + b > 1) {
+          a = 1 - a;
+          b = 1 - b;
+        }
+        const Vec3 p =
+            g.X_LinkGeom * (mesh.vertices[t[0]] + a * (mesh.vertices[t[1]] - mesh.vertices[t[0]]) +
+                            b * (mesh.vertices[t[2]] - mesh.vertices[t[0]]));
+        bool inside = false;
+        for (const Sphere& sp : spheres)
+          inside = inside || (p - sp.center).norm() <= sp.radius + 1e-9;
+        ASSERT_TRUE(inside) << m.links[li].name << " point " << p.transpose();
+      }
+    }
+  }
+  EXPECT_EQ(links, 11);  // link0..7, hand, two fingers
+  EXPECT_GT(R.fineSphereCount(), R.sphereCount());
+}
+
+// |c(q + dq) - c(q)| <= L |dq| for sphere centres, with the model's own FK (not the checker's).
+TEST(ChainSpheres, LipschitzBoundsHoldOnRandomMotions) {
+  if (!havePanda()) GTEST_SKIP() << "no Panda at " << kPanda;
+  const SphereRobot& R = *pandaSpheres();
+  const ScenePtr S = CollisionScene::create(panda().model, panda().srdf, {});
+  const Model& m = *panda().model;
+  std::mt19937_64 rng(11);
+  std::vector<Pose> A(m.links.size()), B(m.links.size());
+  double worstRatio = 0;
+  for (int trial = 0; trial < 300; ++trial) {
+    Eigen::VectorXd q = randomState(rng), dq(R.dof());
+    for (int k = 0; k < R.dof(); ++k)
+      dq[k] = std::normal_distribution<double>(0, 1)(rng);
+    dq *= 0.02 / dq.norm();
+    RobotState sa = S->defaultState(), sb = sa;
+    for (int k = 0; k < R.dof(); ++k) {
+      sa.q[R.qIndices()[k]] = q[k];
+      sb.q[R.qIndices()[k]] = q[k] + dq[k];
+    }
+    S->kinematics().linkPoses(sa, A.data());
+    S->kinematics().linkPoses(sb, B.data());
+    for (std::size_t li = 0; li < m.links.size(); ++li) {
+      const double L = R.lipschitz(static_cast<int>(li));
+      for (const Sphere& sp : R.linkSpheres(static_cast<int>(li))) {
+        const double moved = (B[li] * sp.center - A[li] * sp.center).norm();
+        // Chord of a path of length <= L |dq| (curvature only makes it shorter).
+        ASSERT_LE(moved, L * dq.norm() + 1e-9) << m.links[li].name;
+        if (L > 0) worstRatio = std::max(worstRatio, moved / (L * dq.norm()));
+      }
+    }
+  }
+  EXPECT_GT(worstRatio, 0.2);  // the bound is not vacuous
+  EXPECT_EQ(R.lipschitz(m.linkIndex("panda_link0")), 0.0);
+}
+
+// Never "free" where FCL collides, on random states and on states near the table and post;
+// the false-alarm rate is printed.
+TEST(ChainSpheres, StatesAreConservativeAgainstFcl) {
+  if (!havePanda()) GTEST_SKIP() << "no Panda at " << kPanda;
+  const Fixture f = fixture();
+  Exact exact(f);
+  SphereProblem P(pandaSpheres(), *f.scene, f.req.start_state, &exact.acm);
+  EXPECT_EQ(P.numPrimitives(), 3u);
+  std::mt19937_64 rng(3);
+  int collide = 0, freeBoth = 0, falseAlarm = 0, n = 0;
+  for (int i = 0; i < 4000; ++i) {
+    Eigen::VectorXd q = randomState(rng);
+    if (i % 2) {  // near the start / goal, where the arm is close to the table
+      const Eigen::VectorXd& c = (i % 4 == 1) ? f.start : f.goal;
+      q = c + 0.3 * (q - c);
+    }
+    const bool exactHit = exact.collides(q);
+    const bool spheresFree = P.stateFree(q.data());
+    ++n;
+    if (exactHit) {
+      ++collide;
+      ASSERT_FALSE(spheresFree) << "missed collision at q = " << q.transpose();
+    } else if (spheresFree) {
+      ++freeBoth;
+    } else {
+      ++falseAlarm;
+    }
+  }
+  std::printf("chain spheres vs FCL: %d states, %d colliding, %d free, %d false alarms (%.2f %%)\n",
+              n, collide, freeBoth, falseAlarm, 100.0 * falseAlarm / std::max(1, n - collide));
+  EXPECT_GT(collide, 100);
+  EXPECT_GT(freeBoth, 100);
+  // With the exact fallback, a false alarm needs a pair within reach of the padding.
+  EXPECT_LE(falseAlarm, (n - collide) / 100);
+}
+
+// The spheres alone (no exact fallback) are conservative too: the fallback must not hide a
+// cover that misses geometry.
+TEST(ChainSpheres, SpheresAloneAreConservative) {
+  if (!havePanda()) GTEST_SKIP() << "no Panda at " << kPanda;
+  ChainSphereOptions o = testOptions();
+  o.exactFallback = false;
+  o.tableStep = 0;  // tables off: the pair tests themselves are under test
+  const auto robot = SphereRobot::build(panda().model, panda().srdf, "panda_arm", o);
+  const Fixture f = fixture();
+  Exact exact(f);
+  SphereProblem P(robot, *f.scene, f.req.start_state, &exact.acm);
+  std::mt19937_64 rng(13);
+  int collide = 0, alarms = 0;
+  for (int i = 0; i < 3000; ++i) {
+    Eigen::VectorXd q = randomState(rng);
+    if (i % 2) q = f.goal + 0.3 * (q - f.goal);
+    const bool hit = exact.collides(q);
+    const bool free = P.stateFree(q.data());
+    collide += hit;
+    alarms += !hit && !free;
+    ASSERT_FALSE(hit && free) << "missed collision at q = " << q.transpose();
+  }
+  EXPECT_EQ(P.stats().exactQueries, 0);
+  EXPECT_GT(collide, 100);
+  std::printf("spheres alone: %d colliding of 3000, %d false alarms\n", collide, alarms);
+}
+
+// An edge certified free is free everywhere: re-checked with FCL every 0.5 mrad.
+TEST(ChainSpheres, CertifiedEdgesAreFreeWhenCheckedDensely) {
+  if (!havePanda()) GTEST_SKIP() << "no Panda at " << kPanda;
+  const Fixture f = fixture();
+  Exact exact(f);
+  SphereProblem P(pandaSpheres(), *f.scene, f.req.start_state, &exact.acm);
+  std::mt19937_64 rng(5);
+  int certified = 0, blocked = 0;
+  for (int i = 0; i < 150 && certified < 25; ++i) {
+    const Eigen::VectorXd a = f.start + 0.4 * (randomState(rng) - f.start);
+    const Eigen::VectorXd b = a + 0.25 * (randomState(rng) - a);
+    if (!P.edgeFree(a.data(), b.data(), 0.01)) {
+      ++blocked;
+      continue;
+    }
+    ++certified;
+    const int steps = std::max(1, static_cast<int>(std::ceil((b - a).norm() / 5e-4)));
+    for (int s = 0; s <= steps; ++s) {
+      const Eigen::VectorXd q = a + (b - a) * (static_cast<double>(s) / steps);
+      ASSERT_FALSE(exact.collides(q)) << "certified edge collides at s = " << s << "/" << steps;
+    }
+  }
+  EXPECT_GE(certified, 10);
+  std::printf("edges: %d certified (dense FCL re-check clean), %d blocked\n", certified, blocked);
+}
+
+TEST(ChainSpheres, EdgeThroughAnObstacleIsBlocked) {
+  if (!havePanda()) GTEST_SKIP() << "no Panda at " << kPanda;
+  const Fixture f = fixture();
+  Exact exact(f);
+  SphereProblem P(pandaSpheres(), *f.scene, f.req.start_state, &exact.acm);
+  // A colliding midpoint: find a state FCL calls colliding, then an edge through it.
+  std::mt19937_64 rng(9);
+  int tested = 0;
+  for (int i = 0; i < 2000 && tested < 20; ++i) {
+    const Eigen::VectorXd mid = randomState(rng);
+    if (!exact.collides(mid)) continue;
+    const Eigen::VectorXd d = 0.05 * (randomState(rng) - mid);
+    const Eigen::VectorXd a = mid - d, b = mid + d;
+    bool inLimits = true;
+    for (int k = 0; k < a.size(); ++k)
+      inLimits = inLimits && a[k] >= pandaSpheres()->lower()[k] &&
+                 b[k] <= pandaSpheres()->upper()[k] && b[k] >= pandaSpheres()->lower()[k] &&
+                 a[k] <= pandaSpheres()->upper()[k];
+    if (!inLimits) continue;
+    ++tested;
+    EXPECT_FALSE(P.edgeFree(a.data(), b.data(), 0.01));
+  }
+  EXPECT_GE(tested, 10);
+}
+
+TEST(SphereRrt, PlansTheFixtureAndThePathRechecksWithFcl) {
+  if (!havePanda()) GTEST_SKIP() << "no Panda at " << kPanda;
+  const Fixture f = fixture();
+  Exact exact(f);
+  SphereProblem P(pandaSpheres(), *f.scene, f.req.start_state, &exact.acm);
+  for (std::uint64_t seed : {1ull, 2ull, 3ull}) {
+    SphereRrtOptions o;
+    o.seed = seed;
+    o.direct_connect = seed != 2;  // also grow the trees
+    const SphereRrtResult r = planSphereRrt(P, f.start, f.goal, o);
+    ASSERT_EQ(r.code, PlanErrorCode::kSuccess) << r.message;
+    ASSERT_GE(r.path.size(), 2u);
+    EXPECT_LE((r.path.front() - f.start).norm(), 1e-12);
+    EXPECT_LE((r.path.back() - f.goal).norm(), 1e-12);
+    EXPECT_LE(r.length, r.initial_length + 1e-9);
+    EXPECT_GT(r.state_checks, 0);
+    for (std::size_t i = 0; i + 1 < r.path.size(); ++i) {
+      const Eigen::VectorXd &a = r.path[i], &b = r.path[i + 1];
+      const int steps = std::max(1, static_cast<int>(std::ceil((b - a).norm() / 2e-3)));
+      for (int s = 0; s <= steps; ++s)
+        ASSERT_FALSE(exact.collides(a + (b - a) * (static_cast<double>(s) / steps)));
+    }
+  }
+}
+
+TEST(SphereRrt, BadRequestsGetCodes) {
+  if (!havePanda()) GTEST_SKIP() << "no Panda at " << kPanda;
+  const Fixture f = fixture();
+  Exact exact(f);
+  SphereProblem P(pandaSpheres(), *f.scene, f.req.start_state, &exact.acm);
+  Eigen::VectorXd shortStart = f.start.head(6);
+  EXPECT_EQ(planSphereRrt(P, shortStart, f.goal).code, PlanErrorCode::kInvalidRobotState);
+  Eigen::VectorXd outside = f.start;
+  outside[3] = 1.0;  // panda_joint4 is limited to [-3.07, -0.07]
+  const SphereRrtResult r = planSphereRrt(P, outside, f.goal);
+  EXPECT_EQ(r.code, PlanErrorCode::kInvalidRobotState);
+  EXPECT_NE(r.message.find("outside its limits"), std::string::npos) << r.message;
+  Eigen::VectorXd nan = f.goal;
+  nan[0] = NAN;
+  EXPECT_EQ(planSphereRrt(P, f.start, nan).code, PlanErrorCode::kInvalidRobotState);
+  // A goal in the table.
+  std::mt19937_64 rng(4);
+  Eigen::VectorXd inTable;
+  for (int i = 0; i < 5000; ++i) {
+    inTable = randomState(rng);
+    if (exact.collides(inTable)) break;
+  }
+  ASSERT_TRUE(exact.collides(inTable));
+  const SphereRrtResult g = planSphereRrt(P, f.start, inTable);
+  EXPECT_EQ(g.code, PlanErrorCode::kGoalInCollision);
+  EXPECT_NE(g.message.find(" -- "), std::string::npos) << g.message;  // names the pair
+  EXPECT_EQ(planSphereRrt(P, inTable, f.goal).code, PlanErrorCode::kStartStateInCollision);
+  SphereRrtOptions bad;
+  bad.resolution = 0;
+  EXPECT_EQ(planSphereRrt(P, f.start, f.goal, bad).code, PlanErrorCode::kInvalidMotionPlan);
+  // Cancelled before it starts growing trees.
+  std::atomic<bool> cancel{true};
+  SphereRrtOptions c;
+  c.cancel = &cancel;
+  c.direct_connect = false;
+  EXPECT_EQ(planSphereRrt(P, f.start, f.goal, c).code, PlanErrorCode::kPreempted);
+}
+
+TEST(ChainSpheres, BuildAndProblemErrors) {
+  if (!havePanda()) GTEST_SKIP() << "no Panda at " << kPanda;
+  try {
+    SphereRobot::build(panda().model, panda().srdf, "no_such_group", testOptions());
+    FAIL() << "expected kUnknownGroup";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), ErrorCode::kUnknownGroup);
+  }
+  ChainSphereOptions bad = testOptions();
+  bad.cell = 0;
+  EXPECT_THROW(SphereRobot::build(panda().model, panda().srdf, "panda_arm", bad), Error);
+  EXPECT_THROW(SphereRobot::build(nullptr, panda().srdf, "panda_arm", testOptions()), Error);
+  // An environment mesh is not modelled by the fast path: a clear kUnsupported.
+  SceneObject meshObject;
+  meshObject.name = "mesh_obstacle";
+  meshObject.geometries = panda().model->links[panda().model->linkIndex("panda_hand")].collisions;
+  const ScenePtr withMesh = CollisionScene::create(panda().model, panda().srdf, {meshObject});
+  try {
+    SphereProblem P(pandaSpheres(), *withMesh, withMesh->defaultState());
+    FAIL() << "expected kUnsupported";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), ErrorCode::kUnsupported);
+    EXPECT_NE(std::string(e.what()).find("mesh_obstacle"), std::string::npos) << e.what();
+  }
+}
