@@ -6,7 +6,9 @@
 // the reference; must be 0) and the false-alarm rate (sphere "collision" where FCL says free).
 // checks/s is reported in wall time and in thread CPU time (the machine is shared: CPU time is
 // what the load does not distort); medians by outcome (colliding / free) show the cost spread.
-// --ours-only: only the sphere checker, three passes (profiling).
+// --ours-only [planning|random]: only the sphere checker, thread CPU per check of the full query
+// and of its parts, minimum of five passes (profiling); FIORE_BENCH_QUICK=n: n states, one pass
+// (under callgrind / cachegrind).
 
 #include <algorithm>
 #include <chrono>
@@ -43,6 +45,7 @@ double threadCpuSeconds() {
 // mean from one batch-timed pass is reported as well, where the clock overhead vanishes).
 Run measure(CollisionWorkspace& ws, const std::vector<RobotState>& states, const QueryOptions& o) {
   Run r;
+  if (states.empty()) return r;
   r.hit.resize(states.size());
   std::vector<double> us(states.size());
   for (std::size_t i = 0; i < states.size(); ++i) {
@@ -185,14 +188,55 @@ int main(int argc, char** argv) {
   std::mt19937_64 rng(4242);
   const auto planning = testing::groupedStates(w, rng, 500, 200);
   if (oursOnly) {
+    // --ours-only [planning|random]: the sphere checker alone on one set (default both), thread
+    // CPU us per check for the full query and its parts (environment only, self only, neither:
+    // forward kinematics and the per-base-pose work).
+    const std::string which = argc > 2 ? argv[2] : "";
     std::vector<RobotState> random;
     for (int i = 0; i < 100000; ++i)
       random.push_back(testing::randomState(w, rng));
-    for (int rep = 0; rep < 3; ++rep) {
-      const Run a = measure(*ours, planning, o), b = measure(*ours, random, o);
+    QueryOptions envOnly = o, selfOnly = o, neither = o;
+    envOnly.checkSelf = false;
+    selfOnly.checkEnvironment = false;
+    neither.checkSelf = neither.checkEnvironment = false;
+    auto cpuUs = [&](const std::vector<RobotState>& states, const QueryOptions& q) {
+      const double c0 = threadCpuSeconds();
+      std::size_t n = 0;
+      for (const auto& st : states)
+        n += ours->inCollision(st, q);
+      return std::make_pair(1e6 * (threadCpuSeconds() - c0) / states.size(), n);
+    };
+    // FIORE_BENCH_QUICK=n: the first n states, one pass of the full query (for callgrind /
+    // cachegrind, whose instruction and miss counts the machine's load does not change).
+    const char* quick = std::getenv("FIORE_BENCH_QUICK");
+    for (const char* set : {"planning", "random"}) {
+      if (!which.empty() && which != set) continue;
+      const auto& all = std::string(set) == "planning" ? planning : random;
+      if (quick) {
+        const std::size_t n = std::min<std::size_t>(all.size(), std::strtoul(quick, nullptr, 10));
+        const std::vector<RobotState> part(all.begin(), all.begin() + n);
+        const auto r = cpuUs(part, o);
+        std::printf("ours %-8s %zu states: cpu us/check %.3f (%zu hits)\n", set, n, r.first,
+                    r.second);
+        continue;
+      }
+      const auto& states = all;
+      // Five interleaved passes per part, the minimum of each (the machine is shared: the
+      // minimum is the least disturbed pass).
+      double best[4] = {1e30, 1e30, 1e30, 1e30};
+      std::size_t hits = 0;
+      const QueryOptions* parts[4] = {&o, &envOnly, &selfOnly, &neither};
+      for (int rep = 0; rep < 5; ++rep) {
+        for (int k = 0; k < 4; ++k) {
+          const auto r = cpuUs(states, *parts[k]);
+          best[k] = std::min(best[k], r.first);
+          if (k == 0) hits = r.second;
+        }
+      }
       std::printf(
-          "ours planning mean %.3f median %.3f p95 %.3f | random mean %.3f median %.3f p95 %.3f\n",
-          a.meanUs, a.medianUs, a.p95Us, b.meanUs, b.medianUs, b.p95Us);
+          "ours %-8s cpu us/check (min of 5): full %.3f (%zu hits) | env only %.3f | self only "
+          "%.3f | neither %.3f\n",
+          set, best[0], hits, best[1], best[2], best[3]);
     }
     return 0;
   }

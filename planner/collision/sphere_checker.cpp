@@ -447,6 +447,70 @@ inline float primDist2(const Prim& p, float x, float y, float z) {
   }
 }
 
+// primDist2 for a box (the large boxes), inlined.
+[[gnu::always_inline]] inline float boxDist2(const Prim& p, float x, float y, float z) {
+  const float dx = x - p.c[0], dy = y - p.c[1], dz = z - p.c[2];
+  const float ex = std::max(std::abs(p.a[0] * dx + p.a[1] * dy + p.a[2] * dz) - p.h[0], 0.0f);
+  const float ey = std::max(std::abs(p.a[3] * dx + p.a[4] * dy + p.a[5] * dz) - p.h[1], 0.0f);
+  const float ez = std::max(std::abs(p.a[6] * dx + p.a[7] * dy + p.a[8] * dz) - p.h[2], 0.0f);
+  return ex * ex + ey * ey + ez * ez;
+}
+
+// Separating-axis test of two boxes (centre c, axes as the rows of a, half extents h), in double,
+// A's half extents grown by `grow` (negative: shrunk): true when one of the 15 axes separates
+// them. The epsilon on |R| keeps near-parallel edge axes from claiming a separation.
+bool boxesSeparated(const Prim& A, const Prim& B, double grow) {
+  double R[3][3], AbsR[3][3], T[3], ea[3], eb[3];
+  const double t[3] = {double(B.c[0]) - A.c[0], double(B.c[1]) - A.c[1], double(B.c[2]) - A.c[2]};
+  for (int i = 0; i < 3; ++i) {
+    ea[i] = A.h[i] + grow;
+    eb[i] = B.h[i];
+    T[i] = t[0] * A.a[3 * i] + t[1] * A.a[3 * i + 1] + t[2] * A.a[3 * i + 2];
+    for (int j = 0; j < 3; ++j) {
+      R[i][j] = double(A.a[3 * i]) * B.a[3 * j] + double(A.a[3 * i + 1]) * B.a[3 * j + 1] +
+                double(A.a[3 * i + 2]) * B.a[3 * j + 2];
+      AbsR[i][j] = std::abs(R[i][j]) + 1e-6;
+    }
+  }
+  for (int i = 0; i < 3; ++i) {
+    const double rb = eb[0] * AbsR[i][0] + eb[1] * AbsR[i][1] + eb[2] * AbsR[i][2];
+    if (std::abs(T[i]) > ea[i] + rb) return true;
+  }
+  for (int j = 0; j < 3; ++j) {
+    const double ra = ea[0] * AbsR[0][j] + ea[1] * AbsR[1][j] + ea[2] * AbsR[2][j];
+    if (std::abs(T[0] * R[0][j] + T[1] * R[1][j] + T[2] * R[2][j]) > ra + eb[j]) return true;
+  }
+  for (int i = 0; i < 3; ++i) {
+    const int i1 = (i + 1) % 3, i2 = (i + 2) % 3;
+    for (int j = 0; j < 3; ++j) {
+      const int j1 = (j + 1) % 3, j2 = (j + 2) % 3;
+      // Axis a_i x b_j.
+      const double ra = ea[i1] * AbsR[i2][j] + ea[i2] * AbsR[i1][j];
+      const double rb = eb[j1] * AbsR[i][j2] + eb[j2] * AbsR[i][j1];
+      const double d = T[i2] * R[i1][j] - T[i1] * R[i2][j];
+      if (std::abs(d) > ra + rb) return true;
+    }
+  }
+  return false;
+}
+
+// A box enclosing a cylinder or capsule primitive (same centre, its axis as the third axis).
+Prim enclosingBox(const Prim& p) {
+  Prim b = p;
+  b.type = kPBox;
+  const Vec3 w(p.a[0], p.a[1], p.a[2]);
+  const Vec3 u = w.unitOrthogonal(), v = w.cross(u);
+  for (int i = 0; i < 3; ++i) {
+    b.a[i] = static_cast<float>(u[i]);
+    b.a[3 + i] = static_cast<float>(v[i]);
+    b.a[6 + i] = p.a[i];
+  }
+  // Float axes: a micrometre more so the rounded box still encloses the solid.
+  b.h[0] = b.h[1] = p.h[0] + 1e-6f;
+  b.h[2] = p.h[1] + (p.type == kPCapsule ? p.h[0] : 0.0f) + 1e-6f;
+  return b;
+}
+
 // Any sphere i in [0, n) within its radius of the primitive. Branch-free loops per type so the
 // compiler vectorizes them over the SoA arrays.
 bool anyHit(const Prim& p, const float* __restrict x, const float* __restrict y,
@@ -502,6 +566,10 @@ bool anyHit(const Prim& p, const float* __restrict x, const float* __restrict y,
 
 // ----------------------------------------------------------------------- fast path helpers
 
+// Four floats in one SIMD register (GCC / Clang vector extension; SSE2 on x86-64, NEON on
+// arm64, scalar code elsewhere): no intrinsics, no run-time CPU dispatch.
+typedef float V4 __attribute__((vector_size(16)));
+
 // Rigid transform in float: row-major rotation r and translation t (x' = r x + t).
 struct F34 {
   float r[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
@@ -549,17 +617,6 @@ bool exactCollide(const std::vector<std::pair<FclGeometryPtr, Pose>>& A, const P
     }
   }
   return false;
-}
-
-inline F34 mul(const F34& A, const F34& B) {
-  F34 C;
-  for (int i = 0; i < 3; ++i) {
-    for (int j = 0; j < 3; ++j)
-      C.r[3 * i + j] =
-          A.r[3 * i] * B.r[j] + A.r[3 * i + 1] * B.r[3 + j] + A.r[3 * i + 2] * B.r[6 + j];
-    C.t[i] = A.r[3 * i] * B.t[0] + A.r[3 * i + 1] * B.t[1] + A.r[3 * i + 2] * B.t[2] + A.t[i];
-  }
-  return C;
 }
 
 // A primitive expressed in another frame: q = X * p (centre, axes; bounding sphere follows).
@@ -859,10 +916,44 @@ struct Sphere4 {
 struct FkStep {
   int parent = -1, child = -1;  // model links
   int type = 0, qIndex = -1, mimicOf = -1;
-  float mimicMul = 1, mimicOff = 0;
-  F34 X_ParentJoint;
-  float axis[3] = {0, 0, 1};
+  double mimicMul = 1, mimicOff = 0;
+  // X_ParentJoint * (joint motion) = J0 + c Jc + s Js, rows (r_k0, r_k1, r_k2, t_k): revolute
+  // R(a, v) = a a^T + cos v (I - a a^T) + sin v [a]x, so c = cos v, s = sin v; prismatic
+  // t += v R a, so Jc = 0, s = v; fixed Jc = Js = 0. One 4-wide multiply-add per row and term.
+  V4 J0[3] = {}, Jc[3] = {}, Js[3] = {};
 };
+
+// A base-frame pose as three 4-wide rows (r_i0, r_i1, r_i2, t_i): the FK chain's own layout.
+struct FkRows {
+  V4 row[3] = {{1, 0, 0, 0}, {0, 1, 0, 0}, {0, 0, 1, 0}};
+};
+
+// sin and cos of an angle (rad). Reduced to [-pi/4, pi/4] in double (round-to-nearest by the
+// 1.5 * 2^52 trick: no libm call, no rounding-mode dependence beyond the default), so a large
+// continuous-joint angle keeps its precision, then Cephes' single-precision minimax polynomials
+// (error ~1e-7, far below the 1e-4 m slack of the float pipeline). |x| >= 2^40 rad or non-finite:
+// NaN (every later field test then fails, as with std::sin of a non-finite angle).
+[[gnu::always_inline]] inline void sinCos(double x, float& sn, float& cs) {
+  constexpr double kRound = 6755399441055744.0;  // 1.5 * 2^52
+  const double y = x * (2.0 / M_PI);
+  if (!(std::abs(y) < 1099511627776.0)) {  // 2^40; also NaN
+    sn = cs = std::numeric_limits<float>::quiet_NaN();
+    return;
+  }
+  const double k = (y + kRound) - kRound;
+  const double red = (x - k * 1.5707963267948966) - k * 6.123233995736766e-17;
+  const int q = static_cast<int>(static_cast<long long>(k) & 3);
+  const float r = static_cast<float>(red), r2 = r * r;
+  const float sp =
+      r + r * r2 * (-1.6666654611e-1f + r2 * (8.3321608736e-3f + r2 * -1.9515295891e-4f));
+  const float cp =
+      1.0f - 0.5f * r2 +
+      r2 * r2 *
+          (4.166664568298827e-2f + r2 * (-1.388731625493765e-3f + r2 * 2.443315711809948e-5f));
+  const float s0 = (q & 1) ? cp : sp, c0 = (q & 1) ? sp : cp;
+  sn = (q & 2) ? -s0 : s0;
+  cs = ((q + 1) & 2) ? -c0 : c0;
+}
 
 class SphereChecker;
 
@@ -899,6 +990,13 @@ class SphereWorkspace final : public CollisionWorkspace {
   // (map frame) is farther than r from every one in `large` that link l may touch.
   bool largeClear(const float* m, float r, int l, const QueryOptions& o,
                   const std::vector<int>& large) const;
+  // Fixed link l (exact primitives) against the active large boxes at the cached base pose,
+  // exactly: kLargeClear (no box within reach), kLargeHit (a box penetrates a primitive by more
+  // than the slack: FCL reports it too) or kLargeUnsure (decided by the sphere path).
+  enum LargeStage { kLargeClear, kLargeHit, kLargeUnsure };
+  LargeStage fixedLargeStage(int l, const float* boundCenter, float boundRadius,
+                             const QueryOptions& o);
+  bool skipLarge_ = false;  // sphereHitsEnv ignores the large boxes (settled by the stage above)
 
   void ensureSpheres(int l);
   void ensureClusters(int l);
@@ -932,6 +1030,14 @@ class SphereWorkspace final : public CollisionWorkspace {
   std::vector<std::vector<Prim>> rootPrims_;  // moving links' primitives, base frame
   std::vector<std::uint32_t> sphereTick_, primTick_, clusterTick_;
   std::vector<float> qx_, qy_, qz_;  // cluster centres, base frame
+  std::vector<FkRows> fkRows_;       // F_ as 4-wide rows (the FK chain)
+  // The fast-path test that found the last collision (tried first by the next query).
+  static constexpr int kHintFixed = 0, kHintEnv = 1, kHintPair = 2;
+  struct Hint {
+    int kind = -1, link = -1, a = -1, b = -1;  // pairs: (a, b), link = the later of the two
+  };
+  Hint hint_;
+  std::vector<double> fkValue_;  // joint value per FK step
   std::uint32_t queryTick_ = 0;
   const RobotState* state_ = nullptr;
   std::vector<Pose> exactPoses_;
@@ -983,13 +1089,17 @@ class SphereChecker final : public CollisionChecker,
 
   // Fast path (compileFast).
   void compileFast();
-  void fkStep(const FkStep& s, const Eigen::VectorXd& q, F34* F) const;
+  // Joint values of the FK steps (mimic joints resolved), in double.
+  void fkAngles(const Eigen::VectorXd& q, double* v) const;
+  // Step s: child = parent * (J0 + c Jc + sn Js) (see FkStep), into rows and F.
+  void fkStep(const FkStep& s, float c, float sn, FkRows* rows, F34* F) const;
   // Lazy order of the fast path: after FK step k, test the moving links it places
   // (linksAtStep_[k]) and, after link l, its pairs with links placed before (pairsAt_[l]); a
   // collision found early skips the rest of the chain.
   std::vector<std::vector<int>> linksAtStep_;
   std::vector<std::vector<std::pair<int, int>>> pairsAt_;
-  std::vector<char> fixed_;               // per robot link: geometry constant in the base frame
+  std::vector<int> stepOf_;  // moving link -> fk_ index that places it (-1: fixed link)
+  std::vector<char> fixed_;  // per robot link: geometry constant in the base frame
   std::vector<int> moving_, fixedLinks_;  // robot link indices
   std::vector<FkStep> fk_;
   std::vector<F34> constPose_;           // base-frame poses of frame-fixed links
@@ -1012,16 +1122,18 @@ class SphereChecker final : public CollisionChecker,
   // The links fixed on the base (tested once per base pose) use a second field without the large
   // boxes (floor, walls, tubs: an extent of 1 m or more), which would mark every cell near them
   // as "near something" (the floor under all the chassis' spheres); those boxes are tested
-  // exactly instead. The moving links keep envField_ (one lookup, no per-box tests).
-  std::vector<int> large_;  // prims_ indices
-  DistanceField baseField_, baseCoarse_;
+  // exactly instead. The moving links keep envField_ (one lookup, no per-box tests: measured
+  // faster than this field plus exact tests against the large boxes near the arm).
+  std::vector<int> large_;                // prims_ indices
+  std::vector<char> isLarge_;             // per prims_ entry
+  DistanceField baseField_, baseCoarse_;  // empty when there are no large boxes (then envField_)
+  const DistanceField* smallFine_ = nullptr;             // baseField_ or envField_
+  const DistanceField* smallCoarse_ = nullptr;           // baseCoarse_ or envCoarse_
   std::vector<std::vector<Sphere4>> fixedRootClusters_;  // fixed links, base frame
   Sphere4 fixedUnion_;  // encloses every fixed link's bounding sphere, base frame
-  float baseFine(const float* m) const {
-    return baseField_.empty() ? 1e30f : baseField_.lowerBound(m);
-  }
+  float baseFine(const float* m) const { return smallFine_ ? smallFine_->lowerBound(m) : 1e30f; }
   float baseCoarseBound(const float* m) const {
-    return baseCoarse_.empty() ? 1e30f : baseCoarse_.lowerBound(m);
+    return smallCoarse_ ? smallCoarse_->lowerBound(m) : 1e30f;
   }
 };
 
@@ -1335,14 +1447,35 @@ void SphereChecker::compileFast() {
     s.child = jt.childLink;
     s.type = static_cast<int>(jt.type);
     s.qIndex = jt.qIndex;
-    s.mimicMul = static_cast<float>(jt.mimicMultiplier);
-    s.mimicOff = static_cast<float>(jt.mimicOffset);
+    s.mimicMul = jt.mimicMultiplier;
+    s.mimicOff = jt.mimicOffset;
     if (jt.qIndex < 0 && jt.mimicJoint) {
       if (auto leader = M.findJoint(*jt.mimicJoint)) s.mimicOf = M.joints[*leader].qIndex;
     }
-    s.X_ParentJoint = toF34(jt.X_ParentJoint);
-    for (int i = 0; i < 3; ++i)
-      s.axis[i] = static_cast<float>(jt.axis[i]);
+    {
+      const Mat3 R = jt.X_ParentJoint.linear();
+      const Vec3 t = jt.X_ParentJoint.translation();
+      const Vec3 a = jt.axis.norm() > 0 ? Vec3(jt.axis.normalized()) : Vec3::UnitZ();
+      Mat3 A0 = R, Ac = Mat3::Zero(), As = Mat3::Zero();
+      Vec3 t0 = t, ts = Vec3::Zero();
+      if (jt.type == JointType::kRevolute || jt.type == JointType::kContinuous) {
+        Mat3 cross;
+        cross << 0, -a.z(), a.y(), a.z(), 0, -a.x(), -a.y(), a.x(), 0;
+        A0 = R * (a * a.transpose());
+        Ac = R * (Mat3::Identity() - a * a.transpose());
+        As = R * cross;
+      } else if (jt.type == JointType::kPrismatic) {
+        ts = R * jt.axis;  // as the scene's kinematics: t += v R axis
+      }
+      for (int k = 0; k < 3; ++k) {
+        s.J0[k] = V4{static_cast<float>(A0(k, 0)), static_cast<float>(A0(k, 1)),
+                     static_cast<float>(A0(k, 2)), static_cast<float>(t0[k])};
+        s.Jc[k] = V4{static_cast<float>(Ac(k, 0)), static_cast<float>(Ac(k, 1)),
+                     static_cast<float>(Ac(k, 2)), 0.0f};
+        s.Js[k] = V4{static_cast<float>(As(k, 0)), static_cast<float>(As(k, 1)),
+                     static_cast<float>(As(k, 2)), static_cast<float>(ts[k])};
+      }
+    }
     fk_.push_back(s);
   }
   moving_.clear();
@@ -1473,7 +1606,8 @@ void SphereChecker::compileFast() {
     const auto& sp = S.selfPairs();
     movingPairSlot_.push_back(static_cast<int>(std::find(sp.begin(), sp.end(), mp) - sp.begin()));
   }
-  std::vector<int> stepOf(nl, -1);
+  std::vector<int>& stepOf = stepOf_;
+  stepOf.assign(nl, -1);
   linksAtStep_.assign(fk_.size(), {});
   for (int l : moving_) {
     for (std::size_t k = 0; k < fk_.size(); ++k) {
@@ -1504,12 +1638,14 @@ void SphereChecker::compileFast() {
   for (DistanceField& F : partnerFields_)
     F.pack();
   large_.clear();
+  isLarge_.assign(prims_.size(), 0);
   std::vector<Prim> small;
   for (int i = 0; i < static_cast<int>(prims_.size()); ++i) {
     const Prim& p = prims_[i];
     const Aabb b = primAabb(p);
     if (p.type == kPBox && (b.hi - b.lo).maxCoeff() >= 1.0 && large_.size() < 16) {
       large_.push_back(i);
+      isLarge_[i] = 1;
     } else {
       small.push_back(p);
     }
@@ -1520,15 +1656,17 @@ void SphereChecker::compileFast() {
     envField_.pack();
     envCoarse_.pack();
   }
-  if (!small.empty() && !large_.empty() && !fixedLinks_.empty()) {
+  if (!small.empty() && !large_.empty()) {
     baseField_ = buildWorldField(small, opt_.fieldCell);
     baseCoarse_ = baseField_.coarsened(4);
     baseField_.pack();
     baseCoarse_.pack();
-  } else if (!small.empty() && !fixedLinks_.empty()) {
-    baseField_ = envField_;  // no large boxes: the same field
-    baseCoarse_ = envCoarse_;
-  }
+    smallFine_ = &baseField_;
+    smallCoarse_ = &baseCoarse_;
+  } else if (!small.empty()) {
+    smallFine_ = &envField_;  // no large boxes: the same field
+    smallCoarse_ = &envCoarse_;
+  }  // else no small primitives: the bound is infinite (null)
 }
 
 SphereWorkspace::SphereWorkspace(std::shared_ptr<const SphereChecker> keep)
@@ -1556,6 +1694,12 @@ SphereWorkspace::SphereWorkspace(std::shared_ptr<const SphereChecker> keep)
   qy_.resize(checker.cx_.size());
   qz_.resize(checker.cx_.size());
   exactPoses_.resize(checker.scene().kinematics().numLinks());
+  fkValue_.resize(checker.fk_.size());
+  fkRows_.resize(F_.size());
+  for (std::size_t k = 0; k < F_.size(); ++k) {
+    for (int i = 0; i < 3; ++i)
+      fkRows_[k].row[i] = V4{F_[k].r[3 * i], F_[k].r[3 * i + 1], F_[k].r[3 * i + 2], F_[k].t[i]};
+  }
 }
 
 void SphereWorkspace::update(const RobotState& state) {
@@ -1675,34 +1819,29 @@ bool SphereWorkspace::selfPair(int a, int b) const {
 
 // ----------------------------------------------------------------------- fast inCollision
 
-void SphereChecker::fkStep(const FkStep& s, const Eigen::VectorXd& q, F34* F) const {
-  {
-    float v = 0;
-    if (s.qIndex >= 0) {
-      v = static_cast<float>(q[s.qIndex]);
-    } else if (s.mimicOf >= 0) {
-      v = s.mimicMul * static_cast<float>(q[s.mimicOf]) + s.mimicOff;
-    }
-    F34 X = mul(F[s.parent], s.X_ParentJoint);
-    const JointType type = static_cast<JointType>(s.type);
-    if (type == JointType::kRevolute || type == JointType::kContinuous) {
-      const float c = std::cos(v), sn = std::sin(v), t = 1 - c;
-      const float x = s.axis[0], y = s.axis[1], z = s.axis[2];
-      const float R[9] = {t * x * x + c,      t * x * y - sn * z, t * x * z + sn * y,
-                          t * x * y + sn * z, t * y * y + c,      t * y * z - sn * x,
-                          t * x * z - sn * y, t * y * z + sn * x, t * z * z + c};
-      float out[9];
-      for (int i = 0; i < 3; ++i)
-        for (int j = 0; j < 3; ++j)
-          out[3 * i + j] =
-              X.r[3 * i] * R[j] + X.r[3 * i + 1] * R[3 + j] + X.r[3 * i + 2] * R[6 + j];
-      std::copy(out, out + 9, X.r);
-    } else if (type == JointType::kPrismatic) {
-      for (int i = 0; i < 3; ++i)
-        X.t[i] +=
-            v * (X.r[3 * i] * s.axis[0] + X.r[3 * i + 1] * s.axis[1] + X.r[3 * i + 2] * s.axis[2]);
-    }
-    F[s.child] = X;
+void SphereChecker::fkAngles(const Eigen::VectorXd& q, double* v) const {
+  for (std::size_t k = 0; k < fk_.size(); ++k) {
+    const FkStep& s = fk_[k];
+    v[k] = s.qIndex >= 0 ? q[s.qIndex]
+                         : (s.mimicOf >= 0 ? s.mimicMul * q[s.mimicOf] + s.mimicOff : 0.0);
+  }
+}
+
+void SphereChecker::fkStep(const FkStep& s, float c, float sn, FkRows* rows, F34* F) const {
+  V4 J[3];
+  for (int k = 0; k < 3; ++k)
+    J[k] = s.J0[k] + c * s.Jc[k] + sn * s.Js[k];
+  const FkRows& P = rows[s.parent];
+  FkRows& C = rows[s.child];
+  F34& X = F[s.child];
+  for (int i = 0; i < 3; ++i) {
+    const V4 p = P.row[i];
+    const V4 t = {0, 0, 0, p[3]};
+    const V4 r = p[0] * J[0] + p[1] * J[1] + p[2] * J[2] + t;
+    C.row[i] = r;
+    for (int k = 0; k < 3; ++k)
+      X.r[3 * i + k] = r[k];
+    X.t[i] = r[3];
   }
 }
 
@@ -1727,11 +1866,74 @@ void SphereWorkspace::refreshBase(const RobotState& state, const QueryOptions& o
     const Sphere4& b = ck_.fixedRootBound_[l];
     apply(X_MapBase_, b.c, m);
     if (ck_.baseCoarseBound(m) >= b.r && largeClear(m, b.r, l, o, activeLarge_)) continue;
+    const LargeStage large = fixedLargeStage(l, m, b.r, o);
+    if (large == kLargeHit) {
+      baseEnvHit_ = true;
+      return;
+    }
+    if (large == kLargeClear) {
+      // Only the plants and small objects are left: the small-primitive field (coarse first),
+      // then the spheres it does not clear, without the large boxes.
+      if (ck_.baseCoarseBound(m) >= b.r) continue;
+      static const std::vector<int> kNone;
+      skipLarge_ = true;
+      const bool hit = fixedLinkHitsEnv(l, X_MapBase_, o, kNone);
+      skipLarge_ = false;
+      if (hit) {
+        baseEnvHit_ = true;
+        return;
+      }
+      continue;
+    }
     if (fixedLinkHitsEnv(l, X_MapBase_, o, activeLarge_)) {
       baseEnvHit_ = true;
       return;
     }
   }
+}
+
+SphereWorkspace::LargeStage SphereWorkspace::fixedLargeStage(int l, const float* boundCenter,
+                                                             float boundRadius,
+                                                             const QueryOptions& o) {
+  if (!ck_.opt_.exactFixedLinks || ck_.linkPrims_[l].empty()) return kLargeUnsure;
+  // Exact shapes farther apart than the slack are apart for FCL as well; a box penetrating by
+  // more than the slack collides for FCL as well.
+  constexpr double kMargin = 1e-4;
+  LargeStage result = kLargeClear;
+  bool placed = false;
+  Prim mp[8];
+  const auto& src = ck_.fixedRootPrims_[l];
+  if (src.size() > 8) return kLargeUnsure;
+  for (int pi : activeLarge_) {
+    const Prim& B = ck_.prims_[pi];
+    if (o.allowed && o.allowed->robotObject(l, B.object)) continue;
+    if (boxDist2(B, boundCenter[0], boundCenter[1], boundCenter[2]) > boundRadius * boundRadius)
+      continue;
+    if (!placed) {
+      for (std::size_t k = 0; k < src.size(); ++k) {
+        mp[k] = src[k];  // type and extents; transformPrim places centre and axes
+        transformPrim(X_MapBase_, src[k], mp[k]);
+      }
+      placed = true;
+    }
+    for (std::size_t k = 0; k < src.size(); ++k) {
+      const Prim& p = mp[k];
+      if (p.type == kPSphere) {
+        const double d = std::sqrt(static_cast<double>(boxDist2(B, p.c[0], p.c[1], p.c[2])));
+        if (d > p.h[0] + kMargin) continue;
+        if (d + kMargin < p.h[0]) return kLargeHit;
+        result = kLargeUnsure;
+        continue;
+      }
+      const Prim box = p.type == kPBox ? p : enclosingBox(p);
+      if (boxesSeparated(box, B, kMargin)) continue;
+      if (p.type == kPBox && box.h[0] > kMargin && box.h[1] > kMargin && box.h[2] > kMargin &&
+          !boxesSeparated(box, B, -kMargin))
+        return kLargeHit;
+      result = kLargeUnsure;
+    }
+  }
+  return result;
 }
 
 bool SphereWorkspace::fixedLinkHitsEnv(int l, const F34& X, const QueryOptions& o,
@@ -1741,7 +1943,7 @@ bool SphereWorkspace::fixedLinkHitsEnv(int l, const F34& X, const QueryOptions& 
   const auto& children = ck_.fixedChildren_[l];
   const auto& clusters = ck_.fixedRootClusters_[l];
   auto clear = [&](const float* p, float r) {
-    return ck_.baseFine(p) >= r && largeClear(p, r, l, o, large);
+    return (ck_.baseCoarseBound(p) >= r || ck_.baseFine(p) >= r) && largeClear(p, r, l, o, large);
   };
   bool any = false;
   float m[3];
@@ -1817,6 +2019,7 @@ bool SphereWorkspace::sphereHitsEnv(const float* m, float r, int l, const QueryO
         const std::uint32_t pi = ck_.cellItems_[k];
         if (stamp_[pi] == tick_) continue;
         stamp_[pi] = tick_;
+        if (skipLarge_ && ck_.isLarge_[pi]) continue;
         const Prim& p = ck_.prims_[pi];
         const float dx = m[0] - p.bc[0], dy = m[1] - p.bc[1], dz = m[2] - p.bc[2];
         const float rr = r + p.br;
@@ -2004,16 +2207,62 @@ bool SphereWorkspace::inCollision(const RobotState& state, const QueryOptions& o
   }
   const bool env = o.checkEnvironment && !ck_.envField_.empty();
 
-  for (std::size_t k = 0; k < ck_.fk_.size(); ++k) {
-    ck_.fkStep(ck_.fk_[k], state.q, F_.data());
+  const int nSteps = static_cast<int>(ck_.fk_.size());
+  ck_.fkAngles(state.q, fkValue_.data());
+
+  int placed = 0;  // FK steps done (and their links' bounding spheres placed)
+  auto placeUpTo = [&](int last) {
+    for (; placed <= last; ++placed) {
+      const FkStep& st = ck_.fk_[placed];
+      const JointType type = static_cast<JointType>(st.type);
+      float c = 0, sn = 0;
+      if (type == JointType::kRevolute || type == JointType::kContinuous) {
+        sinCos(fkValue_[placed], sn, c);
+      } else if (type == JointType::kPrismatic) {
+        sn = static_cast<float>(fkValue_[placed]);
+      }
+      ck_.fkStep(st, c, sn, fkRows_.data(), F_.data());
+      for (int l : ck_.linksAtStep_[placed])
+        apply(F_[ck_.modelLink_[l]], ck_.boundC_[l].c, bRoot_[l].c);
+    }
+  };
+  // The test that found the last collision first (queries come in coherent streams: the same
+  // link meets the same plant or the same part of the base again); it costs the FK up to its
+  // link, which the chain order below would compute anyway.
+  const Hint hint = hint_;
+  bool hintRan = false;
+  if (hint.kind >= 0) {
+    const int l = hint.link;
+    const bool enabled = hint.kind == kHintEnv ? env
+                         : hint.kind == kHintFixed
+                             ? o.checkSelf
+                             : o.checkSelf && !(o.allowed && o.allowed->robotRobot(hint.a, hint.b));
+    if (enabled) {
+      placeUpTo(ck_.stepOf_[l]);
+      hintRan = true;
+      if (hint.kind == kHintFixed ? fastFixedSelf(l, o)
+          : hint.kind == kHintEnv ? fastEnvLink(l, o)
+                                  : fastMovingPair(hint.a, hint.b))
+        return true;
+    }
+  }
+  auto skip = [&](int kind, int l, int a = -1, int b = -1) {
+    return hintRan && hint.kind == kind && hint.link == l && hint.a == a && hint.b == b;
+  };
+  auto found = [&](int kind, int l, int a = -1, int b = -1) {
+    hint_ = Hint{kind, l, a, b};
+    return true;
+  };
+  for (int k = 0; k < nSteps; ++k) {
+    placeUpTo(k);
     for (int l : ck_.linksAtStep_[k]) {
-      apply(F_[ck_.modelLink_[l]], ck_.boundC_[l].c, bRoot_[l].c);
-      if (o.checkSelf && ck_.partnerField_[l] >= 0 && fastFixedSelf(l, o)) return true;
-      if (env && fastEnvLink(l, o)) return true;
+      if (o.checkSelf && ck_.partnerField_[l] >= 0 && !skip(kHintFixed, l) && fastFixedSelf(l, o))
+        return found(kHintFixed, l);
+      if (env && !skip(kHintEnv, l) && fastEnvLink(l, o)) return found(kHintEnv, l);
       if (!o.checkSelf) continue;
       for (auto [a, b] : ck_.pairsAt_[l]) {
         if (o.allowed && o.allowed->robotRobot(a, b)) continue;
-        if (fastMovingPair(a, b)) return true;
+        if (!skip(kHintPair, l, a, b) && fastMovingPair(a, b)) return found(kHintPair, l, a, b);
       }
     }
   }

@@ -560,5 +560,108 @@ TEST(SphereChecker, SurfaceCoverErrors) {
   }
 }
 
+// Joint angles far outside [-pi, pi] (a continuous joint after many turns; validate() does not
+// clamp): the fast path reduces them in double before its single-precision kinematics, so
+// q + 2 pi k answers as q, and never "free" where FCL reports a collision at q + 2 pi k. (With
+// |k| up to 1e6 a float cast of the angle is off by up to 0.25 rad: the former float-only
+// kinematics answered for a different arm pose.)
+TEST(SphereChecker, LargeJointAnglesAnswerAsTheirReducedAngles) {
+  const auto& w = testWorld();
+  const Model& M = w.scene->robot();
+  auto fcl = makeFclChecker(w.scene)->makeWorkspace();
+  auto ws = makeSphereChecker(w.scene)->makeWorkspace();
+  QueryOptions o;
+  o.allowed = &w.ground;
+  std::vector<int> revolute;
+  for (int i = 0; i < M.nq(); ++i) {
+    const JointType t = M.joints[M.movableJoints()[i]].type;
+    if (t == JointType::kRevolute || t == JointType::kContinuous) revolute.push_back(i);
+  }
+  ASSERT_GE(revolute.size(), 6u);
+  std::mt19937_64 rng(31337);
+  std::uniform_int_distribution<int> turns(-1000000, 1000000);
+  int mismatches = 0, missed = 0, hits = 0;
+  const int n = 600;
+  for (int i = 0; i < n; ++i) {
+    const RobotState s = testing::randomState(w, rng);
+    RobotState big = s;
+    for (int k : revolute)
+      big.q[k] += 2 * M_PI * turns(rng);
+    const bool a = ws->inCollision(s, o), b = ws->inCollision(big, o);
+    hits += a;
+    mismatches += a != b;
+    if (fcl->inCollision(big, o) && !b) {
+      ++missed;
+      ADD_FAILURE() << "missed a collision at state " << i << " (angles + 2 pi k)";
+    }
+  }
+  EXPECT_EQ(missed, 0);
+  EXPECT_EQ(mismatches, 0);
+  EXPECT_GT(hits, n / 10);  // both outcomes occur
+  EXPECT_LT(hits, n - n / 10);
+  // Non-finite angles are a precondition violation; they must not crash the fast path.
+  RobotState bad = testing::randomState(w, rng);
+  bad.q[revolute.front()] = std::numeric_limits<double>::quiet_NaN();
+  (void)ws->inCollision(bad, o);
+}
+
+// The base links against the floor, walls and tubs exactly at the contact boundary: the base
+// is moved sideways (y, either sign) from a stop beside a plant until FCL's answer flips
+// (bisection to 1e-5 m); on the colliding side the sphere checker must report the collision
+// (the separating-axis stage decides "apart" only with a 1e-4 m margin, "penetrating" only
+// beyond it, and hands everything in between to the exact FCL path).
+TEST(SphereChecker, BaseContactBoundaryAgainstFcl) {
+  const auto& w = testWorld();
+  auto fcl = makeFclChecker(w.scene)->makeWorkspace();
+  auto ws = makeSphereChecker(w.scene)->makeWorkspace();
+  QueryOptions o;
+  o.allowed = &w.ground;
+  o.checkSelf = false;
+  const auto& links = w.scene->robotLinks();
+  auto fixedLink = [&](int l) {
+    const std::string& name = links[l].name;
+    return name == "base_link" || name == "collection_box" || name == "arm_base_link" ||
+           name.rfind("wheel_", 0) == 0;
+  };
+  std::mt19937_64 rng(8086);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  int boundaries = 0, baseContacts = 0, missed = 0, alarms = 0;
+  std::vector<CollisionPair> pairs;
+  for (int trial = 0; trial < 1500 && boundaries < 150; ++trial) {
+    RobotState s = testing::randomState(w, rng);
+    // Arm folded over the base so the boundary is mostly the base's own.
+    for (int i = 0; i < s.q.size(); ++i)
+      s.q[i] *= 0.1;
+    const double sign = u(rng) < 0.5 ? -1.0 : 1.0;
+    auto at = [&](double t) {
+      RobotState m = s;
+      m.X_MapBase.translation().y() += sign * t;
+      return m;
+    };
+    if (fcl->inCollision(at(0.0), o) || !fcl->inCollision(at(1.0), o)) continue;
+    double lo = 0.0, hi = 1.0;
+    while (hi - lo > 1e-5) {
+      const double mid = 0.5 * (lo + hi);
+      (fcl->inCollision(at(mid), o) ? hi : lo) = mid;
+    }
+    ++boundaries;
+    const RobotState hit = at(hi), free = at(lo);
+    fcl->collidingPairs(hit, pairs, o);
+    for (const CollisionPair& cp : pairs)
+      baseContacts += cp.object >= 0 && fixedLink(cp.link);
+    if (!ws->inCollision(hit, o)) {
+      ++missed;
+      ADD_FAILURE() << "missed the contact of trial " << trial << ": "
+                    << (pairs.empty() ? "?" : describe(*w.scene, pairs[0]));
+    }
+    alarms += ws->inCollision(free, o);
+  }
+  std::printf("%d contact boundaries, %d with a base link; missed %d, alarms on the free side %d\n",
+              boundaries, baseContacts, missed, alarms);
+  EXPECT_EQ(missed, 0);
+  EXPECT_GE(boundaries, 100);
+  EXPECT_GE(baseContacts, 50);  // the base links' own contacts are exercised
+}
+
 }  // namespace
 }  // namespace fiore::planner
