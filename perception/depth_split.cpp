@@ -32,6 +32,11 @@ void DepthSplitParams::validate() const {
 
 DepthSplit splitByDepth(const Detection& d, const RgbdFrame& f, const cv::Mat& map,
                         const DepthSplitParams& p, bool close_view) {
+  return splitByDepth(d, f, map, p, close_view, nullptr);
+}
+
+DepthSplit splitByDepth(const Detection& d, const RgbdFrame& f, const cv::Mat& map,
+                        const DepthSplitParams& p, bool close_view, const DepthRoiIndex* index) {
   p.validate();
   validateFrame(f);
   if (d.mask.empty() || d.mask.type() != CV_8U || d.mask.size() != d.bbox.size())
@@ -43,17 +48,21 @@ DepthSplit splitByDepth(const Detection& d, const RgbdFrame& f, const cv::Mat& m
   if (map.size() != f.depth.size() || map.type() != CV_32SC2)
     throw Error(ErrorCode::kInvalidArgument, "splitByDepth", "map",
                 "depth-to-colour map must be CV_32SC2 of the depth image's size");
+  if (index && index->size() != map.size())
+    throw Error(ErrorCode::kInvalidArgument, "splitByDepth", "index",
+                "DepthRoiIndex must be built from the frame's depth-to-colour map");
   DepthSplit whole;
   whole.pieces.push_back(d);
   whole.depth.push_back(0);
 
   // 1. Depth pixels of the detection (those with a valid return) and their bounding box.
   const int W = f.depth.cols, H = f.depth.rows;
+  const cv::Rect scan = index ? index->roi(d.bbox) : cv::Rect(0, 0, W, H);
   int u0 = W, v0 = H, u1 = -1, v1 = -1, nValid = 0;
-  for (int v = 0; v < H; ++v) {
+  for (int v = scan.y; v < scan.y + scan.height; ++v) {
     const auto* m = map.ptr<cv::Vec2i>(v);
     const float* z = f.depth.ptr<float>(v);
-    for (int u = 0; u < W; ++u) {
+    for (int u = scan.x; u < scan.x + scan.width; ++u) {
       const int x = m[u][0] - d.bbox.x, y = m[u][1] - d.bbox.y;
       if (m[u][0] < 0 || x < 0 || y < 0 || x >= d.bbox.width || y >= d.bbox.height) continue;
       if (!d.mask.at<std::uint8_t>(y, x)) continue;

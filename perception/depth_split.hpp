@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "perception/color.hpp"
+#include "perception/localization.hpp"
 #include "perception/types.hpp"
 
 namespace fiore::perception {
@@ -50,5 +51,9 @@ struct DepthSplit {
 // Throws fiore::Error(kInvalidArgument) for a malformed frame, detection or map.
 DepthSplit splitByDepth(const Detection& d, const RgbdFrame& f, const cv::Mat& map,
                         const DepthSplitParams& p, bool close_view);
+// Same, scanning only the detection's window of `index` (DepthRoiIndex of `map`; nullptr: the
+// whole depth image). Same result.
+DepthSplit splitByDepth(const Detection& d, const RgbdFrame& f, const cv::Mat& map,
+                        const DepthSplitParams& p, bool close_view, const DepthRoiIndex* index);
 
 }  // namespace fiore::perception

@@ -56,14 +56,19 @@ cv::Mat depthToColorMap(const RgbdFrame& f) {
   cv::Mat zc(f.depth.size(), CV_32F, cv::Scalar(0));  // colour-frame z of valid returns
   const Mat3 R = f.X_ColorDepth.linear();
   const Vec3 t = f.X_ColorDepth.translation();
+  // R * backProject(u, v, z) + t = z * (a(u) + b(v)) + t with the ray parts per column / row.
+  std::vector<Vec3> a(static_cast<std::size_t>(map.cols));
+  for (int u = 0; u < map.cols; ++u)
+    a[static_cast<std::size_t>(u)] = R.col(0) * ((u - kd.cx) / kd.fx);
   for (int v = 0; v < map.rows; ++v) {
     const float* zr = f.depth.ptr<float>(v);
     auto* out = map.ptr<cv::Vec2i>(v);
     float* zo = zc.ptr<float>(v);
+    const Vec3 b = R.col(1) * ((v - kd.cy) / kd.fy) + R.col(2);
     for (int u = 0; u < map.cols; ++u) {
       const bool valid = std::isfinite(zr[u]) && zr[u] > 0;
       const double z = valid ? zr[u] : 1.0;
-      const Vec3 pc = R * backProject(kd, cv::Point2d(u, v), z) + t;
+      const Vec3 pc = z * (a[static_cast<std::size_t>(u)] + b) + t;
       if (!(pc.z() > 0)) {
         out[u] = cv::Vec2i(-1, -1);
         continue;
@@ -149,6 +154,79 @@ cv::Mat registerMask(const Detection& d, const RgbdFrame& f, Registration mode,
   return out;
 }
 
+DepthRoiIndex::DepthRoiIndex(const cv::Mat& map) {
+  if (map.empty() || map.type() != CV_32SC2)
+    throw Error(ErrorCode::kInvalidArgument, "DepthRoiIndex", "map",
+                "depth-to-colour map must be a non-empty CV_32SC2 image");
+  size_ = map.size();
+  rowMinY_.assign(static_cast<std::size_t>(map.rows), std::numeric_limits<int>::max());
+  rowMaxY_.assign(static_cast<std::size_t>(map.rows), -1);
+  colMinX_.assign(static_cast<std::size_t>(map.cols), std::numeric_limits<int>::max());
+  colMaxX_.assign(static_cast<std::size_t>(map.cols), -1);
+  for (int v = 0; v < map.rows; ++v) {
+    const auto* m = map.ptr<cv::Vec2i>(v);
+    int lo = std::numeric_limits<int>::max(), hi = -1;
+    for (int u = 0; u < map.cols; ++u) {
+      if (m[u][0] < 0) continue;
+      lo = std::min(lo, m[u][1]);
+      hi = std::max(hi, m[u][1]);
+      auto& cl = colMinX_[static_cast<std::size_t>(u)];
+      auto& ch = colMaxX_[static_cast<std::size_t>(u)];
+      cl = std::min(cl, m[u][0]);
+      ch = std::max(ch, m[u][0]);
+    }
+    rowMinY_[static_cast<std::size_t>(v)] = lo;
+    rowMaxY_[static_cast<std::size_t>(v)] = hi;
+  }
+}
+
+cv::Rect DepthRoiIndex::roi(const cv::Rect& box, int pad) const {
+  if (box.area() <= 0 || size_.area() <= 0) return {};
+  const int x0 = box.x, x1 = box.x + box.width - 1, y0 = box.y, y1 = box.y + box.height - 1;
+  int v0 = -1, v1 = -1, u0 = -1, u1 = -1;
+  for (int v = 0; v < size_.height; ++v) {
+    const auto k = static_cast<std::size_t>(v);
+    if (rowMaxY_[k] < y0 || rowMinY_[k] > y1) continue;
+    if (v0 < 0) v0 = v;
+    v1 = v;
+  }
+  for (int u = 0; u < size_.width; ++u) {
+    const auto k = static_cast<std::size_t>(u);
+    if (colMaxX_[k] < x0 || colMinX_[k] > x1) continue;
+    if (u0 < 0) u0 = u;
+    u1 = u;
+  }
+  if (v0 < 0 || u0 < 0) return {};
+  pad = std::max(pad, 0);
+  return cv::Rect(cv::Point(u0 - pad, v0 - pad), cv::Point(u1 + pad + 1, v1 + pad + 1)) &
+         cv::Rect(0, 0, size_.width, size_.height);
+}
+
+cv::Mat registerMaskRoi(const Detection& d, const cv::Mat& map, const cv::Rect& roi) {
+  if (d.mask.empty() || d.mask.type() != CV_8U || d.mask.size() != d.bbox.size())
+    throw Error(ErrorCode::kInvalidArgument, "registerMaskRoi", "detection.mask",
+                "mask must be a non-empty CV_8U of the bbox size");
+  if (map.empty() || map.type() != CV_32SC2)
+    throw Error(ErrorCode::kInvalidArgument, "registerMaskRoi", "map",
+                "depth-to-colour map must be a non-empty CV_32SC2 image");
+  if ((roi & cv::Rect(0, 0, map.cols, map.rows)) != roi)
+    throw Error(ErrorCode::kInvalidArgument, "registerMaskRoi", "roi",
+                "window must lie inside the depth image");
+  cv::Mat out = cv::Mat::zeros(roi.size(), CV_8U);
+  const int bx = d.bbox.x, by = d.bbox.y, bw = d.bbox.width, bh = d.bbox.height;
+  for (int y = 0; y < roi.height; ++y) {
+    const auto* m = map.ptr<cv::Vec2i>(roi.y + y) + roi.x;
+    auto* o = out.ptr<std::uint8_t>(y);
+    for (int x = 0; x < roi.width; ++x) {
+      const int cx = m[x][0] - bx, cy = m[x][1] - by;
+      if (m[x][0] >= 0 && cx >= 0 && cy >= 0 && cx < bw && cy < bh &&
+          d.mask.at<std::uint8_t>(cy, cx))
+        o[x] = 255;
+    }
+  }
+  return out;
+}
+
 DepthStats robustDepth(const cv::Mat& depth, const cv::Mat& mask, const LocalizationParams& p) {
   validateParams(p);
   if (depth.empty() || depth.type() != CV_32FC1)
@@ -185,8 +263,62 @@ DepthStats robustDepth(const cv::Mat& depth, const cv::Mat& mask, const Localiza
 
 FlowerLocation localize(const Detection& d, const RgbdFrame& f, const LocalizationParams& p,
                         const cv::Mat* map) {
+  return localize(d, f, p, map, nullptr);
+}
+
+FlowerLocation localize(const Detection& d, const RgbdFrame& f, const LocalizationParams& p,
+                        const cv::Mat* map, const DepthRoiIndex* index) {
   validateFrame(f);
   validateParams(p);
+  if (index && map && p.registration == Registration::kReproject) {
+    if (map->size() != f.depth.size() || map->type() != CV_32SC2)
+      throw Error(ErrorCode::kInvalidArgument, "localize", "map",
+                  "depth-to-colour map must be CV_32SC2 of the depth image's size");
+    if (index->size() != map->size())
+      throw Error(ErrorCode::kInvalidArgument, "localize", "index",
+                  "DepthRoiIndex must be built from the frame's depth-to-colour map");
+    // The window holds every registered pixel plus erode_px of background around it, so the
+    // erosion, moments and depth statistics equal those over the whole image.
+    const cv::Rect roi = index->roi(d.bbox, p.erode_px + 1);
+    cv::Mat reg = roi.area() > 0 ? registerMaskRoi(d, *map, roi) : cv::Mat();
+    if (reg.empty() || cv::countNonZero(reg) == 0)
+      throw Error(ErrorCode::kNoSolution, "localize", "detection",
+                  "the mask falls outside the depth image");
+    FlowerLocation out;
+    const cv::Moments m = cv::moments(reg, true);
+    // Binary moments are exact integers: shifted to the image origin before the division, the
+    // centroid is bit-identical to the whole-image one.
+    out.centroid_depth =
+        cv::Point2d((m.m10 + roi.x * m.m00) / m.m00, (m.m01 + roi.y * m.m00) / m.m00);
+    const cv::Mat depth = f.depth(roi);
+    if (p.depth == DepthEstimate::kCentroidPixel) {
+      const int u = static_cast<int>(std::lround(out.centroid_depth.x));
+      const int v = static_cast<int>(std::lround(out.centroid_depth.y));
+      if (u < 0 || v < 0 || u >= f.depth.cols || v >= f.depth.rows)
+        throw Error(ErrorCode::kNoSolution, "localize", "centroid_depth",
+                    "the centroid falls outside the depth image");
+      const float z = f.depth.at<float>(v, u);
+      if (!validDepth(z, p))
+        throw Error(ErrorCode::kNoSolution, "localize", "depth",
+                    "no valid depth return at the flower centroid (0, NaN or out of range)");
+      out.depth = {z, 1, 1};
+    } else {
+      if (p.erode_px > 0) {
+        cv::Mat eroded;
+        const cv::Mat k = cv::getStructuringElement(
+            cv::MORPH_ELLIPSE, cv::Size(2 * p.erode_px + 1, 2 * p.erode_px + 1));
+        cv::erode(reg, eroded, k);
+        if (cv::countNonZero(eroded) > 0) reg = eroded;
+      }
+      out.depth = robustDepth(depth, reg, p);
+    }
+    out.p_Camera_Flower =
+        f.X_ColorDepth * backProject(f.depth_intrinsics, out.centroid_depth, out.depth.depth);
+    out.p_Camera_Centre = out.p_Camera_Flower;
+    if (p.centre_depth_offset > 0 && out.p_Camera_Flower.norm() > 0)
+      out.p_Camera_Centre += p.centre_depth_offset * out.p_Camera_Flower.normalized();
+    return out;
+  }
   cv::Mat reg = registerMask(d, f, p.registration, map);
   if (cv::countNonZero(reg) == 0)
     throw Error(ErrorCode::kNoSolution, "localize", "detection",
@@ -242,6 +374,14 @@ std::vector<std::optional<FlowerLocation>> localizeAll(std::vector<Detection>& d
                                                        const RgbdFrame& f,
                                                        const LocalizationParams& p,
                                                        const cv::Mat* given) {
+  return localizeAll(detections, f, p, given, nullptr);
+}
+
+std::vector<std::optional<FlowerLocation>> localizeAll(std::vector<Detection>& detections,
+                                                       const RgbdFrame& f,
+                                                       const LocalizationParams& p,
+                                                       const cv::Mat* given,
+                                                       const DepthRoiIndex* index) {
   validateFrame(f);
   validateParams(p);
   if (given && (given->size() != f.depth.size() || given->type() != CV_32SC2))
@@ -253,11 +393,16 @@ std::vector<std::optional<FlowerLocation>> localizeAll(std::vector<Detection>& d
     if (!given) own = depthToColorMap(f);
     map = given ? given : &own;
   }
+  DepthRoiIndex ownIndex;
+  if (map && !index) {
+    ownIndex = DepthRoiIndex(*map);
+    index = &ownIndex;
+  }
   std::vector<std::optional<FlowerLocation>> out;
   out.reserve(detections.size());
   for (Detection& d : detections) {
     try {
-      FlowerLocation loc = localize(d, f, p, map);
+      FlowerLocation loc = localize(d, f, p, map, map ? index : nullptr);
       d.centroid_depth = loc.centroid_depth;
       out.emplace_back(std::move(loc));
     } catch (const Error& e) {

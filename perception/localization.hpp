@@ -71,6 +71,32 @@ cv::Mat depthToColorMap(const RgbdFrame& f);
 cv::Mat registerMask(const Detection& d, const RgbdFrame& f, Registration mode,
                      const cv::Mat* map = nullptr);
 
+// Extents of a depthToColorMap(): for every depth row the colour rows its pixels reach, for
+// every depth column the colour columns (unmapped pixels skipped). roi() bounds, exactly, the
+// depth pixels that can land in a colour box, so per-detection passes (registration, depth
+// split, robust depth, peduncle) scan that window instead of the whole depth image. Built once
+// per frame in one pass over the map.
+class DepthRoiIndex {
+ public:
+  DepthRoiIndex() = default;
+  // Throws fiore::Error(kInvalidArgument) for a map that is empty or not CV_32SC2.
+  explicit DepthRoiIndex(const cv::Mat& map);
+  // Depth-pixel window holding every depth pixel whose colour pixel lies in colour_box, grown
+  // by pad px on each side and clipped to the depth image; empty when no pixel can.
+  cv::Rect roi(const cv::Rect& colour_box, int pad = 0) const;
+  cv::Size size() const { return size_; }
+
+ private:
+  cv::Size size_;
+  std::vector<int> rowMinY_, rowMaxY_, colMinX_, colMaxX_;
+};
+
+// kReproject registration inside `roi` only (a window of the depth image holding every depth
+// pixel that maps into the detection, e.g. DepthRoiIndex::roi(d.bbox)): CV_8U 0/255 of roi's
+// size, equal to registerMask(d, f, kReproject, &map)(roi). Throws fiore::Error(kInvalidArgument)
+// for a malformed mask or map, or a roi outside the map.
+cv::Mat registerMaskRoi(const Detection& d, const cv::Mat& map, const cv::Rect& roi);
+
 struct DepthStats {
   double depth = 0;  // m
   int valid = 0;     // valid returns inside the mask
@@ -95,6 +121,10 @@ struct FlowerLocation {
 // optical frame by X_ColorDepth. Validates the frame. `map`: as for registerMask().
 FlowerLocation localize(const Detection& d, const RgbdFrame& f, const LocalizationParams& p,
                         const cv::Mat* map = nullptr);
+// Same, kReproject restricted to the detection's window of `index` (built from *map): the
+// same result at a fraction of the cost. index == nullptr: as above.
+FlowerLocation localize(const Detection& d, const RgbdFrame& f, const LocalizationParams& p,
+                        const cv::Mat* map, const DepthRoiIndex* index);
 
 // Every detection of one frame, sharing one depth-to-colour map; fills each centroid_depth.
 // A detection without usable depth (kNoSolution) gets std::nullopt; malformed input throws.
@@ -106,6 +136,12 @@ std::vector<std::optional<FlowerLocation>> localizeAll(std::vector<Detection>& d
                                                        const RgbdFrame& f,
                                                        const LocalizationParams& p,
                                                        const cv::Mat* map);
+// Same with the map's DepthRoiIndex already built (index may be nullptr: built here).
+std::vector<std::optional<FlowerLocation>> localizeAll(std::vector<Detection>& detections,
+                                                       const RgbdFrame& f,
+                                                       const LocalizationParams& p,
+                                                       const cv::Mat* map,
+                                                       const DepthRoiIndex* index);
 
 // Pre-approach pose (4.44-4.51). Spherical coordinates of the flower point P = (x, y, z):
 // r = |P|, polar theta = atan2(sqrt(x^2 + y^2), z) (from +z), azimuth phi = atan2(y, x) (the

@@ -132,6 +132,11 @@ void PeduncleParams::validate() const {
 
 PeduncleResult findPeduncle(const Detection& d, const RgbdFrame& f, const PeduncleParams& p,
                             const cv::Mat* map) {
+  return findPeduncle(d, f, p, map, nullptr);
+}
+
+PeduncleResult findPeduncle(const Detection& d, const RgbdFrame& f, const PeduncleParams& p,
+                            const cv::Mat* map, const DepthRoiIndex* index) {
   p.validate();
   validateFrame(f);
   const cv::Rect image(0, 0, f.color.cols, f.color.rows);
@@ -149,9 +154,21 @@ PeduncleResult findPeduncle(const Detection& d, const RgbdFrame& f, const Pedunc
     throw Error(ErrorCode::kInvalidArgument, "findPeduncle", "map",
                 "depth-to-colour map must be CV_32SC2 of the depth image's size");
   }
-  cv::Mat flowerD = registerMask(d, f, Registration::kReproject, map);
+  DepthRoiIndex ownIndex;
+  if (!index) {
+    ownIndex = DepthRoiIndex(*map);
+    index = &ownIndex;
+  } else if (index->size() != map->size()) {
+    throw Error(ErrorCode::kInvalidArgument, "findPeduncle", "index",
+                "DepthRoiIndex must be built from the frame's depth-to-colour map");
+  }
   const CameraIntrinsics& kd = f.depth_intrinsics;
   const int W = f.depth.cols, H = f.depth.rows;
+  // The bloom's depth window, with room for the rim growth and a 3x3 erosion: every pass over
+  // the bloom's pixels below scans it instead of the whole image (same result).
+  const cv::Rect froi = index->roi(d.bbox, p.bloom_grow_px + 2);
+  cv::Mat flowerD = cv::Mat::zeros(f.depth.size(), CV_8U);
+  if (froi.area() > 0) registerMaskRoi(d, *map, froi).copyTo(flowerD(froi));
   cv::Mat grown = cv::Mat::zeros(f.depth.size(), CV_8U);
 
   auto depthAt = [&](int u, int v) -> double {
@@ -165,9 +182,9 @@ PeduncleResult findPeduncle(const Detection& d, const RgbdFrame& f, const Pedunc
   };
   // Complete the bloom: the colour stage's mask may miss shaded petals at the rim, and the
   // peduncle meets the bloom exactly there. Grow over bloom-coloured pixels with continuous depth.
-  if (p.bloom_grow_px > 0 && cv::countNonZero(flowerD) > 0) {
+  if (p.bloom_grow_px > 0 && froi.area() > 0 && cv::countNonZero(flowerD(froi)) > 0) {
     const int g = p.bloom_grow_px;
-    cv::Rect roi = cv::boundingRect(flowerD);
+    cv::Rect roi = cv::boundingRect(flowerD(froi)) + froi.tl();
     roi = cv::Rect(roi.x - g, roi.y - g, roi.width + 2 * g, roi.height + 2 * g) &
           cv::Rect(0, 0, W, H);
     std::vector<cv::Point> rim;
@@ -206,9 +223,9 @@ PeduncleResult findPeduncle(const Detection& d, const RgbdFrame& f, const Pedunc
   std::vector<char> flowerInner;
   std::vector<cv::Point> flowerPx;
   std::vector<double> zs;
-  for (int v = 0; v < H; ++v) {
+  for (int v = froi.y; v < froi.y + froi.height; ++v) {
     const auto* m = flowerD.ptr<std::uint8_t>(v);
-    for (int u = 0; u < W; ++u)
+    for (int u = froi.x; u < froi.x + froi.width; ++u)
       if (m[u]) {
         const double z = depthAt(u, v);
         if (z > 0) {
@@ -222,8 +239,8 @@ PeduncleResult findPeduncle(const Detection& d, const RgbdFrame& f, const Pedunc
   const double zMed = percentile(zs, 0.5);
   {
     std::vector<cv::Point> keptPx;
-    cv::Mat inner;
-    cv::erode(flowerD, inner, cv::Mat());
+    cv::Mat inner = cv::Mat::zeros(flowerD.size(), CV_8U);
+    cv::erode(flowerD(froi), inner(froi), cv::Mat());
     for (std::size_t i = 0; i < zs.size(); ++i)
       if (std::abs(zs[i] - zMed) < 0.08) {  // a bloom is < 10 cm deep
         flower.push_back(point(flowerPx[i].x, flowerPx[i].y, zs[i]));
@@ -262,9 +279,17 @@ PeduncleResult findPeduncle(const Detection& d, const RgbdFrame& f, const Pedunc
   auto pointAtPx = [&](int u, int v) { return point(u, v, depthAt(u, v)); };
   cv::Mat seedMask = cv::Mat::zeros(box.size(), CV_8U);
   int seeds = 0;
+  // Chessboard distance to the nearest flower pixel (exact): candidates farther than the
+  // window have no flower pixel in it and are skipped without the 3-D test.
+  cv::Mat flowerGap;
+  {
+    cv::Mat notFlower = flowerRoi == 0;
+    cv::distanceTransform(notFlower, flowerGap, cv::DIST_C, 3, CV_32F);
+  }
   for (int y = 0; y < box.height; ++y)
     for (int x = 0; x < box.width; ++x) {
       if (!cand.at<std::uint8_t>(y, x)) continue;
+      if (flowerGap.at<float>(y, x) > static_cast<float>(win) + 0.5f) continue;
       const Vec3& q = pts[static_cast<std::size_t>(y) * box.width + x];
       bool near = false;
       for (int dy = -win; dy <= win && !near; ++dy)

@@ -97,6 +97,10 @@ struct PeduncleResult {
 // `map`: depthToColorMap(f) when already computed for the frame.
 PeduncleResult findPeduncle(const Detection& d, const RgbdFrame& f, const PeduncleParams& p,
                             const cv::Mat* map = nullptr);
+// Same with the map's DepthRoiIndex (index == nullptr: built here from the map; map ==
+// nullptr: both computed here). The passes over the bloom scan its window only.
+PeduncleResult findPeduncle(const Detection& d, const RgbdFrame& f, const PeduncleParams& p,
+                            const cv::Mat* map, const DepthRoiIndex* index);
 
 // Best estimate of the bloom's centre (flower link origin) in the colour optical frame: from
 // the peduncle (base + base_to_centre along the axis) when it was found, else the location's

@@ -120,12 +120,13 @@ std::vector<LocatedDetection> refineDetections(std::vector<Detection> dets, cons
   if (map.size() != f.depth.size() || map.type() != CV_32SC2)
     throw Error(ErrorCode::kInvalidArgument, "refineDetections", "map",
                 "depth-to-colour map must be CV_32SC2 of the depth image's size");
+  const DepthRoiIndex index(map);  // per-detection passes scan their own window only
   std::vector<char> occluded(dets.size(), 0);
   if (rp.split_depth) {
     std::vector<Detection> split;
     std::vector<char> occ;
     for (const Detection& d : dets) {
-      DepthSplit s = splitByDepth(d, f, map, rp.depth_split, close_view);
+      DepthSplit s = splitByDepth(d, f, map, rp.depth_split, close_view, &index);
       const auto nearest = static_cast<std::size_t>(
           std::min_element(s.depth.begin(), s.depth.end()) - s.depth.begin());
       for (std::size_t k = 0; k < s.pieces.size(); ++k) {
@@ -136,7 +137,7 @@ std::vector<LocatedDetection> refineDetections(std::vector<Detection> dets, cons
     dets.swap(split);
     occluded.swap(occ);
   }
-  auto locs = localizeAll(dets, f, lp, &map);
+  auto locs = localizeAll(dets, f, lp, &map, &index);
   // Blooms touching at similar depth: a detection too large for one bloom is cut apart.
   std::vector<int> cutGroup(dets.size(), -1);
   if (rp.max_major_axis > 0) {
@@ -161,7 +162,7 @@ std::vector<LocatedDetection> refineDetections(std::vector<Detection> dets, cons
         nextGroup.push_back(-1);
         continue;
       }
-      auto pl = localizeAll(pieces, f, lp, &map);
+      auto pl = localizeAll(pieces, f, lp, &map, &index);
       for (std::size_t k = 0; k < pieces.size(); ++k) {
         next.push_back(std::move(pieces[k]));
         nextLocs.push_back(pl[k]);
@@ -203,7 +204,7 @@ std::vector<LocatedDetection> refineDetections(std::vector<Detection> dets, cons
       ld.detection = mergeMasks(parts);
       if (close_view) ld.detection.ripe = ld.detection.ripe_fraction >= rp.ripe_fraction;
       std::vector<Detection> one{ld.detection};
-      ld.location = localizeAll(one, f, lp, &map)[0];
+      ld.location = localizeAll(one, f, lp, &map, &index)[0];
       ld.detection = std::move(one[0]);
     }
     if (ld.location) {

@@ -16,8 +16,11 @@ namespace fiore::perception {
 
 struct RefineParams {
   double merge_distance = 0.05;  // m; two open blooms touching are >= 0.09 m apart
-  double min_major_axis = 0.06;  // m; open male ~0.09 m across, female petals ~0.055 m
-  double ripe_fraction = 0.5;    // ripeness rule re-applied to merged masks
+  // m; open male ~0.09 m across, female petals ~0.055 m. 0.055: on the tuning seeds (1-5)
+  // 0.06 rejected partly hidden males (kSmall FN) that 0.055 keeps at no female FP; 0.045
+  // let females through (FP 15 -> 37).
+  double min_major_axis = 0.055;
+  double ripe_fraction = 0.5;  // ripeness rule re-applied to merged masks
   // A detection whose major axis exceeds max_major_axis is more than one bloom (an open male
   // is <= ~0.09 m across from any side): blooms touching at similar depth, which neither the
   // colour split nor the depth split separates. It is cut into ceil(axis / split_axis) pieces

@@ -87,6 +87,9 @@ struct Figures {
   double median = 0, p95 = 0;                            // wall ms
   double cpuMedian = 0, cpuP95 = 0;                      // thread CPU ms
   double detectCpu = 0, refineCpu = 0, peduncleCpu = 0;  // mean CPU ms per frame by stage
+  // Inside refine+localize (fiore, measured on a separate pass over the same detections): the
+  // depth-to-colour map, splitByDepth over the detections, localizeAll of the pieces.
+  double mapCpu = 0, splitCpu = 0, localizeCpu = 0;
   int detections = 0;
 };
 
@@ -102,9 +105,28 @@ Figures time(const std::vector<perception::RgbdFrame>& frames, const perception:
       const auto t0 = Clock::now();
       const double c0 = cpuMs();
       auto res = det.detect(f.color, close ? perception::View::kClose : perception::View::kFar);
-      const double c1 = cpuMs();
+      double c1 = cpuMs();
       double c2 = c1;
+      double excluded = 0;  // CPU ms of the stage-by-stage pass, not part of the pipeline
       int n = 0;
+      if (fiorePath && r == 0) {
+        // Stage by stage, outside the timed pipeline: map, depth split, localization.
+        const double s0 = cpuMs();
+        const cv::Mat map = perception::depthToColorMap(f);
+        const double s1 = cpuMs();
+        std::vector<perception::Detection> pieces;
+        for (const auto& d : res.detections)
+          for (auto& p : perception::splitByDepth(d, f, map, rp.depth_split, close).pieces)
+            pieces.push_back(std::move(p));
+        const double s2 = cpuMs();
+        perception::localizeAll(pieces, f, c.localization, &map);
+        const double s3 = cpuMs();
+        fig.mapCpu += s1 - s0;
+        fig.splitCpu += s2 - s1;
+        fig.localizeCpu += s3 - s2;
+        excluded = cpuMs() - s0;
+        c1 += excluded;
+      }
       if (fiorePath) {
         // One depth-to-colour map per frame, shared by the refinement and the peduncles.
         const cv::Mat map = perception::depthToColorMap(f);
@@ -112,9 +134,10 @@ Figures time(const std::vector<perception::RgbdFrame>& frames, const perception:
                                                     rp, close, map);
         c2 = cpuMs();
         if (close) {
+          const perception::DepthRoiIndex index(map);  // shared by the frame's peduncles
           for (const auto& ld : located)
             if (ld.detection.ripe && ld.location && ld.location->p_Camera_Flower.z() < 0.8)
-              n += perception::findPeduncle(ld.detection, f, pp, &map).found();
+              n += perception::findPeduncle(ld.detection, f, pp, &map, &index).found();
         }
         n += static_cast<int>(located.size());
       } else {
@@ -122,9 +145,9 @@ Figures time(const std::vector<perception::RgbdFrame>& frames, const perception:
         c2 = cpuMs();
       }
       const double c3 = cpuMs();
-      ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
-      cpu.push_back(c3 - c0);
-      fig.detectCpu += c1 - c0;
+      ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count() - excluded);
+      cpu.push_back(c3 - c0 - excluded);
+      fig.detectCpu += c1 - excluded - c0;
       fig.refineCpu += c2 - c1;
       fig.peduncleCpu += c3 - c2;
       if (r == 0) fig.detections += n;
@@ -133,6 +156,9 @@ Figures time(const std::vector<perception::RgbdFrame>& frames, const perception:
   fig.detectCpu /= frames_;
   fig.refineCpu /= frames_;
   fig.peduncleCpu /= frames_;
+  fig.mapCpu /= static_cast<double>(frames.size());
+  fig.splitCpu /= static_cast<double>(frames.size());
+  fig.localizeCpu /= static_cast<double>(frames.size());
   auto p95 = [](const std::vector<double>& v) {
     return v[std::min(v.size() - 1, static_cast<std::size_t>(std::ceil(0.95 * v.size())) - 1)];
   };
@@ -166,7 +192,7 @@ int main(int argc, char** argv) {
               cam.renderer().description().c_str());
   std::printf("%-10s %-6s %-7s %10s %8s %10s %8s %6s %7s  %s\n", "size", "view", "config",
               "wall med", "p95", "CPU med", "p95", "dets", "ratio",
-              "CPU ms by stage: detect / refine+localize / peduncle");
+              "CPU ms by stage: detect / refine+localize (map, depth split, localize) / peduncle");
   for (const auto& [w, h] : {std::pair{640, 480}, std::pair{1280, 720}}) {
     const Frames fr = render(cam, robot, world, w, h, n);
     for (int close = 0; close < 2; ++close) {
@@ -176,9 +202,12 @@ int main(int argc, char** argv) {
       char size[16];
       std::snprintf(size, sizeof size, "%dx%d", w, h);
       auto row = [&](const char* name, const Figures& x, const char* ratio) {
-        std::printf("%-10s %-6s %-7s %10.2f %8.2f %10.2f %8.2f %6d %7s  %.2f / %.2f / %.2f\n", size,
-                    close ? "close" : "far", name, x.median, x.p95, x.cpuMedian, x.cpuP95,
-                    x.detections, ratio, x.detectCpu, x.refineCpu, x.peduncleCpu);
+        std::printf(
+            "%-10s %-6s %-7s %10.2f %8.2f %10.2f %8.2f %6d %7s  %.2f / %.2f (%.2f, %.2f, %.2f) / "
+            "%.2f\n",
+            size, close ? "close" : "far", name, x.median, x.p95, x.cpuMedian, x.cpuP95,
+            x.detections, ratio, x.detectCpu, x.refineCpu, x.mapCpu, x.splitCpu, x.localizeCpu,
+            x.peduncleCpu);
       };
       row("thesis", th, "1.0x");
       char ratio[16];

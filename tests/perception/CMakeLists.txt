@@ -9,6 +9,7 @@ fiore_add_gtest(fiore_tests_perception
     test_peduncle.cpp
     test_depth_split.cpp
     test_touching_centre.cpp
+    test_roi_determinism.cpp
   LIBS fiore::perception)
 
 # The evaluation harness' scoring (apps/perception_eval): pure, no rendering.

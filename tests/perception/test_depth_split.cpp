@@ -104,6 +104,23 @@ TEST(DepthSplit, ThinNearRimIsNotABloom) {
   EXPECT_EQ(run(f).size(), 1u);
 }
 
+TEST(Refine, MetricSizeSeparatesFemalesFromMales) {
+  // At 0.5 m with f = 300 px, a disc of radius r px is 2 r * 0.5 / 300 m across (the major axis
+  // of a uniform disc is its diameter). min_major_axis = 5.5 cm: 5.0 cm is a female (kSmall,
+  // not ripe), 5.7 cm (a male seen partly hidden or from the side) and 7.3 cm are kept.
+  FlowerDetector det(PipelineConfig::fiore());
+  for (const auto& [r, small] : {std::pair{15, true}, std::pair{17, false}, std::pair{22, false}}) {
+    const RgbdFrame f = discsFrame({{{160, 120}, r, 0.5f}});
+    auto d = det.detect(f.color, View::kClose);
+    auto out = refineDetections(std::move(d.detections), f, det.config().localization,
+                                RefineParams{}, true);
+    ASSERT_EQ(out.size(), 1u) << r;
+    EXPECT_NEAR(out[0].major_axis, 2.0 * r * 0.5 / kF, 0.004) << r;
+    EXPECT_EQ(out[0].detection.type == FlowerType::kSmall, small) << r;
+    EXPECT_EQ(out[0].detection.ripe, !small) << r;
+  }
+}
+
 TEST(DepthSplit, MalformedInputsThrow) {
   const RgbdFrame f = discsFrame({{{160, 120}, 30, 0.5f}});
   FlowerDetector det(PipelineConfig::fiore());
