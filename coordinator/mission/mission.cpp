@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <set>
@@ -124,14 +125,15 @@ struct Mission::Impl {
       p.flowerIds.clear();
     map = known.data.floorMap;
     if (!(opt.controlPeriod > 0 && opt.laserPeriod > 0 && opt.posePeriod > 0 &&
-          opt.approachSpeed > 0 && opt.positionTolerance > 0 && opt.maxLegAttempts >= 1 &&
-          opt.turnRateFraction > 0 && opt.turnRateFraction <= 1 && opt.lowBattery >= 0 &&
-          opt.lowBattery < opt.resumeBattery && opt.resumeBattery <= 1 && opt.batterySafety >= 1 &&
-          opt.maxPlants >= 0))
-      throw Error(ErrorCode::kInvalidArgument, "mission", "options",
-                  "periods, speeds and tolerances must be > 0, maxLegAttempts >= 1, "
-                  "0 < turnRateFraction <= 1, "
-                  "0 <= lowBattery < resumeBattery <= 1, batterySafety >= 1, maxPlants >= 0");
+          opt.approachSpeed > 0 && opt.positionTolerance > 0 && opt.approachTolerance > 0 &&
+          opt.pairPlantsWithin >= 0 && opt.maxLegAttempts >= 1 && opt.turnRateFraction > 0 &&
+          opt.turnRateFraction <= 1 && opt.lowBattery >= 0 && opt.lowBattery < opt.resumeBattery &&
+          opt.resumeBattery <= 1 && opt.batterySafety >= 1 && opt.maxPlants >= 0))
+      throw Error(
+          ErrorCode::kInvalidArgument, "mission", "options",
+          "periods, speeds and tolerances must be > 0, pairPlantsWithin >= 0, maxLegAttempts >= 1, "
+          "0 < turnRateFraction <= 1, "
+          "0 <= lowBattery < resumeBattery <= 1, batterySafety >= 1, maxPlants >= 0");
     footprint = planner::footprintOf(desc);
     roadmapOptions.footprint = footprint;
     roadmap = std::make_unique<planner::VoronoiRoadmap>(map, roadmapOptions);
@@ -149,27 +151,45 @@ struct Mission::Impl {
   // ------------------------------------------------------------------ plan
   void buildPlan() {
     std::vector<StopTask> all = planStops(*roadmap, known.data, armOffsetX);
+    if (opt.pairPlantsWithin > 0) all = groupStops(*roadmap, all, armOffsetX, opt.pairPlantsWithin);
     const std::vector<int> order = orderStops(all, map, armOffsetX);
     std::vector<std::string> plantOrder;
-    for (int i : order) {
-      const auto& s = all[i];
-      if (std::find(plantOrder.begin(), plantOrder.end(), s.plantId) == plantOrder.end())
-        plantOrder.push_back(s.plantId);
-    }
+    for (int i : order)
+      for (const auto& id : all[i].plantIds)
+        if (std::find(plantOrder.begin(), plantOrder.end(), id) == plantOrder.end())
+          plantOrder.push_back(id);
     if (opt.maxPlants > 0 && static_cast<int>(plantOrder.size()) > opt.maxPlants)
       plantOrder.resize(opt.maxPlants);
     const std::set<std::string> keep(plantOrder.begin(), plantOrder.end());
-    for (int i : order)
-      if (keep.count(all[i].plantId)) stops.push_back(all[i]);
-    for (std::size_t k = 0; k < stops.size(); ++k) {
-      stopsOfPlant[stops[k].plantId].push_back(stops[k].key);
-      if (!plants.count(stops[k].plantId)) {
-        PlantRecord r;
-        r.plantId = stops[k].plantId;
-        r.order = static_cast<int>(plants.size());
-        plants[r.plantId] = r;
+    for (int i : order) {
+      // A pair stop with one plant beyond the limit serves the kept one only.
+      StopTask s = all[i];
+      std::vector<std::string> ids;
+      std::vector<Vec3> stems;
+      for (std::size_t k = 0; k < s.plantIds.size(); ++k)
+        if (keep.count(s.plantIds[k])) {
+          ids.push_back(s.plantIds[k]);
+          stems.push_back(s.stems[k]);
+        }
+      if (ids.empty()) continue;
+      if (ids.size() < s.plantIds.size()) {
+        s.plantIds = ids;
+        s.stems = stems;
+        s.plantId = ids.front();
+        s.stem = stems.front();
       }
+      stops.push_back(s);
     }
+    for (std::size_t k = 0; k < stops.size(); ++k)
+      for (const auto& id : stops[k].plantIds) {
+        stopsOfPlant[id].push_back(stops[k].key);
+        if (!plants.count(id)) {
+          PlantRecord r;
+          r.plantId = id;
+          r.order = static_cast<int>(plants.size());
+          plants[r.plantId] = r;
+        }
+      }
   }
 
   // ------------------------------------------------------------------ time, journal
@@ -342,7 +362,8 @@ struct Mission::Impl {
   // kind: the phase its time is booked to ("drive", "approach", ...; after the time law:
   // "settle").
   FollowResult follow(const std::vector<Vec2>& points, double heading, double speed,
-                      bool corridorCheck, std::optional<CorridorBlock>* block, const char* kind) {
+                      bool corridorCheck, std::optional<CorridorBlock>* block, const char* kind,
+                      double tolerance = 0) {
     planner::TimeLawOptions tl;
     tl.cruiseSpeed = speed;
     tl.maxAcceleration = desc.base.maxAcceleration;
@@ -351,7 +372,8 @@ struct Mission::Impl {
     tl.maxYawRate = desc.base.maxYawRate;
     const planner::BaseTrajectory traj(points, tl);
     return track([&](double t) { return traj.sample(std::min(t, traj.duration())); },
-                 traj.duration(), corridorCheck ? &points : nullptr, block, kind);
+                 traj.duration(), corridorCheck ? &points : nullptr, block, kind,
+                 tolerance > 0 ? tolerance : opt.positionTolerance);
   }
 
   // Rotation in place at the current position to `yaw` (trapezoid on the yaw angle).
@@ -371,12 +393,12 @@ struct Mission::Impl {
           s.yawAcceleration = sign * prof.sdd(tc);
           return s;
         },
-        prof.duration(), nullptr, nullptr, "turn");
+        prof.duration(), nullptr, nullptr, "turn", opt.positionTolerance);
   }
 
   template <class Ref>
   FollowResult track(const Ref& reference, double duration, const std::vector<Vec2>* corridor,
-                     std::optional<CorridorBlock>* block, const char* kind) {
+                     std::optional<CorridorBlock>* block, const char* kind, double tolerance) {
     PhaseScope ph(*this, motion(kind));
     const std::string settle = motion("settle");
     double t = 0;
@@ -402,7 +424,7 @@ struct Mission::Impl {
         stopBase();
         return FollowResult::kDiverged;
       }
-      if (t >= duration && err < opt.positionTolerance && yawErr < opt.headingTolerance) {
+      if (t >= duration && err < tolerance && yawErr < opt.headingTolerance) {
         stopBase();
         return FollowResult::kArrived;
       }
@@ -420,10 +442,13 @@ struct Mission::Impl {
 
   bool canRotateHere(double toYaw) const {
     const Pose2D e = localizer->estimate();
-    const double d = planner::wrapAngle(toYaw - e.yaw);
+    return canRotateAt(Vec2(e.x, e.y), e.yaw, toYaw);
+  }
+  bool canRotateAt(const Vec2& p, double fromYaw, double toYaw) const {
+    const double d = planner::wrapAngle(toYaw - fromYaw);
     const int n = std::max(2, static_cast<int>(std::ceil(std::abs(d) / (5.0 * kPi / 180.0))));
     for (int k = 0; k <= n; ++k) {
-      const planner::Pose2 X{e.x, e.y, e.yaw + d * k / n};
+      const planner::Pose2 X{p.x(), p.y(), fromYaw + d * k / n};
       if (roadmap->footprintClearance(X) <= 0.02) return false;
     }
     return true;
@@ -479,34 +504,58 @@ struct Mission::Impl {
     follow({Vec2(e.x, e.y), target}, e.yaw, opt.approachSpeed, false, nullptr, "escape");
   }
 
+  // The heading to hold on a roadmap path: the way its first stretch along x goes (0 or pi; the
+  // laser at the front bumper then sees what lies ahead), `fallback` when it never moves 0.3 m
+  // along x.
+  static double travelHeading(const std::vector<Vec2>& points, double fallback) {
+    for (std::size_t k = 1; k < points.size(); ++k) {
+      const double dx = points[k].x() - points.front().x();
+      if (std::abs(dx) > 0.3) return dx > 0 ? 0.0 : kPi;
+    }
+    return fallback;
+  }
+
   // Drives to goal (position and heading) along the roadmap, re-planning around what it finds.
+  // The base holds the heading of its travel direction (travelHeading; turning in place at the
+  // start where the footprint clears) and turns to the goal's heading at the goal: a leg to the
+  // next aisle that first runs on along this one is driven facing forward, not backwards with a
+  // crate dropped ahead in the laser's blind cone.
   LegResult driveLeg(const planner::Pose2& goal, const StopTask* stop) {
     std::string last;
     escapeIfNeeded(stop);
     for (int attempt = 0; attempt < opt.maxLegAttempts; ++attempt) {
       const Pose2D e = localizer->estimate();
       double heading = e.yaw;
-      bool turnAtGoal = false;
-      const bool needTurn = opt.turnToTravelDirection &&
-                            std::abs(planner::wrapAngle(goal.theta - e.yaw)) > opt.headingTolerance;
-      if (needTurn) {
-        if (canRotateHere(goal.theta)) {
-          const FollowResult r = rotateTo(goal.theta);
+      planner::PlanOptions po;
+      po.heading = goal.theta;
+      planner::BasePath path;
+      try {
+        path = roadmap->plan(Vec2(e.x, e.y), goal.position(), po);
+      } catch (const Error& err) {
+        if (err.code() != ErrorCode::kNoSolution) throw;
+        return {false, "unreachable: " + err.reason()};
+      }
+      if (opt.turnToTravelDirection) {
+        // Facing the travel direction only when the base can turn to the goal's heading there
+        // (not at the dock against the wall): else the goal's heading from the start.
+        double want = travelHeading(path.points, goal.theta);
+        if (std::abs(planner::wrapAngle(want - goal.theta)) > opt.headingTolerance &&
+            !canRotateAt(goal.position(), want, goal.theta))
+          want = goal.theta;
+        if (std::abs(planner::wrapAngle(want - e.yaw)) > opt.headingTolerance &&
+            canRotateHere(want)) {
+          const FollowResult r = rotateTo(want);
           if (r != FollowResult::kArrived) {
             last = std::string("turn: ") + toString(r);
             continue;
           }
-          heading = goal.theta;
-        } else {
-          turnAtGoal = true;
+          heading = want;
         }
-      } else if (!opt.turnToTravelDirection) {
+      } else {
         heading = goal.theta;
       }
       const Pose2D s = localizer->estimate();
-      planner::PlanOptions po;
       po.heading = heading;
-      planner::BasePath path;
       try {
         path = roadmap->plan(Vec2(s.x, s.y), goal.position(), po);
       } catch (const Error& err) {
@@ -528,7 +577,9 @@ struct Mission::Impl {
         note("leg_retry", stop, {{"attempt", attempt + 1}, {"why", last}});
         continue;
       }
-      if (turnAtGoal) {
+      if (opt.turnToTravelDirection &&
+          std::abs(planner::wrapAngle(goal.theta - localizer->estimate().yaw)) >
+              opt.headingTolerance) {
         if (!canRotateHere(goal.theta))
           return {false, "cannot turn to heading " + fmt(goal.theta) + " at the stop"};
         const FollowResult rt = rotateTo(goal.theta);
@@ -633,19 +684,21 @@ struct Mission::Impl {
     stopDone[s.key] = status == "visited" ? "visited" : "skipped: " + reason;
     journal.putValue(mission, "stop:" + s.key, stopDone[s.key]);
     if (status != "visited") skipped.emplace_back(s.key, reason);
-    PlantRecord& r = plants[s.plantId];
-    r.leftSim = now();
-    bool all = true, anyVisited = false;
-    for (const auto& k : stopsOfPlant[s.plantId]) {
-      const auto it = stopDone.find(k);
-      if (it == stopDone.end())
-        all = false;
-      else if (it->second == "visited")
-        anyVisited = true;
+    for (const auto& id : s.plantIds) {
+      PlantRecord& r = plants[id];
+      r.leftSim = now();
+      bool all = true, anyVisited = false;
+      for (const auto& k : stopsOfPlant[id]) {
+        const auto it = stopDone.find(k);
+        if (it == stopDone.end())
+          all = false;
+        else if (it->second == "visited")
+          anyVisited = true;
+      }
+      if (status != "visited" && r.reason.empty()) r.reason = s.key + ": " + reason;
+      r.status = all ? (anyVisited ? "visited" : "skipped") : "visiting";
+      journal.recordPlant(mission, r);
     }
-    if (status != "visited" && r.reason.empty()) r.reason = s.key + ": " + reason;
-    r.status = all ? (anyVisited ? "visited" : "skipped") : "visiting";
-    journal.recordPlant(mission, r);
     if (referee) {
       // Scoring side only (a resumed twin puts these back into the box); never read here.
       journal.recordContacts(mission, referee->contacts());
@@ -660,15 +713,53 @@ struct Mission::Impl {
   }
 
   std::string labelFor(const StopTask& s, const std::string& harvesterLabel) const {
+    if (s.plantIds.size() > 1) return s.key + "/s" + std::to_string(session) + "/" + harvesterLabel;
     const auto h = harvesterLabel.find('#');
     return s.key + "/s" + std::to_string(session) + "#" +
            (h == std::string::npos ? harvesterLabel : harvesterLabel.substr(h + 1));
   }
 
+  // Scoring only: the referee's flowers as they were before the attempt being recorded (taken
+  // before each harvest and after each recorded attempt), so that an outcome is matched to the
+  // flower the attempt really cut, not to whichever true flower is nearest to the perceived
+  // position (a perceived bloom 9 cm off, or nearer to a neighbour, matched none or the wrong one:
+  // flowers in the box without their harvested record).
+  std::map<std::string, RefereeFlower> refBefore;
+  void snapshotReferee() {
+    refBefore.clear();
+    if (!referee) return;
+    for (const auto& f : referee->flowers())
+      refBefore[f.id] = f;
+  }
+  std::string attributeAttempt(const FlowerAttempt& a) const {
+    const Vec3 p = a.p_Map_Cut.squaredNorm() > 0 ? a.p_Map_Cut : a.p_Map_Flower;
+    if (a.result == "harvested" || a.result == "failed") {
+      // A flower attached before the attempt and cut (free, held, in the box) after it, nearest
+      // (where it was before) to what perception saw; within 0.2 m of it.
+      std::string best;
+      double bestD = 0.2;
+      for (const auto& f : referee->flowers()) {
+        if (f.status != "in_box" && f.status != "free" && f.status != "held") continue;
+        const auto it = refBefore.find(f.id);
+        if (it == refBefore.end() || it->second.status != "attached") continue;
+        const double d =
+            std::min((it->second.center - a.p_Map_Flower).norm(), (it->second.center - p).norm());
+        if (d < bestD) {
+          bestD = d;
+          best = f.id;
+        }
+      }
+      if (!best.empty()) return best;
+    }
+    std::string id = referee->flowerNear(a.p_Map_Flower, 0.08);
+    if (id.empty()) id = referee->flowerNear(p, 0.08);
+    return id;
+  }
+
   void recordAttempt(const StopTask& s, const FlowerAttempt& a) {
     FlowerRecord r;
     r.label = labelFor(s, a.label);
-    r.plantId = s.plantId;
+    r.plantId = a.plantId.empty() ? s.plantId : a.plantId;
     r.p_Map = a.p_Map_Flower;
     r.hasCutPoint = a.p_Map_Cut.squaredNorm() > 0;
     r.cutPoint_Map = a.p_Map_Cut;
@@ -689,15 +780,14 @@ struct Mission::Impl {
           r.maxContactForce = std::max(r.maxContactForce, c.maxForce);
         }
       r.judged = true;
-      const Vec3 p = r.hasCutPoint ? a.p_Map_Cut : a.p_Map_Flower;
-      r.trueId = referee->flowerNear(a.p_Map_Flower, 0.08);
-      if (r.trueId.empty()) r.trueId = referee->flowerNear(p, 0.08);
+      r.trueId = attributeAttempt(a);
       for (const auto& f : referee->flowers())
         if (f.id == r.trueId) {
           r.trueType = f.type;
           r.trueRipe = f.ripe;
           r.trueStatus = f.status;
         }
+      snapshotReferee();
     }
     journal.recordFlower(mission, r);
     recordPose();  // the charge used so far, for a resume after a kill
@@ -715,7 +805,7 @@ struct Mission::Impl {
     const Pose2D e = localizer->estimate();
     std::optional<CorridorBlock> block;
     const FollowResult r = follow({Vec2(e.x, e.y), s.X_MapStop.position()}, s.X_MapStop.theta,
-                                  cruise, true, &block, "leave_bed");
+                                  cruise, true, &block, "leave_bed", opt.approachTolerance);
     if (r == FollowResult::kArrived) return {true, ""};
     ++replans;
     if (r == FollowResult::kBlocked && block)
@@ -728,10 +818,18 @@ struct Mission::Impl {
   // next: the stop visited after s (nullptr for the last one).
   void visitStop(const StopTask& s, const StopTask* next) {
     const double t0 = robot.clock().now();
-    PlantRecord& rec = plants[s.plantId];
-    rec.status = "visiting";
-    if (rec.arrivedSim == 0) rec.arrivedSim = now();
-    journal.recordPlant(mission, rec);
+    const double share = 1.0 / static_cast<double>(s.plantIds.size());
+    for (const auto& id : s.plantIds) {
+      PlantRecord& rec = plants[id];
+      rec.status = "visiting";
+      if (rec.arrivedSim == 0) rec.arrivedSim = now();
+      journal.recordPlant(mission, rec);
+    }
+    // Base time of the stop, shared by its plants.
+    auto bookDrive = [&](double seconds) {
+      for (const auto& id : s.plantIds)
+        plants[id].driveSeconds += share * seconds;
+    };
     if (!s.skipReason.empty()) {
       transition("stop_skipped", 19, &s, json{{"stop", s.key}, {"why", s.skipReason}}.dump());
       finishStop(s, "skipped", s.skipReason, t0);
@@ -743,43 +841,61 @@ struct Mission::Impl {
                fromBed ? json{{"stop", s.key}, {"from_bed", true}}.dump() : std::string());
     const double tDrive = robot.clock().now();
     const LegResult leg = fromBed ? leaveBedTo(s) : driveLeg(s.X_MapStop, &s);
-    rec.driveSeconds += robot.clock().now() - tDrive;
+    bookDrive(robot.clock().now() - tDrive);
     if (!leg.ok) {
       transition("stop_skipped", 19, &s, json{{"stop", s.key}, {"why", leg.reason}}.dump());
       finishStop(s, "skipped", leg.reason, t0);
       return;
     }
-    rec.hasStop = true;
-    rec.stop = localizer->estimate();
+    for (const auto& id : s.plantIds) {
+      plants[id].hasStop = true;
+      plants[id].stop = localizer->estimate();
+    }
     if (cancelNow()) {
       finishStop(s, "skipped", "mission cancelled", t0);
       return;
     }
-    transition("survey", 3, &s);
-    const double tSurvey = robot.clock().now();
-    PlantSurvey sv;
-    try {
-      PhaseScope ph(*this, "survey");
-      sv = harvester->survey(s.plantId, s.side);
-    } catch (const Error& e) {
-      sv.failure = e.what();
+    // Survey every plant of the stop (blocks 3-5).
+    std::vector<std::string> withFlowers;
+    int surveyed = 0;
+    std::string surveyFailure;
+    for (const auto& id : s.plantIds) {
+      PlantRecord& rec = plants[id];
+      transition("survey", 3, &s,
+                 s.plantIds.size() > 1 ? json{{"stop", s.key}, {"plant", id}}.dump() : "");
+      const double tSurvey = robot.clock().now();
+      PlantSurvey sv;
+      try {
+        PhaseScope ph(*this, "survey");
+        sv = harvester->survey(id, s.side);
+      } catch (const Error& e) {
+        sv.failure = e.what();
+      }
+      rec.surveySeconds += robot.clock().now() - tSurvey;
+      rec.viewpoints += sv.views;
+      rec.flowersDetected += static_cast<int>(sv.p_Map_Candidates.size());
+      json d{{"views", sv.views},
+             {"detections", sv.detections},
+             {"candidates", sv.p_Map_Candidates.size()},
+             {"failure", sv.failure}};
+      if (s.plantIds.size() > 1) d["plant"] = id;
+      note("survey_result", &s, d);
+      if (!sv.failure.empty() && sv.views == 0) {
+        surveyFailure = sv.failure;
+        continue;
+      }
+      ++surveyed;
+      if (sv.flowersSeen) withFlowers.push_back(id);
+      if (cancelNow()) break;
     }
-    rec.surveySeconds += robot.clock().now() - tSurvey;
-    rec.viewpoints += sv.views;
-    rec.flowersDetected += static_cast<int>(sv.p_Map_Candidates.size());
-    note("survey_result", &s,
-         {{"views", sv.views},
-          {"detections", sv.detections},
-          {"candidates", sv.p_Map_Candidates.size()},
-          {"failure", sv.failure}});
-    if (!sv.failure.empty() && sv.views == 0) {
+    if (surveyed == 0) {
       safeArm();
-      transition("stop_skipped", 19, &s,
-                 json{{"stop", s.key}, {"why", "survey failed: " + sv.failure}}.dump());
-      finishStop(s, "skipped", "survey failed: " + sv.failure, t0);
+      const std::string why = "survey failed: " + surveyFailure;
+      transition("stop_skipped", 19, &s, json{{"stop", s.key}, {"why", why}}.dump());
+      finishStop(s, "skipped", why, t0);
       return;
     }
-    if (!sv.flowersSeen) {
+    if (withFlowers.empty()) {
       transition("no_flowers", 6, &s);
       finishStop(s, "visited", "", t0);
       return;
@@ -799,28 +915,35 @@ struct Mission::Impl {
     try {
       const planner::LateralApproach la = planner::lateralApproach(map, footprint, start, s.side);
       std::vector<Vec2> pts{start.position(), la.X_MapApproach.position()};
-      const FollowResult r =
-          follow(pts, s.X_MapStop.theta, opt.approachSpeed, false, nullptr, "approach");
+      const FollowResult r = follow(pts, s.X_MapStop.theta, opt.approachSpeed, false, nullptr,
+                                    "approach", opt.approachTolerance);
       approached = r == FollowResult::kArrived;
-      rec.approached = rec.approached || approached;
-      rec.approachDistance = la.travel;
+      for (const auto& id : s.plantIds) {
+        plants[id].approached = plants[id].approached || approached;
+        plants[id].approachDistance = la.travel;
+      }
       back = {Vec2(localizer->estimate().x, localizer->estimate().y), start.position()};
       if (!approached) note("approach_incomplete", &s, {{"why", toString(r)}});
     } catch (const Error& err) {
       note("approach_failed", &s, {{"why", err.reason()}});
     }
-    rec.driveSeconds += robot.clock().now() - tApproach;
-    // Harvest (blocks 7, 9-18), unless cancelled during the approach.
-    const bool skipHarvest = cancelNow();
-    if (skipHarvest) {
-      safeArm();
-    } else {
-      transition("harvest", 7, &s);
+    bookDrive(robot.clock().now() - tApproach);
+    // Harvest (blocks 7, 9-18) each plant with flowers, unless cancelled.
+    bool skipHarvest = false;
+    for (const auto& id : withFlowers) {
+      if (cancelNow()) {
+        skipHarvest = true;
+        safeArm();
+        break;
+      }
+      transition("harvest", 7, &s,
+                 s.plantIds.size() > 1 ? json{{"stop", s.key}, {"plant", id}}.dump() : "");
+      snapshotReferee();
       try {
         PhaseScope ph(*this, "harvest");
-        harvester->harvest(s.plantId, s.side, [&](const FlowerAttempt& a) { recordAttempt(s, a); });
+        harvester->harvest(id, s.side, [&](const FlowerAttempt& a) { recordAttempt(s, a); });
       } catch (const Error& err) {
-        note("harvest_error", &s, {{"why", err.what()}});
+        note("harvest_error", &s, {{"why", err.what()}, {"plant", id}});
         safeArm();
       }
     }
@@ -836,10 +959,10 @@ struct Mission::Impl {
       } else {
         transition("retreat", 8, &s, why.empty() ? "" : json{{"stop", s.key}, {"why", why}}.dump());
         const double tRetreat = robot.clock().now();
-        const FollowResult r =
-            follow(back, s.X_MapStop.theta, opt.approachSpeed, false, nullptr, "retreat");
+        const FollowResult r = follow(back, s.X_MapStop.theta, opt.approachSpeed, false, nullptr,
+                                      "retreat", opt.approachTolerance);
         if (r != FollowResult::kArrived) note("retreat_incomplete", &s, {{"why", toString(r)}});
-        rec.driveSeconds += robot.clock().now() - tRetreat;
+        bookDrive(robot.clock().now() - tRetreat);
       }
     }
     if (skipHarvest)

@@ -64,12 +64,12 @@ struct MissionOptions {
   double approachSpeed = 0.5;
   // After the harvest, leave the bed straight for the next stop of the same aisle (one
   // diagonal move) instead of retreating to the aisle line and driving on from there, when
-  // canLeaveBedForNext allows it (the platform never gets closer to an obstacle than at the bed).
-  // Off by default: with an obstacle dropped on the catwalk ahead (blocked-aisle fault) the
-  // diagonal leg ends overlapping the detected obstacle and the return to the dock is then
-  // unreachable (MissionScenario.BlockedAisleIsDetectedAndReplanned fails every run with it on).
-  // The diagonal leg must check the corridor against newly detected obstacles before this is on.
-  bool leaveBedDirect = false;
+  // canLeaveBedForNext allows it (the platform never gets closer to an obstacle than at the bed;
+  // the detected obstacles are in the map it checks). The leg checks its corridor; a face seen
+  // on it is boxed along the face (corridorBlocked), not in the leg's diagonal frame, whose box
+  // jutted out over the robot and made the return to the dock unreachable
+  // (MissionScenario.BlockedAisleIsDetectedAndReplanned, when this was first turned on).
+  bool leaveBedDirect = true;
   double turnRateFraction = 0.9;      // of the maximum yaw rate for turns in place (was 0.6)
   double positionTolerance = 0.03;    // m at the end of a leg
   double headingTolerance = 0.03;     // rad
@@ -77,6 +77,12 @@ struct MissionOptions {
   double maxTrackingError = 0.6;      // m: beyond it the leg is aborted and re-planned
   int maxLegAttempts = 4;             // re-plans per leg (blocked aisle, divergence, timeout)
   bool turnToTravelDirection = true;  // heading 0 / pi along the aisle (laser sees ahead)
+  // One stop (one leg, lateral approach and retreat) for two neighbouring plants of a bed whose
+  // stems are at most this far apart (groupStops); 0: one stop per plant and aisle.
+  double pairPlantsWithin = 0.6;
+  // m: arrival tolerance of the lateral approach, the retreat and the leg from the bed side
+  // (where the base ends there only sets where the arm works from, read from the estimate).
+  double approachTolerance = 0.05;
 
   // ---- battery
   double lowBattery = 0.20;             // state of charge to keep in reserve when back at the dock

@@ -1,5 +1,6 @@
 #include "coordinator/mission/mission_plan.hpp"
 
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -68,6 +69,29 @@ bool insideAny(const Vec2& p, const std::vector<std::vector<Vec2>>& polys) {
   return false;
 }
 
+// The stop with the shoulder abreast of stem x in aisle `ai` for heading index h (0: +x, 1: pi):
+// "" and the pose, or why there is none.
+std::string stopCandidate(const planner::VoronoiRoadmap& roadmap, const worlds::Aisle& ai,
+                          double stemX, int h, double armOffsetX, planner::Pose2& out) {
+  const double theta = h == 0 ? 0.0 : kPi;
+  const double x = stemX + (h == 0 ? -armOffsetX : armOffsetX);
+  const int c = roadmapCellAt(roadmap, x, ai.driveYMin, ai.driveYMax);
+  if (c < 0)
+    return "the roadmap does not cross x = " + fmt(x) + " in aisle " + std::to_string(ai.index) +
+           "'s drive strip";
+  const planner::Pose2 X{x, roadmap.grid().cellCenter(c).y(), theta};
+  out = X;
+  std::string why = roadmap.checkPoint(X.position());
+  if (why.empty()) {
+    Vec2 worst;
+    const double fc = roadmap.footprintClearance(X, &worst);
+    if (fc <= roadmap.options().footprintMargin)
+      why = "the platform at the stop comes within " + fmt(fc) + " m of '" +
+            roadmap.grid().nearestObstacleName(worst) + "'";
+  }
+  return why;
+}
+
 }  // namespace
 
 std::vector<StopTask> planStops(const planner::VoronoiRoadmap& roadmap,
@@ -86,31 +110,60 @@ std::vector<StopTask> planStops(const planner::VoronoiRoadmap& roadmap,
       t.aisle = a;
       t.plantX = plant.base.x();
       t.stem = plant.base;
-      for (int h = 0; h < 2; ++h) {
-        const double theta = h == 0 ? 0.0 : kPi;
-        const double x = plant.base.x() + (h == 0 ? -armOffsetX : armOffsetX);
-        const int c = roadmapCellAt(roadmap, x, ai->driveYMin, ai->driveYMax);
-        if (c < 0) {
-          t.candidateSkip[h] = "the roadmap does not cross x = " + fmt(x) + " in aisle " +
-                               std::to_string(a) + "'s drive strip";
-          continue;
-        }
-        const planner::Pose2 X{x, roadmap.grid().cellCenter(c).y(), theta};
-        t.candidate[h] = X;
-        std::string why = roadmap.checkPoint(X.position());
-        if (why.empty()) {
-          Vec2 worst;
-          const double fc = roadmap.footprintClearance(X, &worst);
-          if (fc <= roadmap.options().footprintMargin)
-            why = "the platform at the stop comes within " + fmt(fc) + " m of '" +
-                  roadmap.grid().nearestObstacleName(worst) + "'";
-        }
-        t.candidateSkip[h] = why;
-      }
+      t.plantIds = {plant.id};
+      t.stems = {plant.base};
+      for (int h = 0; h < 2; ++h)
+        t.candidateSkip[h] =
+            stopCandidate(roadmap, *ai, plant.base.x(), h, armOffsetX, t.candidate[h]);
       t.X_MapStop = t.candidate[0];
       t.side = plant.base.y() > t.X_MapStop.y ? 1 : -1;
       t.skipReason = t.candidateSkip[0];
       out.push_back(t);
+    }
+  }
+  return out;
+}
+
+std::vector<StopTask> groupStops(const planner::VoronoiRoadmap& roadmap,
+                                 const std::vector<StopTask>& single, double armOffsetX,
+                                 double maxGap) {
+  const auto& map = roadmap.map();
+  std::map<std::pair<int, int>, std::vector<const StopTask*>> byRow;  // (bed, aisle)
+  for (const auto& s : single)
+    byRow[{s.bed, s.aisle}].push_back(&s);
+  std::vector<StopTask> out;
+  for (auto& [row, v] : byRow) {
+    std::stable_sort(v.begin(), v.end(),
+                     [](const StopTask* a, const StopTask* b) { return a->plantX < b->plantX; });
+    const auto ai = std::find_if(map.aisles.begin(), map.aisles.end(),
+                                 [&](const worlds::Aisle& x) { return x.index == row.second; });
+    for (std::size_t k = 0; k < v.size(); ++k) {
+      const StopTask& a = *v[k];
+      if (k + 1 < v.size() && ai != map.aisles.end() &&
+          v[k + 1]->plantX - a.plantX <= maxGap + 1e-9) {
+        const StopTask& b = *v[k + 1];
+        StopTask t = a;
+        t.key = a.plantId + "+" + b.plantId + "@a" + std::to_string(row.second);
+        t.plantX = 0.5 * (a.plantX + b.plantX);
+        t.plantIds = {a.plantId, b.plantId};
+        t.stems = {a.stem, b.stem};
+        bool ok = true;
+        for (int h = 0; h < 2; ++h) {
+          t.candidateSkip[h] = stopCandidate(roadmap, *ai, t.plantX, h, armOffsetX, t.candidate[h]);
+          if (!t.candidateSkip[h].empty() && a.candidateSkip[h].empty() &&
+              b.candidateSkip[h].empty())
+            ok = false;
+        }
+        if (ok) {
+          t.X_MapStop = t.candidate[0];
+          t.side = t.stem.y() > t.X_MapStop.y ? 1 : -1;
+          t.skipReason = t.candidateSkip[0];
+          out.push_back(t);
+          ++k;
+          continue;
+        }
+      }
+      out.push_back(a);
     }
   }
   return out;
@@ -207,11 +260,27 @@ std::optional<CorridorBlock> corridorBlocked(const std::vector<Vec2>& unexplaine
       }
     }
   }
-  const Vec2 n(-t.y(), t.x());
   Vec2 c = Vec2::Zero();
   for (const auto& p : cluster)
     c += p;
   c /= static_cast<double>(cluster.size());
+  // A cluster that is a face (points along a line, the usual view of a crate) gets its box
+  // along that face, t its normal away from the robot: a box in the path's frame, seen from a
+  // path that meets the face obliquely (a diagonal leg from the bed side), juts out in front of
+  // the face toward the robot and may cover where the robot already stands.
+  {
+    Eigen::Matrix2d C = Eigen::Matrix2d::Zero();
+    for (const auto& p : cluster)
+      C += (p - c) * (p - c).transpose();
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(C);
+    const double lmin = std::max(0.0, es.eigenvalues()(0)), lmax = es.eigenvalues()(1);
+    if (lmax > 0 && lmin < 0.0625 * lmax) {  // elongated: axis ratio above 4
+      Vec2 normal = es.eigenvectors().col(0).normalized();
+      if (normal.dot(c - position) < 0) normal = -normal;
+      t = normal;
+    }
+  }
+  const Vec2 n(-t.y(), t.x());
   double t0 = 1e18, t1 = -1e18, n0 = 1e18, n1 = -1e18;
   for (const auto& p : cluster) {
     const Vec2 d = p - c;

@@ -35,6 +35,11 @@ struct StopTask {
   // Both candidates, computed by planStops: heading 0 (index 0) and heading pi (index 1).
   planner::Pose2 candidate[2];
   std::string candidateSkip[2];
+  // Every plant this stop serves, in the order they are surveyed and harvested: {plantId} for a
+  // stop of one plant; two neighbours of one bed for a stop of groupStops (plantId is the
+  // first, stem and plantX are the first's and the middle between them).
+  std::vector<std::string> plantIds;
+  std::vector<Vec3> stems;
 };
 
 // One stop per (plant, adjacent aisle that exists in the map), placed on the aisle's roadmap line
@@ -45,6 +50,17 @@ struct StopTask {
 // read (pass a copy with them cleared to make that evident).
 std::vector<StopTask> planStops(const planner::VoronoiRoadmap& roadmap,
                                 const worlds::WorldData& known, double armOffsetX);
+
+// One stop for two neighbouring plants of one bed (stems at most maxGap apart along x) in each
+// aisle: the shoulder abreast of the middle between the stems, so the arm reaches both plants
+// from one stop and one lateral approach (fewer stops, legs, approaches and retreats). Plants are
+// paired in order of x along each bed and aisle; a pair whose middle stop is unusable for a
+// heading where both single stops are usable stays two single stops (the odd one out of a bed
+// too). Keys of pairs: "<plantA>+<plantB>@a<aisle>". Input: planStops' stops; output: the
+// stops to order (candidates for both headings, X_MapStop the heading-0 one).
+std::vector<StopTask> groupStops(const planner::VoronoiRoadmap& roadmap,
+                                 const std::vector<StopTask>& single, double armOffsetX,
+                                 double maxGap = 0.6);
 
 // Serpentine order: aisles from the dock's side outward, alternate directions along x (first
 // aisle +x). Stops of one aisle are sorted by x in the travel direction; equal x: left side

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
 #include <random>
 #include <set>
 
@@ -300,4 +301,94 @@ TEST(LegSpeed, CruiseNearObstaclesFastWithRoomLinearBetween) {
   EXPECT_THROW(legSpeed(1, 0.0, 0.72), Error);
   EXPECT_THROW(legSpeed(1, 0.8, 0.72), Error);
   EXPECT_THROW(legSpeed(1, 0.5, 0.72, 0.5, 0.5), Error);
+}
+
+TEST(GroupStops, PairsNeighbouringPlantsOfABedInEachAisle) {
+  const worlds::WorldData w = smallWorld(2, 5);  // odd: one plant per bed and aisle stays alone
+  const planner::VoronoiRoadmap roadmap(w.floorMap);
+  const auto single = planStops(roadmap, w, kArm);
+  const auto grouped = groupStops(roadmap, single, kArm, 0.6);
+  // Every (plant, aisle) of the single stops is served by exactly one grouped stop.
+  std::map<std::pair<std::string, int>, int> served;
+  std::set<std::string> keys;
+  int pairs = 0;
+  for (const auto& s : grouped) {
+    EXPECT_TRUE(keys.insert(s.key).second) << s.key;
+    ASSERT_EQ(s.plantIds.size(), s.stems.size());
+    ASSERT_FALSE(s.plantIds.empty());
+    EXPECT_EQ(s.plantId, s.plantIds.front());
+    for (const auto& id : s.plantIds)
+      ++served[{id, s.aisle}];
+    EXPECT_TRUE(s.skipReason.empty()) << s.key << ": " << s.skipReason;
+    double mid = 0;
+    for (const auto& st : s.stems)
+      mid += st.x() / static_cast<double>(s.stems.size());
+    EXPECT_NEAR(s.plantX, mid, 1e-9);
+    if (s.plantIds.size() == 2) {
+      ++pairs;
+      EXPECT_EQ(s.key, s.plantIds[0] + "+" + s.plantIds[1] + "@a" + std::to_string(s.aisle));
+      EXPECT_LE(std::abs(s.stems[1].x() - s.stems[0].x()), 0.6 + 1e-9);
+      EXPECT_NEAR(s.stems[0].y(), s.stems[1].y(), 1e-9);  // one bed
+    } else {
+      EXPECT_EQ(s.key, s.plantId + "@a" + std::to_string(s.aisle));
+    }
+    for (int h = 0; h < 2; ++h) {
+      // The shoulder abreast of the middle between the stems, on the aisle's roadmap line.
+      EXPECT_NEAR(s.candidate[h].x, mid + (h == 0 ? -kArm : kArm), 1e-9);
+      EXPECT_TRUE(roadmap.checkPoint(s.candidate[h].position()).empty()) << s.key;
+    }
+  }
+  EXPECT_EQ(served.size(), single.size());
+  for (const auto& [k, n] : served)
+    EXPECT_EQ(n, 1) << k.first << "@a" << k.second;
+  // 2 beds x 2 aisles, 5 plants each: 2 pairs and 1 single per bed and aisle.
+  EXPECT_EQ(pairs, 2 * 2 * 2);
+  EXPECT_EQ(grouped.size(), 2u * 2u * 3u);
+  // Plants farther apart than maxGap are not paired: the single stops unchanged.
+  const auto apart = groupStops(roadmap, single, kArm, 0.4);
+  ASSERT_EQ(apart.size(), single.size());
+  for (const auto& s : apart)
+    EXPECT_EQ(s.plantIds.size(), 1u);
+  // The serpentine order works on grouped stops alike (headings and sides per stop).
+  auto ordered = grouped;
+  const auto order = orderStops(ordered, w.floorMap, kArm);
+  EXPECT_EQ(order.size(), ordered.size());
+  for (const auto& s : ordered) {
+    const Vec2 left(-std::sin(s.X_MapStop.theta), std::cos(s.X_MapStop.theta));
+    for (const auto& st : s.stems)
+      EXPECT_EQ(s.side, left.dot(st.head<2>() - s.X_MapStop.position()) > 0 ? 1 : -1) << s.key;
+  }
+}
+
+// A face met obliquely (a diagonal leg from the bed side toward a crate spanning the aisle): the
+// box lies along the face and behind it, never in front of it where the robot may stand.
+TEST(CorridorBlocked, ObliqueFaceBoxStaysBehindTheFace) {
+  std::mt19937_64 rng(29);
+  std::uniform_real_distribution<double> ang(-3.1, 3.1), off(-5, 5), noise(-0.005, 0.005),
+      slant(0.3, 0.7);
+  for (int trial = 0; trial < 30; ++trial) {
+    const double a = ang(rng), s = slant(rng);
+    const Vec2 o(off(rng), off(rng));
+    auto T = [&](const Vec2& p) { return Vec2(o + rot(p, a)); };
+    auto Tinv = [&](const Vec2& p) { return rot(p - o, -a); };
+    // The path runs at angle s to +x across a face x = 2 (points y in [-0.5, 0.5]).
+    const Vec2 dir(std::cos(s), std::sin(s));
+    const std::vector<Vec2> path{T({0, -1.2}), T(Vec2(0, -1.2) + 4.0 * dir)};
+    const Vec2 pos = T(Vec2(0, -1.2) + 0.2 * dir);
+    std::vector<Vec2> face;
+    for (int k = 0; k < 21; ++k)
+      face.push_back(T({2.0 + noise(rng), -0.5 + 0.05 * k}));
+    const auto b = corridorBlocked(face, path, pos);
+    ASSERT_TRUE(b.has_value()) << trial;
+    ASSERT_EQ(b->polygon.size(), 4u);
+    for (const auto& v : b->polygon)
+      // Margin 0.05 and 0.02 for the noise; a box in the path's frame juts 0.15-0.3 m out.
+      EXPECT_GE(Tinv(v).x(), 2.0 - 0.05 - 0.02) << trial;
+    // The seen points are inside, and the box reaches the crate's hidden depth.
+    int inside = 0;
+    for (const auto& p : face)
+      inside += planner::pointInPolygon(p, b->polygon);
+    EXPECT_GE(inside, b->points);
+    EXPECT_TRUE(planner::pointInPolygon(T({2.2, Tinv(b->center).y()}), b->polygon)) << trial;
+  }
 }
