@@ -22,6 +22,7 @@ constexpr double kFkRotationTol = 1e-6;  // rad
 // angles are undetermined and we take the free angle from the seed.
 constexpr double kShoulderSingular = 1e-12;  // m
 constexpr double kWristSingular = 1e-10;     // |sin theta5|
+constexpr double kDuplicateTol = 1e-6;       // rad, per joint: one solution, not two
 
 double wrapPi(double a) {
   a = std::remainder(a, kTwoPi);  // [-pi, pi]
@@ -160,9 +161,11 @@ std::vector<RawSolution> rawSolutions(const ArmKinematics& kin, const Pose& X, c
         Joints6 qq = q;
         if (singular) {
           // theta5 = 0: only q4 + q6 is defined; theta5 = pi: only q4 - q6. Keep the seed's q4.
+          // R36 = Rz(phi) Ry(theta) Rz(psi): psi is 0 only below zyzFromRotation's own
+          // threshold (1e-12), so it counts here: q4 + q6 = phi + psi, or q4 - q6 = phi - psi.
           qq[3] = ref[3];
           qq[4] = e.theta;
-          qq[5] = std::abs(e.theta) < 1.0 ? e.phi - ref[3] : ref[3] - e.phi;
+          qq[5] = std::abs(e.theta) < 1.0 ? e.phi + e.psi - ref[3] : ref[3] - e.phi + e.psi;
           if (flip) qq[4] = -e.theta;
         } else {
           qq[3] = e.phi;
@@ -255,11 +258,13 @@ IkRun solve(const ArmKinematics& kin, const Pose& X, const IkQuery& query) {
       }
       if (query.filterLimits) continue;
     }
-    // Distinct branches can coincide (elbow stretched, wrist singular): keep one of each.
+    // Distinct branches can coincide (elbow stretched, wrist singular): keep one of each. Near
+    // the stretched elbow the two elbow branches differ by ~sqrt(rounding) in q2, q3 (1e-8
+    // rad), so "the same" means within kDuplicateTol on every joint.
     const bool duplicate =
         std::any_of(run.solutions.begin(), run.solutions.end(), [&](const IkSolution& o) {
           for (int i = 0; i < 6; ++i) {
-            if (std::abs(wrapPi(o.q[i] - q[i])) > 1e-9) return false;
+            if (std::abs(wrapPi(o.q[i] - q[i])) > kDuplicateTol) return false;
           }
           return true;
         });

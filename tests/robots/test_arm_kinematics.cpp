@@ -163,6 +163,42 @@ TEST(ArmKinematics, EightDistinctSolutionsAtGenericPoses) {
   }
 }
 
+// Branches that coincide up to rounding (elbow stretched or nearly so: the two elbow
+// solutions differ by ~sqrt(eps); wrist at or near q5 = 0) are one solution, not two: no two
+// results closer than 1e-6 rad on every joint, and every result still reproduces the pose.
+TEST(ArmKinematics, NearCoincidentBranchesAreReportedOnce) {
+  const ArmKinematics kin(fioreParams());
+  std::mt19937 rng(17);
+  IkQuery all;
+  all.filterLimits = false;
+  int stretchedCollapsed = 0;
+  for (int trial = 0; trial < 400; ++trial) {
+    Joints6 q = randomAngles(rng);
+    // Elbow stretched (q3 = pi/2 with Table 4.1's q3) within 0 .. 1e-9 rad, or wrist near
+    // singular, or both.
+    const int kind = trial % 3;
+    if (kind != 1) q[2] = M_PI / 2 + std::uniform_real_distribution<>(-1e-9, 1e-9)(rng);
+    if (kind != 0) q[4] = std::uniform_real_distribution<>(-1e-11, 1e-11)(rng);
+    const Pose X = kin.forward(q);
+    const auto sols = kin.inverse(X, all);
+    ASSERT_FALSE(sols.empty()) << q.transpose() << ": " << kin.explainNoSolution(X, all);
+    for (std::size_t i = 0; i < sols.size(); ++i) {
+      const Pose Y = kin.forward(sols[i].q);
+      EXPECT_LT((Y.translation() - X.translation()).norm(), 1e-6) << q.transpose();
+      EXPECT_LT(angleBetween(Y.linear(), X.linear()), 1e-6) << q.transpose();
+      for (std::size_t j = 0; j < i; ++j)
+        EXPECT_FALSE(sameAngles(sols[i].q, sols[j].q, 1e-6))
+            << "solutions " << j << " and " << i << " repeat: " << sols[i].q.transpose();
+    }
+    // Stretched elbow, generic wrist: 2 shoulders x 2 wrists, the elbow branches merged.
+    if (kind == 0) {
+      EXPECT_LE(sols.size(), 4u) << q.transpose();
+      stretchedCollapsed += sols.size() <= 4u;
+    }
+  }
+  EXPECT_GT(stretchedCollapsed, 0);
+}
+
 TEST(ArmKinematics, UnreachableGivesEmptyAndReason) {
   const ArmKinematics kin(fioreParams());
   Pose X = Pose::Identity();
