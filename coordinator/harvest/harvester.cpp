@@ -289,6 +289,30 @@ struct Harvester::Impl {
     }
   }
 
+  // True when the straight joint segment from s0 to q is collision-free with `extra` allowed
+  // (plus the contacts s0 is already in): the planner's direct edge, the fastest motion to q,
+  // will be taken instead of a longer sampled path. States every 0.02 rad of the largest joint
+  // step.
+  bool straightEdgeFree(const planner::RobotState& s0, const Eigen::VectorXd& q,
+                        const planner::AllowedCollisions& extra) {
+    planner::AllowedCollisions a = extra;
+    allowStartContacts(s0, a);
+    planner::AllowedCollisions all = planner::groundContacts(*scene);
+    for (const auto& e : a.entries())
+      all.allow(e.first, e.second);
+    for (const auto& e : a.prefixEntries())
+      all.allowPrefix(e.first, e.second);
+    const planner::AllowedMatrix m(*scene, all);
+    planner::QueryOptions qo;
+    qo.allowed = &m;
+    const Eigen::VectorXd q0 = armOf(s0);
+    const int n = std::max(1, static_cast<int>(std::ceil((q - q0).cwiseAbs().maxCoeff() / 0.02)));
+    for (int i = 1; i <= n; ++i)
+      if (ws->inCollision(withArm(s0, q0 + (q - q0) * (static_cast<double>(i) / n)), qo))
+        return false;
+    return true;
+  }
+
   planner::AllowedCollisions leavesOf(const std::string& plant) const {
     planner::AllowedCollisions a;
     if (!plant.empty()) a.allow("*", plant + "/" + plant + "_leaves");
@@ -764,8 +788,113 @@ struct Harvester::Impl {
     View view;
     int index = -1;
   };
+  // The peduncle axis expected before it is seen: peduncles leave the stem (known map geometry)
+  // toward the flower, rising at the world's middle elevation.
+  Vec3 stemAxis(const std::string& plantId, const Vec3& p) const {
+    const Vec3 stem = stemOf(plantId);
+    Vec2 h = (p - stem).head<2>();
+    if (h.norm() < 1e-3) h = Vec2(1, 0);
+    h.normalize();
+    const double e =
+        0.5 *
+        (world.data.spec.flowers.elevationDeg.min + world.data.spec.flowers.elevationDeg.max) *
+        M_PI / 180.0;
+    return Vec3(h.x() * std::cos(e), h.y() * std::cos(e), std::sin(e));
+  }
+
+  // Close views taken AT a pre-approach pose (thesis ch. 2: plan to the pre-grasp at eta, close
+  // view, refine, straight approach): the tool already in the grasp orientation expected from
+  // the stem's peduncle axis (tool y = -axis, approach perpendicular to it), on the approach line
+  // of the expected cut point, with the flower inside the camera's field of view. The pre-grasp
+  // chosen after the refinement is then a short move on the same IK branch instead of a second
+  // large one. Sorted by the trapezoidal move time from the current joints; one per approach
+  // direction (12 rolls about the axis).
+  struct AlignedView {
+    Eigen::VectorXd q;
+    Vec3 z = Vec3::UnitZ();
+    double cost = 0;
+  };
+  std::vector<AlignedView> alignedViews(const Vec3& p, const std::string& plantId) {
+    std::vector<AlignedView> out;
+    const planner::RobotState s = state();
+    const Eigen::VectorXd qNow = armOf(s);
+    const Pose X_MapArm = X_Map_ArmBase();
+    const Pose X_ArmMap = X_MapArm.inverse();
+    const Vec3 shoulder = X_MapArm.translation();
+    const Vec3 axis = stemAxis(plantId, p);
+    const Vec3 ray = (p - shoulder).normalized();
+    const Vec3 cut = p + 0.02 * ray - (0.05 + opt.cutFromFlower) * axis;
+    const Vec3 u = (cut - shoulder).normalized();
+    const planner::AllowedCollisions allowed = leavesOf(currentPlant);
+    for (int k = 0; k < 12; ++k) {
+      Pose G;
+      try {
+        G = graspFrame(cut, axis, u, -180.0 + 30.0 * k);
+      } catch (const Error&) {
+        continue;
+      }
+      const Vec3 z = G.linear().col(2);
+      if (z.dot(u) < -0.3) continue;  // toward the robot (as the grasp search)
+      std::optional<Eigen::VectorXd> best;
+      double bestT = std::numeric_limits<double>::infinity();
+      for (double d : {opt.eta - 0.12, opt.eta - 0.06, opt.eta - 0.18}) {
+        if (d < 0.12) continue;
+        const Pose T = Eigen::Translation3d(-d * z) * G;
+        const Vec3 pc = (T * R.X_Tool0_CameraColor).inverse() * p;
+        // In view with a margin (the colour camera spans about +-26 x +-15 deg) and in depth
+        // range.
+        if (pc.z() < 0.2 || pc.z() > 0.5 || std::abs(pc.x()) > 0.35 * pc.z() ||
+            std::abs(pc.y()) > 0.2 * pc.z())
+          continue;
+        for (const auto& sol : kin.inverse(X_ArmMap * T)) {
+          const double t = moveTime(qNow, sol.q);
+          if (t >= bestT || inCollision(withArm(s, sol.q), allowed)) continue;
+          bestT = t;
+          best = Eigen::VectorXd(sol.q);
+        }
+      }
+      if (best) out.push_back({*best, z, bestT});
+    }
+    std::stable_sort(out.begin(), out.end(),
+                     [](const AlignedView& x, const AlignedView& y) { return x.cost < y.cost; });
+    // A view the straight joint edge cannot reach costs a sampled path (measured about twice
+    // the straight move): the cheapest few are checked and re-ranked.
+    for (std::size_t i = 0; i < out.size() && i < 6; ++i)
+      if (!straightEdgeFree(s, out[i].q, allowed)) out[i].cost = 2.0 * out[i].cost + 0.5;
+    std::stable_sort(out.begin(), out.end(),
+                     [](const AlignedView& x, const AlignedView& y) { return x.cost < y.cost; });
+    return out;
+  }
+
   std::optional<Close> closeView(const Vec3& p, int side, int viewIndex, FlowerAttempt& a,
                                  std::string* why) {
+    std::optional<Eigen::VectorXd> qAligned;
+    if (opt.alignedCloseView) {
+      // The viewIndex-th aligned view whose approach differs by >= 25 deg from the earlier ones.
+      const auto views = alignedViews(p, a.plantId);
+      std::vector<Vec3> used;
+      for (const auto& v : views) {
+        bool distinct = true;
+        for (const Vec3& z : used)
+          distinct = distinct && z.dot(v.z) < std::cos(25.0 * M_PI / 180.0);
+        if (!distinct) continue;
+        if (static_cast<int>(used.size()) == viewIndex) {
+          qAligned = v.q;
+          break;
+        }
+        used.push_back(v.z);
+      }
+      if (!qAligned) viewIndex -= static_cast<int>(used.size());
+    }
+    if (qAligned) {
+      // Leaves brushed at the view pose were accepted when it was chosen: plan with them
+      // passable at once when the goal touches them.
+      const planner::AllowedCollisions none;
+      const bool touches = inCollision(withArm(state(), *qAligned), none);
+      *why = moveToJoints(*qAligned, touches ? leavesOf(currentPlant) : none, &a.planningMs);
+      if (!why->empty()) return std::nullopt;
+      return captureClose(p, a, why);
+    }
     // Viewpoints at eta from the flower, cheapest first; the viewIndex-th reachable one (so a
     // re-observation comes from another direction).
     struct Cand {
@@ -803,6 +932,11 @@ struct Harvester::Impl {
     }
     *why = moveCamera(*cam, &a.planningMs);
     if (!why->empty()) return std::nullopt;
+    return captureClose(p, a, why);
+  }
+
+  // Captures a close view and picks the detection nearest p (within 8 cm).
+  std::optional<Close> captureClose(const Vec3& p, FlowerAttempt& a, std::string* why) {
     auto v = capture(perception::View::kClose, &a.perceptionMs);
     if (!v) {
       *why = "frame_dropped";
@@ -894,17 +1028,9 @@ struct Harvester::Impl {
       axis = (X_MC.linear() * ped->axis_Camera).normalized();
       base = X_MC * ped->p_Camera_Base;
     } else if (opt.peduncleFallback) {
-      // The bloom is seen and ripe but its peduncle hides behind it: peduncles leave the stem
-      // (known map geometry) toward the flower, rising at the world's middle elevation.
-      const Vec3 stem = stemOf(a.plantId);
-      Vec2 h = (p - stem).head<2>();
-      if (h.norm() < 1e-3) h = Vec2(1, 0);
-      h.normalize();
-      const double e =
-          0.5 *
-          (world.data.spec.flowers.elevationDeg.min + world.data.spec.flowers.elevationDeg.max) *
-          M_PI / 180.0;
-      axis = Vec3(h.x() * std::cos(e), h.y() * std::cos(e), std::sin(e));
+      // The bloom is seen and ripe but its peduncle hides behind it: the axis expected from the
+      // stem.
+      axis = stemAxis(a.plantId, p);
       // The perceived centre lies on the visible surface, about a bloom radius nearer the
       // camera than the centre; the base is ~0.05 m behind the centre along the axis.
       const Vec3 ray = (p - X_MC.translation()).normalized();
@@ -1145,18 +1271,36 @@ struct Harvester::Impl {
     }
     // 6. Back out along the approach, carry to the box, release.
     setPhase("retreat");
-    straightTo(Eigen::Translation3d(-dPre * X_Grasp.linear().col(2)) * X_Grasp, leaves, nullptr,
-               false);
+    // Back out farther than the pre-grasp when the line is free: from 8 cm the first steps of
+    // any joint move toward the box swing the blade into the plant's leaves or stem, so the
+    // move could not be the straight joint edge (measured: a sampled path about twice as long).
+    if (!straightTo(Eigen::Translation3d(-(dPre + 0.12) * X_Grasp.linear().col(2)) * X_Grasp,
+                    leaves, nullptr, false)
+             .empty())
+      straightTo(Eigen::Translation3d(-dPre * X_Grasp.linear().col(2)) * X_Grasp, leaves, nullptr,
+                 false);
 
     setPhase("to_box");
     r = moveToBox(&a.planningMs);
-    if (!r.empty()) {
+    if (!r.empty() && !toolOverBox()) {
       // Still holding it: try the drop once more after going home.
       if (moveToNamed("home", &a.planningMs).empty()) r = moveToNamed("drop", &a.planningMs);
-      if (!r.empty()) return r;
+      // A move that stopped (timed out) with the jaws over the opening still drops it in the
+      // box: released there and claimed (it used to be opened later, wherever the arm was, and
+      // not claimed although the box held it).
+      if (!r.empty() && !toolOverBox()) return r;
     }
+    // The gripper's holding flag latches while the jaws stay stalled on the object (twin and
+    // hardware alike): not holding on arrival means the flower fell out in transit. Reported
+    // as such, never claimed (the box does not hold it).
+    const bool holding = robot.gripper().holdingObject();
+    log::debug("harvest: " + a.label + " over the box, holding " + std::to_string(holding));
     setPhase("release");
     robot.gripper().open();
+    if (!holding) {
+      robot.clock().sleep(0.2);
+      return "dropped";
+    }
     {
       // Fall clear of the jaws: wide open, then a moment for the bloom to drop below them.
       const double t0 = robot.clock().now();
@@ -1165,6 +1309,15 @@ struct Harvester::Impl {
       robot.clock().sleep(0.1);
     }
     return "";
+  }
+
+  // The jaws (tool0, measured joints) above the collection box's opening, inside its walls.
+  bool toolOverBox() const {
+    const Eigen::VectorXd q = armOf(state());
+    const Vec3 p = (R.X_Base_ArmBase * kin.forward(robots::Joints6(q))).translation();
+    const Vec3 lo = R.collectionBoxInsideMin, hi = R.collectionBoxInsideMax;
+    return p.x() > lo.x() + 0.02 && p.x() < hi.x() - 0.02 && p.y() > lo.y() + 0.02 &&
+           p.y() < hi.y() - 0.02 && p.z() > hi.z() && p.z() < hi.z() + 0.45;
   }
 
   // Rest-to-rest time of the straight joint move between two configurations (synchronized:
@@ -1190,9 +1343,12 @@ struct Harvester::Impl {
     const Eigen::VectorXd qNow = armOf(s0);
     const Vec3 lo = R.collectionBoxInsideMin, hi = R.collectionBoxInsideMax;
     const double margin = 0.06;
-    std::optional<Eigen::VectorXd> best;
-    double bestT = moveTime(qNow, qDrop) - 0.2;  // prefer the SRDF state unless clearly slower
     planner::AllowedCollisions none;
+    // Every collision-free drop configuration with its move time (the SRDF state preferred
+    // unless clearly slower).
+    std::vector<std::pair<double, Eigen::VectorXd>> cands;
+    if (!inCollision(withArm(s0, qDrop), none))
+      cands.push_back({moveTime(qNow, qDrop) - 0.2, qDrop});
     const Pose X_ArmBase = R.X_Base_ArmBase.inverse();
     for (int ix = 0; ix < 3; ++ix)
       for (int iy = 0; iy < 3; ++iy) {
@@ -1206,14 +1362,26 @@ struct Harvester::Impl {
                                 Eigen::AngleAxisd(M_PI, Vec3::UnitX()).toRotationMatrix();
           X_BaseTool.translation() = Vec3(x, y, hi.z() + 0.18);
           for (const auto& sol : kin.inverse(X_ArmBase * X_BaseTool)) {
-            const double t = moveTime(qNow, sol.q);
-            if (t >= bestT) continue;
             if (inCollision(withArm(s0, sol.q), none)) continue;
-            bestT = t;
-            best = Eigen::VectorXd(sol.q);
+            cands.push_back({moveTime(qNow, sol.q), Eigen::VectorXd(sol.q)});
           }
         }
       }
+    std::stable_sort(cands.begin(), cands.end(),
+                     [](const auto& x, const auto& y) { return x.first < y.first; });
+    // The fastest whose straight joint edge is free (a sampled path around the plant measured
+    // about twice as long as the straight move); else the fastest, planned.
+    // (Letting that edge brush the plant's leaves was tried and dropped: the default world's run
+    // with it had 2 unripe flowers knocked into the box, plausibly by the sweep through the
+    // foliage.)
+    std::optional<Eigen::VectorXd> best;
+    std::size_t checked = 0;
+    for (; checked < cands.size() && checked < 24 && !best; ++checked)
+      if (straightEdgeFree(s0, cands[checked].second, none)) best = cands[checked].second;
+    log::debug("harvest: box: " + std::to_string(cands.size()) + " drop configurations, " +
+               (best ? "straight edge free at rank " + std::to_string(checked)
+                     : std::string("no straight edge free")));
+    if (!best && !cands.empty()) best = cands.front().second;
     if (best) {
       const std::string r = moveToJoints(*best, {}, planningMs);
       if (r.empty()) return r;

@@ -56,6 +56,10 @@ struct HarvestOptions {
   // Kept for the published contract; NOT honoured yet: OMPL's RNG is process-wide and can only
   // be seeded before its first use, so runs are not bit-reproducible.
   unsigned seed = 1;
+  // Close views from pre-approach poses (tool in the grasp orientation expected from the stem,
+  // flower in view; see harvester.cpp alignedViews), the eta viewpoints only when none is
+  // reachable. false: the eta viewpoints looking at the flower centre.
+  bool alignedCloseView = true;
 };
 
 struct FlowerAttempt {

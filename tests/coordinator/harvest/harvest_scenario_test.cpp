@@ -273,8 +273,8 @@ void expectWellFormed(const Outcome& o) {
 // Perception in the loop on two seeds (two plants, their ripe flowers facing the stop): the
 // twin decides what is in the box.
 TEST(HarvestScenario, HarvestsRipeFlowersWithPerceptionInTheLoop) {
-  int ripe = 0, inBox = 0, wrong = 0, harvested = 0;
-  double seconds = 0;
+  int ripe = 0, inBox = 0, wrong = 0, harvested = 0, graspAttempts = 0;
+  double seconds = 0, preGraspSeconds = 0;
   for (std::uint64_t seed : {11u, 23u}) {
     RunConfig rc;
     rc.seed = seed;
@@ -285,18 +285,29 @@ TEST(HarvestScenario, HarvestsRipeFlowersWithPerceptionInTheLoop) {
     wrong += o.wrongInBox;
     harvested += o.harvested;
     seconds += o.armSeconds;
+    graspAttempts += o.stats.attempted;
+    if (auto it = o.stats.phaseSeconds.find("pre_grasp"); it != o.stats.phaseSeconds.end())
+      preGraspSeconds += it->second;
+  }
+  std::printf("pre-grasp moves: %.1f s over %d grasp attempts\n", preGraspSeconds, graspAttempts);
+  // The close view is taken at a pre-approach pose in the grasp orientation expected from the
+  // stem: the move to the refined pre-grasp is then short. Measured 1.1-1.3 s per grasp attempt
+  // over OMPL seeds 1-5 (3.0 s when the close view looked at the flower centre from eta and
+  // the pre-grasp was a second large move).
+  if (graspAttempts > 0) {
+    EXPECT_LT(preGraspSeconds / graspAttempts, 2.0);
   }
   std::printf(
       "harvest success %d / %d ripe flowers (%.0f %%), %.1f s of arm time per flower in the box\n",
       inBox, ripe, 100.0 * inBox / std::max(1, ripe), seconds / std::max(1, inBox));
   ASSERT_GE(ripe, 3);
   EXPECT_EQ(wrong, 0);
-  // Measured over OMPL seeds 1-6 (two runs each): 89-92 % in total, 50-100 % per run (the
-  // misses: a cut flower falling out during the carry, a planner timeout on seed 23's top
-  // flower; issue #7's goal is 95 %). Was 33-67 % before the blocked-approach pre-check,
-  // the second look after a miss and the late cut count. The floor guards against regressions
-  // with a margin below the worst run (planning times are wall clock, so a loaded CI machine
-  // times out more plans than a quiet one).
+  // Measured over OMPL seeds 1-5 (aligned close views): 67-83 % (4-5 of 6), 15.3-20.3 s of arm
+  // time per flower in the box (20.6-26.1 s and 50-83 % before; issue #7's goals are 95 % and
+  // 6 s). The misses: seed 23's flower that is never confirmed and a cut flower that does not
+  // settle in the box. The floor guards against regressions with a margin below the worst run
+  // (planning times are wall clock, so a loaded CI machine times out more plans than a quiet
+  // one).
   EXPECT_GE(inBox * 3, ripe);
   // What the harvester believes it harvested is in the box (no false claims beyond one).
   EXPECT_LE(harvested, inBox + 1);
