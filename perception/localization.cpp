@@ -261,6 +261,39 @@ DepthStats robustDepth(const cv::Mat& depth, const cv::Mat& mask, const Localiza
   return s;
 }
 
+// The depth estimate and back-projection shared by the windowed and the whole-image paths:
+// `reg` is the registered mask over `depth` (the whole depth image or a window of it);
+// out.centroid_depth is in whole-image pixels.
+static void finishLocation(FlowerLocation& out, cv::Mat reg, const cv::Mat& depth,
+                           const RgbdFrame& f, const LocalizationParams& p) {
+  if (p.depth == DepthEstimate::kCentroidPixel) {
+    const int u = static_cast<int>(std::lround(out.centroid_depth.x));
+    const int v = static_cast<int>(std::lround(out.centroid_depth.y));
+    if (u < 0 || v < 0 || u >= f.depth.cols || v >= f.depth.rows)
+      throw Error(ErrorCode::kNoSolution, "localize", "centroid_depth",
+                  "the centroid falls outside the depth image");
+    const float z = f.depth.at<float>(v, u);
+    if (!validDepth(z, p))
+      throw Error(ErrorCode::kNoSolution, "localize", "depth",
+                  "no valid depth return at the flower centroid (0, NaN or out of range)");
+    out.depth = {z, 1, 1};
+  } else {
+    if (p.erode_px > 0) {
+      cv::Mat eroded;
+      const cv::Mat k = cv::getStructuringElement(cv::MORPH_ELLIPSE,
+                                                  cv::Size(2 * p.erode_px + 1, 2 * p.erode_px + 1));
+      cv::erode(reg, eroded, k);
+      if (cv::countNonZero(eroded) > 0) reg = eroded;  // tiny masks keep their pixels
+    }
+    out.depth = robustDepth(depth, reg, p);
+  }
+  out.p_Camera_Flower =
+      f.X_ColorDepth * backProject(f.depth_intrinsics, out.centroid_depth, out.depth.depth);
+  out.p_Camera_Centre = out.p_Camera_Flower;
+  if (p.centre_depth_offset > 0 && out.p_Camera_Flower.norm() > 0)
+    out.p_Camera_Centre += p.centre_depth_offset * out.p_Camera_Flower.normalized();
+}
+
 FlowerLocation localize(const Detection& d, const RgbdFrame& f, const LocalizationParams& p,
                         const cv::Mat* map) {
   return localize(d, f, p, map, nullptr);
@@ -290,33 +323,7 @@ FlowerLocation localize(const Detection& d, const RgbdFrame& f, const Localizati
     // centroid is bit-identical to the whole-image one.
     out.centroid_depth =
         cv::Point2d((m.m10 + roi.x * m.m00) / m.m00, (m.m01 + roi.y * m.m00) / m.m00);
-    const cv::Mat depth = f.depth(roi);
-    if (p.depth == DepthEstimate::kCentroidPixel) {
-      const int u = static_cast<int>(std::lround(out.centroid_depth.x));
-      const int v = static_cast<int>(std::lround(out.centroid_depth.y));
-      if (u < 0 || v < 0 || u >= f.depth.cols || v >= f.depth.rows)
-        throw Error(ErrorCode::kNoSolution, "localize", "centroid_depth",
-                    "the centroid falls outside the depth image");
-      const float z = f.depth.at<float>(v, u);
-      if (!validDepth(z, p))
-        throw Error(ErrorCode::kNoSolution, "localize", "depth",
-                    "no valid depth return at the flower centroid (0, NaN or out of range)");
-      out.depth = {z, 1, 1};
-    } else {
-      if (p.erode_px > 0) {
-        cv::Mat eroded;
-        const cv::Mat k = cv::getStructuringElement(
-            cv::MORPH_ELLIPSE, cv::Size(2 * p.erode_px + 1, 2 * p.erode_px + 1));
-        cv::erode(reg, eroded, k);
-        if (cv::countNonZero(eroded) > 0) reg = eroded;
-      }
-      out.depth = robustDepth(depth, reg, p);
-    }
-    out.p_Camera_Flower =
-        f.X_ColorDepth * backProject(f.depth_intrinsics, out.centroid_depth, out.depth.depth);
-    out.p_Camera_Centre = out.p_Camera_Flower;
-    if (p.centre_depth_offset > 0 && out.p_Camera_Flower.norm() > 0)
-      out.p_Camera_Centre += p.centre_depth_offset * out.p_Camera_Flower.normalized();
+    finishLocation(out, reg, f.depth(roi), f, p);
     return out;
   }
   cv::Mat reg = registerMask(d, f, p.registration, map);
@@ -335,32 +342,7 @@ FlowerLocation localize(const Detection& d, const RgbdFrame& f, const Localizati
     out.centroid_depth = cv::Point2d(m.m10 / m.m00, m.m01 / m.m00);
   }
 
-  if (p.depth == DepthEstimate::kCentroidPixel) {
-    const int u = static_cast<int>(std::lround(out.centroid_depth.x));
-    const int v = static_cast<int>(std::lround(out.centroid_depth.y));
-    if (u < 0 || v < 0 || u >= f.depth.cols || v >= f.depth.rows)
-      throw Error(ErrorCode::kNoSolution, "localize", "centroid_depth",
-                  "the centroid falls outside the depth image");
-    const float z = f.depth.at<float>(v, u);
-    if (!validDepth(z, p))
-      throw Error(ErrorCode::kNoSolution, "localize", "depth",
-                  "no valid depth return at the flower centroid (0, NaN or out of range)");
-    out.depth = {z, 1, 1};
-  } else {
-    if (p.erode_px > 0) {
-      cv::Mat eroded;
-      const cv::Mat k = cv::getStructuringElement(cv::MORPH_ELLIPSE,
-                                                  cv::Size(2 * p.erode_px + 1, 2 * p.erode_px + 1));
-      cv::erode(reg, eroded, k);
-      if (cv::countNonZero(eroded) > 0) reg = eroded;  // tiny masks keep their pixels
-    }
-    out.depth = robustDepth(f.depth, reg, p);
-  }
-  out.p_Camera_Flower =
-      f.X_ColorDepth * backProject(f.depth_intrinsics, out.centroid_depth, out.depth.depth);
-  out.p_Camera_Centre = out.p_Camera_Flower;
-  if (p.centre_depth_offset > 0 && out.p_Camera_Flower.norm() > 0)
-    out.p_Camera_Centre += p.centre_depth_offset * out.p_Camera_Flower.normalized();
+  finishLocation(out, reg, f.depth, f, p);
   return out;
 }
 

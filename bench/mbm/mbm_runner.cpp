@@ -453,6 +453,22 @@ int runMbm(const MbmOptions& o) {
         for (std::size_t k = 0; k < qIndex.size(); ++k)
           start[static_cast<Eigen::Index>(k)] = req.start_state.q[qIndex[k]];
         base.valid = exact.stateFree(start) && exact.stateFree(goal);
+        // Every returned path is re-checked densely with exact FCL; only a clean one counts.
+        const auto recheck = [&](const auto& path, const std::string& planner, Run& r) {
+          std::vector<CollisionPair> pairs;
+          const double hit = exact.firstCollision(path, o.recheckResolution, &pairs);
+          if (hit >= 0) {
+            r.collided = true;
+            anyCollided = true;
+            std::printf(
+                "!!! PATH IN COLLISION: %s problem %d, planner %s: returned path, segment "
+                "%.3f: %s\n",
+                scene.c_str(), i, planner.c_str(), hit,
+                pairs.empty() ? "?" : describe(*S, pairs.front()).c_str());
+          } else {
+            r.solved = true;
+          }
+        };
 
         for (PlannerSetup& p : planners) {
           Run r = base;
@@ -476,19 +492,7 @@ int runMbm(const MbmOptions& o) {
               r.simplifyTime = res.simplify_time;
               r.simplifiedLength = res.length;
               r.simplifiedWaypoints = static_cast<int>(res.path.size());
-              std::vector<CollisionPair> pairs;
-              const double hit = exact.firstCollision(res.path, o.recheckResolution, &pairs);
-              if (hit >= 0) {
-                r.collided = true;
-                anyCollided = true;
-                std::printf(
-                    "!!! PATH IN COLLISION: %s problem %d, planner %s: returned path, segment "
-                    "%.3f: %s\n",
-                    scene.c_str(), i, p.name.c_str(), hit,
-                    pairs.empty() ? "?" : describe(*S, pairs.front()).c_str());
-              } else {
-                r.solved = true;
-              }
+              recheck(res.path, p.name, r);
             }
             if (o.verbose) {
               std::printf(
@@ -523,19 +527,7 @@ int runMbm(const MbmOptions& o) {
             r.simplifiedLength = pathLength(res.path);
             r.simplifiedWaypoints = static_cast<int>(res.path.size());
             // The returned (simplified) path, every state at recheck resolution, exact FCL.
-            std::vector<CollisionPair> pairs;
-            const double hit = exact.firstCollision(res.path, o.recheckResolution, &pairs);
-            if (hit >= 0) {
-              r.collided = true;
-              anyCollided = true;
-              std::printf(
-                  "!!! PATH IN COLLISION: %s problem %d, planner %s: returned path, segment "
-                  "%.3f: %s\n",
-                  scene.c_str(), i, p.name.c_str(), hit,
-                  pairs.empty() ? "?" : describe(*S, pairs.front()).c_str());
-            } else {
-              r.solved = true;
-            }
+            recheck(res.path, p.name, r);
           }
           if (o.verbose) {
             std::printf(
