@@ -256,13 +256,18 @@ struct Harvester::Impl {
     return X_Map_Camera * R.X_Tool0_CameraColor.inverse();
   }
 
-  bool inCollision(const planner::RobotState& s, const planner::AllowedCollisions& extra) {
+  // The wheels-on-the-floor contacts every query allows, plus `extra`.
+  planner::AllowedCollisions withGroundContacts(const planner::AllowedCollisions& extra) const {
     planner::AllowedCollisions a = planner::groundContacts(*scene);
     for (const auto& e : extra.entries())
       a.allow(e.first, e.second);
     for (const auto& e : extra.prefixEntries())
       a.allowPrefix(e.first, e.second);
-    const planner::AllowedMatrix m(*scene, a);
+    return a;
+  }
+
+  bool inCollision(const planner::RobotState& s, const planner::AllowedCollisions& extra) {
+    const planner::AllowedMatrix m(*scene, withGroundContacts(extra));
     planner::QueryOptions qo;
     qo.allowed = &m;
     return ws->inCollision(s, qo);
@@ -271,12 +276,7 @@ struct Harvester::Impl {
   // Pairs of the state touching yielding things (leaves, perceived flowers): allowed for a motion
   // that starts there, so the arm can leave a contact it is already in.
   void allowStartContacts(const planner::RobotState& s, planner::AllowedCollisions& a) {
-    planner::AllowedCollisions all = planner::groundContacts(*scene);
-    for (const auto& e : a.entries())
-      all.allow(e.first, e.second);
-    for (const auto& e : a.prefixEntries())
-      all.allowPrefix(e.first, e.second);
-    const planner::AllowedMatrix m(*scene, all);
+    const planner::AllowedMatrix m(*scene, withGroundContacts(a));
     planner::QueryOptions qo;
     qo.allowed = &m;
     std::vector<planner::CollisionPair> pairs;
@@ -297,12 +297,7 @@ struct Harvester::Impl {
                         const planner::AllowedCollisions& extra) {
     planner::AllowedCollisions a = extra;
     allowStartContacts(s0, a);
-    planner::AllowedCollisions all = planner::groundContacts(*scene);
-    for (const auto& e : a.entries())
-      all.allow(e.first, e.second);
-    for (const auto& e : a.prefixEntries())
-      all.allowPrefix(e.first, e.second);
-    const planner::AllowedMatrix m(*scene, all);
+    const planner::AllowedMatrix m(*scene, withGroundContacts(a));
     planner::QueryOptions qo;
     qo.allowed = &m;
     const Eigen::VectorXd q0 = armOf(s0);
