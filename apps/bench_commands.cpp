@@ -14,6 +14,7 @@ int benchMbm(const BenchMbmOptions& in) {
   o.timeLimit = in.timeLimit;
   o.baseline = !in.noBaseline;
   o.withSphereChecker = in.withSphereChecker;
+  o.withTight = in.withTight;
   o.edgeResolution = in.edgeResolution;
   o.range = in.range;
   o.seed = in.seed;

@@ -15,6 +15,7 @@ struct BenchMbmOptions {
   double timeLimit = 1.0;                                     // s per problem and planner
   bool noBaseline = false;                                    // skip OMPL + FCL
   bool withSphereChecker = false;  // also planner/collision's sphere checker
+  bool withTight = false;          // also sessions 1-3's OMPL planner + tight sphere checker
   double edgeResolution = 0.01;    // rad
   double range = 0.0;              // RRTConnect range, 0 = OMPL default
   std::uint64_t seed = 1;

@@ -243,8 +243,11 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0.0, 100.0));
   mbmCmd->add_option("--seed", mbm.seed, "OMPL random seed")->capture_default_str();
   mbmCmd->add_flag("--no-baseline", mbm.noBaseline, "Skip OMPL RRTConnect + FCL");
+  mbmCmd->add_flag(
+      "--with-tight", mbm.withTight,
+      "Also run OMPL RRTConnect over the tight sphere checker (sessions 1-3's planner)");
   mbmCmd->add_flag("--with-sphere-checker", mbm.withSphereChecker,
-                   "Also run the sphere checker without exact FCL confirmation of its hits");
+                   "Also run OMPL over the tight sphere checker without exact FCL confirmation");
   mbmCmd->add_flag("--per-problem", mbm.verbose, "One line per problem and planner");
 
   // fiore perception ...
