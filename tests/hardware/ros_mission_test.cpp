@@ -299,7 +299,11 @@ TEST_F(RosMission, EmulatorKilledMidMissionPausesAndContinuesAfterRestart) {
       for (const auto& f : rs.flowers)
         harvested = harvested || f.result == "harvested";
       const auto ev = j.events(ms.back().id);
-      if (!harvested || ev.empty() || ev.back().state != "drive_to_stop") continue;
+      // A base drive: to the next stop, or (the last stop served) back to the dock; with two
+      // plants on one pair stop per side, the first harvest may come only at the last stop.
+      const bool driving = !ev.empty() && (ev.back().state == "drive_to_stop" ||
+                                           ev.back().state == "return_to_dock");
+      if (!harvested || !driving) continue;
       killedIn = ev.back().detail;
       std::this_thread::sleep_for(std::chrono::milliseconds(300));  // under way
       emulator_.kill9();
