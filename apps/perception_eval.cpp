@@ -30,6 +30,9 @@ namespace fiore::apps::eval {
 
 namespace {
 
+// FIORE_EVAL_DEBUG=1: one stderr line per detection and peduncle (diagnosis); read once.
+const bool evalDebug = std::getenv("FIORE_EVAL_DEBUG") != nullptr;
+
 constexpr double kPi = 3.14159265358979323846;
 
 double angleDeg(const Vec3& a, const Vec3& b) {
@@ -500,9 +503,7 @@ EvalReport runEval(const EvalOptions& o) {
               s.matchedId = truth[best->first].id;
             s.ripe = d.ripe;
             s.positive = close ? d.ripe : d.type != perception::FlowerType::kSmall;
-            // FIORE_EVAL_DEBUG=1: one stderr line per detection and peduncle (diagnosis).
-            if (std::getenv("FIORE_EVAL_DEBUG") && !s.positive && best != votes.end() &&
-                truth[best->first].ripe)
+            if (evalDebug && !s.positive && best != votes.end() && truth[best->first].ripe)
               std::fprintf(stderr,
                            "view %d %s NEG area %d -> %s votes %d ripe_frac %.2f id_frac %.2f "
                            "type %d bbox %d,%d %dx%d\n",
@@ -510,7 +511,7 @@ EvalReport runEval(const EvalOptions& o) {
                            truth[best->first].id.c_str(), best->second, d.ripe_fraction,
                            d.identified_fraction, static_cast<int>(d.type), d.bbox.x, d.bbox.y,
                            d.bbox.width, d.bbox.height);
-            if (std::getenv("FIORE_EVAL_DEBUG") && s.positive && best != votes.end())
+            if (evalDebug && s.positive && best != votes.end())
               std::fprintf(stderr, "view %d %s det area %d -> %s (%s) votes %d\n", vi,
                            run.detector.config().name.c_str(), d.area,
                            truth[best->first].id.c_str(), worlds::toString(truth[best->first].type),
@@ -523,7 +524,7 @@ EvalReport runEval(const EvalOptions& o) {
             if (peds[i].found()) {
               s.cut = X_Map_Color * peds[i].p_Camera_Cut;
               s.axis = X_Map_Color.linear() * peds[i].axis_Camera;
-              if (std::getenv("FIORE_EVAL_DEBUG") && !s.matchedId.empty()) {
+              if (evalDebug && !s.matchedId.empty()) {
                 const auto& t = truth[best->first];
                 std::fprintf(stderr,
                              "view %d cut err %.1f mm axis %.1f deg along %.1f mm occ %d conf %.2f "
@@ -533,13 +534,13 @@ EvalReport runEval(const EvalOptions& o) {
                              1000 * (*s.cut - t.cutPoint).dot(t.peduncleAxis), peds[i].occluded_end,
                              peds[i].confidence, 1000 * peds[i].visible_length, peds[i].points);
               }
-            } else if (std::getenv("FIORE_EVAL_DEBUG") && close && d.ripe) {
+            } else if (evalDebug && close && d.ripe) {
               std::fprintf(stderr, "view %d ped %s: %s\n", vi, s.matchedId.c_str(),
                            peds[i].reason.c_str());
             }
             vc.detections.push_back(s);
           }
-          if (std::getenv("FIORE_EVAL_DEBUG"))
+          if (evalDebug)
             for (const TruthFlower& t : gt) {
               if (!t.ripe || t.visiblePx < o.scoring.minVisiblePx) continue;
               int pos = 0, neg = 0;
