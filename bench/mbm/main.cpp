@@ -17,7 +17,9 @@ void usage() {
       "                       [--cluster-resolution M] [--with-sphere-checker] [--with-tight]\n"
       "                       [--fast-cell M] [--fast-cluster-cell M]\n"
       "                       [--certify-resolution RAD (0: off)] [--no-direct]\n"
-      "                       [--max-spheres N] [--seed N] [--no-baseline] [--verbose]\n");
+      "                       [--max-spheres N] [--seed N] [--no-baseline] [--verbose]\n"
+      "                       [--edge-block N] [--retry-fraction F] [--no-table-exact]\n"
+      "                       [--exact-cache-slots N] [--fine-cell M]\n");
 }
 
 }  // namespace
@@ -60,6 +62,16 @@ int main(int argc, char** argv) {
         o.certifyResolution = std::stod(value());
       else if (a == "--no-direct")
         o.directConnect = false;
+      else if (a == "--edge-block")
+        o.edgeBlock = std::stoi(value());
+      else if (a == "--retry-fraction")
+        o.retryFraction = std::stod(value());
+      else if (a == "--exact-cache-slots")
+        o.exactCacheSlots = std::stoi(value());
+      else if (a == "--fine-cell")
+        o.fineCell = std::stod(value());
+      else if (a == "--no-table-exact")
+        o.tableExact = false;
       else if (a == "--with-tight")
         o.withTight = true;
       else if (a == "--fast-cell")

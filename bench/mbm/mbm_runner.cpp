@@ -348,6 +348,10 @@ int runMbm(const MbmOptions& o) {
   moveit::ChainSphereOptions co;
   co.cell = o.fastCell;
   co.clusterCell = o.fastClusterCell;
+  if (o.edgeBlock > 0) co.edgeBlock = o.edgeBlock;
+  if (o.exactCacheSlots >= 0) co.exactCacheSlots = o.exactCacheSlots;
+  if (o.fineCell >= 0) co.fineCell = o.fineCell;
+  co.tableExact = o.tableExact;
   const auto tr0 = Clock::now();
   const auto sphereRobot = moveit::SphereRobot::build(robot.model, robot.srdf, "panda_arm", co);
   const double robotBuild = std::chrono::duration<double>(Clock::now() - tr0).count();
@@ -367,6 +371,7 @@ int runMbm(const MbmOptions& o) {
   fo.time_limit = o.timeLimit;
   fo.direct_connect = o.directConnect;
   fo.seed = o.seed;
+  if (o.retryFraction >= 0) fo.retry_fraction = o.retryFraction;
 
   std::vector<PlannerSetup> planners;
   planners.push_back({"fiore_SphereRRTConnect",

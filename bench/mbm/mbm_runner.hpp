@@ -38,8 +38,16 @@ struct MbmOptions {
   // sphere_rrt.hpp; robot side built once, edges certified continuously). The OMPL planner
   // with the tight sphere checker (above) runs too when withTight is set.
   bool withTight = false;
-  double fastCell = 0.01;           // m, mesh cover voxel of the chain sphere checker
-  double fastClusterCell = 0.08;    // m, its cluster voxel
+  double fastCell = 0.01;         // m, mesh cover voxel of the chain sphere checker
+  double fastClusterCell = 0.08;  // m, its cluster voxel
+  // Its edge sample groups, short retries of blocked extensions and exact pair-table bounds
+  // (ChainSphereOptions::edgeBlock / tableExact, SphereRrtOptions::retry_fraction; -1: the
+  // library's default).
+  int edgeBlock = -1;
+  int exactCacheSlots = -1;  // ChainSphereOptions::exactCacheSlots, -1: default
+  double fineCell = -1;      // ChainSphereOptions::fineCell (m), -1: default, 0: off
+  double retryFraction = -1;
+  bool tableExact = true;
   int maxSpheresPerGeometry = 256;  // unused (the surface voxel decides); kept for the CLI
   std::uint64_t seed = 1;
   bool verbose = false;  // one line per problem

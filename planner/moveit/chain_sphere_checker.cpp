@@ -49,6 +49,12 @@ namespace {
 
 const char* kSource = "chain sphere checker";
 
+// Smallest FCL distance between two part lists (defined below); containment (optional) counts
+// the queries the containment test decided.
+double partsDistance(const std::vector<ChainSphereExact::Part>& A, const Pose& XA,
+                     const std::vector<ChainSphereExact::Part>& B, const Pose& XB,
+                     long* containment = nullptr);
+
 // One vertex per connected piece (triangles sharing vertex indices) of a mesh.
 std::vector<Vec3> meshPieces(const TriangleMesh& m) {
   std::vector<std::uint32_t> up(m.vertices.size());
@@ -169,9 +175,11 @@ std::shared_ptr<const SphereRobot> SphereRobot::build(std::shared_ptr<const Mode
                                                       const ChainSphereOptions& options) {
   if (!model) throw Error(ErrorCode::kInvalidArgument, kSource, "model", "null");
   if (!(options.cell > 0) || !(options.primitiveCell > 0) || !(options.clusterCell > 0) ||
-      !(options.padding >= 0) || options.exactCacheSlots < 0 || options.exactCacheSlots > 1024) {
+      !(options.padding >= 0) || options.exactCacheSlots < 0 || options.exactCacheSlots > 1024 ||
+      options.edgeBlock < 1 || options.edgeBlock > 1024) {
     throw Error(ErrorCode::kInvalidArgument, kSource, "options",
-                "cells must be positive, padding non-negative and exactCacheSlots in [0, 1024]");
+                "cells must be positive, padding non-negative, exactCacheSlots in [0, 1024] and "
+                "edgeBlock in [1, 1024]");
   }
   std::shared_ptr<SphereRobot> out(new SphereRobot());
   SphereRobot& R = *out;
@@ -452,6 +460,23 @@ void SphereRobot::buildTables(const Srdf& srdf) {
       const float h = static_cast<float>(L * reach * (1 + 1e-6)) + T.margin +
                       2 * static_cast<float>(options_.padding);
       T.free.assign(static_cast<std::size_t>(T.n0) * T.n1, 0);
+      // Exact bounds: |d(q) - d(centre)| <= sum_k rate_k |q_k - centre_k| (rate_k: R_k of both
+      // links' paths below the common ancestor), and |q_k - centre_k| <= step / 2 in a cell.
+      const bool exact =
+          options_.tableExact && exact_ && !exact_->parts[fc].empty() && !exact_->parts[pc].empty();
+      double cellReach = 0;
+      if (exact) {
+        T.lower.assign(T.free.size(), 0.0f);
+        T.upper.assign(T.free.size(), INFINITY);
+        for (int c : {fc, pc}) {
+          const LinkCover& cv = covers_[c];
+          for (std::size_t k = 0; k < cv.pathChild.size() && cv.pathChild[k] != anc; ++k) {
+            if (cv.pathDof[k] == T.d0 || (T.d1 >= 0 && cv.pathDof[k] == T.d1))
+              cellReach += cv.pathR[k] * T.step / 2;
+          }
+        }
+        cellReach = cellReach * (1 + 1e-6) + 1e-7;
+      }
       std::vector<double> q(jointIndex_.size(), 0.0);
       long tests = 0;
       for (int a = 0; a < T.n0; ++a) {
@@ -469,7 +494,19 @@ void SphereRobot::buildTables(const Srdf& srdf) {
               Rr[3 * u + v] = static_cast<float>(X.linear()(u, v));
             tr[u] = static_cast<float>(X.translation()(u));
           }
-          T.free[static_cast<std::size_t>(a) * T.n1 + b] = probeLevels(fc, pc, Rr, tr, h, tests);
+          const std::size_t cell = static_cast<std::size_t>(a) * T.n1 + b;
+          T.free[cell] = probeLevels(fc, pc, Rr, tr, h, tests);
+          if (!exact) continue;
+          if (T.free[cell]) {  // the spheres clear by the margin over the whole cell
+            T.lower[cell] = T.margin;
+            continue;
+          }
+          // FCL reports contact as 0 or a negative flag: the distance is 0 then.
+          const double dc =
+              std::max(0.0, partsDistance(exact_->parts[fc], Xf, exact_->parts[pc], Xp));
+          // float rounding toward the conservative side on both bounds.
+          T.lower[cell] = static_cast<float>(std::max(0.0, dc - cellReach) * (1 - 1e-6));
+          T.upper[cell] = static_cast<float>((dc + cellReach) * (1 + 1e-6) + 1e-7);
         }
       }
       tables_.push_back(std::move(T));
@@ -584,6 +621,34 @@ int SphereRobot::commonAncestor(int a, int b) const {
     l = j < 0 ? -1 : m.joints[j].parentLink;
   }
   return -1;
+}
+
+long SphereRobot::PairTable::cellOf(double v0, double v1) const {
+  if (!(v0 >= lo0 && v0 <= hi0)) return -1;
+  if (d1 >= 0 && !(v1 >= lo1 && v1 <= hi1)) return -1;
+  const int i0 = std::min(n0 - 1, static_cast<int>((v0 - lo0) / step));
+  const int i1 = d1 < 0 ? 0 : std::min(n1 - 1, static_cast<int>((v1 - lo1) / step));
+  return static_cast<long>(i0) * n1 + i1;
+}
+
+std::pair<int, int> SphereRobot::pairTableLinks(int t) const {
+  if (t < 0 || t >= static_cast<int>(tables_.size())) return {-1, -1};
+  return {covers_[tables_[t].fieldCover].modelLink, covers_[tables_[t].probeCover].modelLink};
+}
+
+bool SphereRobot::pairTableBounds(int t, const double* q, double& lower, double& upper) const {
+  if (t < 0 || t >= static_cast<int>(tables_.size()) || !q) return false;
+  const PairTable& T = tables_[t];
+  const long cell = T.cellOf(q[T.d0], T.d1 >= 0 ? q[T.d1] : 0.0);
+  if (cell < 0) return false;
+  if (!T.lower.empty()) {
+    lower = T.lower[cell];
+    upper = T.upper[cell];
+  } else {
+    lower = T.free[cell] ? T.margin : 0.0;
+    upper = INFINITY;
+  }
+  return true;
 }
 
 double SphereRobot::lipschitz(int modelLink) const {
@@ -720,16 +785,23 @@ SphereProblem::SphereProblem(std::shared_ptr<const SphereRobot> robot, const Col
       if (R.tables_[t].fieldCover == fieldSide && R.tables_[t].probeCover == probe)
         table = static_cast<int>(t);
     }
-    std::vector<int> dofs;
+    // Per group joint k below anc: R_k of both links summed (the pair's distance changes by at
+    // most sum_k rate_k |dq_k|).
+    std::map<int, double> rateOf;
     for (int c : {probe, fieldSide}) {
       const SphereRobot::LinkCover& cv = R.covers_[c];
       for (std::size_t k = 0; k < cv.pathChild.size() && cv.pathChild[k] != anc; ++k) {
-        if (cv.pathDof[k] >= 0) dofs.push_back(cv.pathDof[k]);
+        if (cv.pathDof[k] >= 0) rateOf[cv.pathDof[k]] += cv.pathR[k];
       }
     }
-    std::sort(dofs.begin(), dofs.end());
-    dofs.erase(std::unique(dofs.begin(), dofs.end()), dofs.end());
-    selfPairs_.push_back({probe, fieldSide, useField, la, lb, table, anc, std::move(dofs)});
+    std::vector<int> dofs;
+    std::vector<double> rates;
+    for (const auto& [k, r] : rateOf) {
+      dofs.push_back(k);
+      rates.push_back(r);
+    }
+    selfPairs_.push_back(
+        {probe, fieldSide, useField, la, lb, table, anc, std::move(dofs), std::move(rates)});
   }
   ls_.resize(R.covers_.size());
   for (std::size_t c = 0; c < R.covers_.size(); ++c) {
@@ -744,9 +816,13 @@ SphereProblem::SphereProblem(std::shared_ptr<const SphereRobot> robot, const Col
   }
   sampleScratch_.resize(static_cast<std::size_t>(R.dof()));
   coverDofs_.resize(R.covers_.size());
+  coverRates_.resize(R.covers_.size());
   for (std::size_t c = 0; c < R.covers_.size(); ++c) {
-    for (int d : R.covers_[c].pathDof) {
-      if (d >= 0) coverDofs_[c].push_back(d);
+    const SphereRobot::LinkCover& cv = R.covers_[c];
+    for (std::size_t k = 0; k < cv.pathDof.size(); ++k) {
+      if (cv.pathDof[k] < 0) continue;
+      coverDofs_[c].push_back(cv.pathDof[k]);
+      coverRates_[c].push_back(cv.pathR[k]);
     }
   }
   if (R.options_.exactCacheSlots > 0) {
@@ -957,6 +1033,7 @@ bool SphereProblem::linkVsPrims(int c, float h) {
     if (!levelHits(p, R.cl_, R.x_.data(), R.y_.data(), R.z_.data(), R.r_.data(), cv.clusterBegin,
                    cv.clusterEnd, st.R, st.t, h, stats_.sphereTests))
       continue;
+    if (cheap_) return true;
     // The coarse cover touches: the fine cover, then the exact geometry, decide.
     if (fineFree(c, pi, h)) continue;
     if (!exactPrimFree(c, pi, h)) return true;
@@ -976,10 +1053,9 @@ bool insideSolid(const ChainSphereExact::Part& b, const Vec3& p) {
   return std::abs(p.z()) <= b.half.z() && p.x() * p.x() + p.y() * p.y() <= R * R;
 }
 
-// containment (optional): counts the queries the containment test decided.
 double partsDistance(const std::vector<ChainSphereExact::Part>& A, const Pose& XA,
                      const std::vector<ChainSphereExact::Part>& B, const Pose& XB,
-                     long* containment = nullptr) {
+                     long* containment) {
   double best = INFINITY;
   fcl::DistanceRequestd req;
   for (const auto& a : A) {
@@ -1013,19 +1089,22 @@ double partsDistance(const std::vector<ChainSphereExact::Part>& A, const Pose& X
 
 }  // namespace
 
-int SphereProblem::recallExact(ExactMemory& m, double lipschitz, float h,
-                               const std::vector<int>& dofs) {
+int SphereProblem::recallExact(ExactMemory& m, float h, const std::vector<int>& dofs,
+                               const std::vector<double>& rates) {
   const int n = dof();
   const double* q = curQ_;
   if (!q) return -1;
   const double hh = static_cast<double>(h);
+  const std::size_t nd = dofs.size();
   for (int s = 0; s < m.count; ++s) {
     const double* q0 = m.q.data() + static_cast<std::size_t>(s) * n;
-    double d2 = 0;
-    for (int k : dofs)
-      d2 += (q[k] - q0[k]) * (q[k] - q0[k]);
+    // Along the straight joint path q0 -> q a point moves at most sum_k R_k |dq_k| (weighted
+    // L1; never more than the L2 bound L |dq| by Cauchy-Schwarz).
+    double reach = 0;
+    for (std::size_t i = 0; i < nd; ++i)
+      reach += rates[i] * std::abs(q[dofs[i]] - q0[dofs[i]]);
     // A hair of slack for rounding: the answer must stay conservative.
-    const double reach = lipschitz * std::sqrt(d2) * (1 + 1e-6) + 1e-9;
+    reach = reach * (1 + 1e-6) + 1e-9;
     if (m.d[s] - reach > hh) return 1;
     if (m.d[s] + reach <= hh) return 0;
   }
@@ -1118,7 +1197,7 @@ bool SphereProblem::exactPrimFree(int c, int p, float h) {
   ExactMemory* mem = nullptr;
   if (R.options_.exactCacheSlots > 0) {
     mem = &primMemory_[static_cast<std::size_t>(c) * prims_.size() + p];
-    const int known = recallExact(*mem, R.covers_[c].lipschitz, h, coverDofs_[c]);
+    const int known = recallExact(*mem, h, coverDofs_[c], coverRates_[c]);
     if (known >= 0) {
       ++stats_.exactCacheHits;
       return known == 1;
@@ -1142,11 +1221,10 @@ bool SphereProblem::exactPairFree(int pair, float h) {
   const SphereRobot& R = *robot_;
   const SelfPair& sp = selfPairs_[pair];
   const int a = sp.a, b = sp.b;
-  const float lipschitz = sp.la + sp.lb;
   ExactMemory* mem = nullptr;
   if (R.options_.exactCacheSlots > 0) {
     mem = &pairMemory_[static_cast<std::size_t>(a) * R.covers_.size() + b];
-    const int known = recallExact(*mem, static_cast<double>(lipschitz), h, sp.dofs);
+    const int known = recallExact(*mem, h, sp.dofs, sp.rates);
     if (known >= 0) {
       ++stats_.exactCacheHits;
       return known == 1;
@@ -1330,18 +1408,28 @@ bool SphereProblem::check(const double* q, float scale, std::string* contact) {
     const int a = sp.a, b = sp.b;
     // Centre distances change by at most (la + lb) per rad: one inflation on the pair.
     const float h = 2 * pad + scale * pairRate_[pi];
+    bool blocked = false;
     if (sp.table >= 0) {
       const SphereRobot::PairTable& T = R.tables_[sp.table];
-      const double v0 = q[T.d0], v1 = T.d1 >= 0 ? q[T.d1] : 0.0;
-      if (h <= T.margin && v0 >= T.lo0 && v0 <= T.hi0 &&
-          (T.d1 < 0 || (v1 >= T.lo1 && v1 <= T.hi1))) {
-        const int i0 = std::min(T.n0 - 1, static_cast<int>((v0 - T.lo0) / T.step));
-        const int i1 = T.d1 < 0 ? 0 : std::min(T.n1 - 1, static_cast<int>((v1 - T.lo1) / T.step));
-        if (T.free[static_cast<std::size_t>(i0) * T.n1 + i1]) continue;
+      const long cell = T.cellOf(q[T.d0], T.d1 >= 0 ? q[T.d1] : 0.0);
+      if (cell >= 0) {
+        if (!T.lower.empty()) {
+          // The exact distance over the cell lies in [lower, upper]: free iff it exceeds h.
+          if (h < T.lower[cell]) {
+            ++stats_.tableFree;
+            continue;
+          }
+          if (h >= T.upper[cell]) {
+            ++stats_.tableBlocked;
+            blocked = true;
+          }
+        } else if (h <= T.margin && T.free[cell]) {
+          continue;
+        }
       }
     }
-    if ((sp.field ? !probeFree(b, a, h) : !pairFree(a, b, h)) &&
-        !exactPairFree(static_cast<int>(pi), h)) {
+    if (blocked || ((sp.field ? !probeFree(b, a, h) : !pairFree(a, b, h)) &&
+                    (cheap_ || !exactPairFree(static_cast<int>(pi), h)))) {
       if (contact) {
         *contact = R.model().links[R.covers_[a].modelLink].name + " -- " +
                    R.model().links[R.covers_[b].modelLink].name;
@@ -1407,15 +1495,40 @@ bool SphereProblem::edgeFree(const double* a, const double* b, double resolution
     return self(self, t - w / 2, w / 2, depth + 1) && self(self, t + w / 2, w / 2, depth + 1);
   };
   auto sample = [&](int i) { return cover(cover, i * d, d / 2, 0); };
-  if (!sample(steps)) return false;
-  if (!sample(0)) return false;
+  // Samples i0..i1 (their intervals together): one spheres-only test inflated over the whole
+  // range, then halves, then the samples. The first level also tests the range's middle state
+  // exactly, so an edge through an obstacle still fails early.
+  const int g = robot_->options_.edgeBlock;
+  auto group = [&](auto&& self, int i0, int i1, bool first) -> bool {
+    if (i0 == i1) return sample(i0);
+    const double lo = std::max(0.0, (i0 - 0.5) * d), hi = std::min(dist, (i1 + 0.5) * d);
+    const double t = 0.5 * (lo + hi), w = 0.5 * (hi - lo);
+    cheap_ = true;
+    const bool ok = at(t, w);
+    cheap_ = false;
+    ++stats_.groupTests;
+    if (ok) {
+      ++stats_.groupPasses;
+      return true;
+    }
+    if (first && !at(t, 0.0)) return false;
+    const int mid = (i0 + i1) / 2;
+    return self(self, i0, mid, false) && self(self, mid + 1, i1, false);
+  };
+  const int blocks = (steps + 1 + g - 1) / g;  // block j: samples j*g .. min(steps, j*g+g-1)
+  auto block = [&](int j) {
+    if (g == 1) return sample(j);
+    return group(group, j * g, std::min(steps, j * g + g - 1), true);
+  };
+  if (!block(blocks - 1)) return false;
+  if (blocks > 1 && !block(0)) return false;
   int top = 1;
-  while (top < steps)
+  while (top < blocks - 1)
     top <<= 1;
   // Odd multiples of s, s halving: every interior index exactly once, coarse first.
   for (int s = top / 2; s >= 1; s /= 2) {
-    for (int i = s; i < steps; i += 2 * s) {
-      if (!sample(i)) return false;
+    for (int i = s; i < blocks - 1; i += 2 * s) {
+      if (!block(i)) return false;
     }
   }
   return true;

@@ -10,7 +10,8 @@
 //   structure-of-arrays); distance fields (lower bounds of the distance to a link's spheres) for
 //   the root-side link of every self pair the SRDF leaves; pair tables for self pairs whose
 //   relative pose depends on at most two group joints (the Panda's link5 vs link7 / hand /
-//   fingers: q6, q7), a bit per cell certifying it free; per link the joint-distance bounds R_k
+//   fingers: q6, q7), a bit per cell certifying it free and, where the bit is not set, FCL's
+//   exact distance bounds over the cell (tableExact); per link the joint-distance bounds R_k
 //   (how fast a sphere centre can move per rad of joint k) behind the edge guarantee; and,
 //   for the exact fallback, the links' FCL geometry (OBBRSS BVHs).
 // - SphereProblem, built per problem (about 20 us): the scene's primitives (box, sphere,
@@ -47,6 +48,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "planner/collision/checker.hpp"
@@ -76,6 +78,12 @@ struct ChainSphereOptions {
   // Pair tables (pairs that depend on at most two group joints; 0: off).
   double tableStep = 0.02;     // rad
   double tableMargin = 0.006;  // m of inflation a set bit still certifies
+  // Cells the spheres do not certify get FCL's exact distance between the two links' meshes at
+  // the cell centre, widened by the cell's reach (sum_k R_k step / 2 over the pair's joints):
+  // a lower bound (the pair is free for inflations below it) and an upper bound (blocked for
+  // inflations at or above it) over the whole cell, so near-contact self pairs need no FCL
+  // query at planning time. Built once per robot (false: the sphere bits alone).
+  bool tableExact = true;
   // Exact distances remembered per pair (the last `exactCacheSlots` configurations FCL was
   // asked at, 0: off): the distance at q differs from the one at q0 by at most L |q - q0|
   // (L: the pair's L2 Lipschitz bound), so a remembered distance decides a query near q0 either
@@ -85,6 +93,11 @@ struct ChainSphereOptions {
   // Before FCL, a mesh vertex of the link within the inflation of a primitive answers "not
   // free" (off: FCL and the containment test always decide; for tests and measurements).
   bool vertexShortcut = true;
+  // Edges: groups of this many consecutive samples (a power of two; 1: off) are first tried as
+  // one sample inflated over the whole group with the spheres alone (no fine cover, no FCL),
+  // then halves, then the samples themselves: away from obstacles an edge costs a fraction of
+  // its samples, near contact the full test decides as before.
+  int edgeBlock = 4;
 };
 
 struct ChainSphereExact;  // FCL geometry of links / primitives (chain_sphere_checker.cpp)
@@ -115,6 +128,13 @@ class SphereRobot {
   std::vector<Sphere> linkSpheres(int modelLink) const;
   double lipschitz(int modelLink) const;
   const ChainSphereOptions& options() const { return options_; }
+  // Pair tables (diagnostics and tests): how many, their two Model links (field side first),
+  // and the bounds a table certifies for the exact distance between the two links' geometry at
+  // group values q (lower: free for inflations below it; upper: +inf when unknown). False when
+  // q lies outside the table's joint ranges or t is out of range.
+  int pairTableCount() const { return static_cast<int>(tables_.size()); }
+  std::pair<int, int> pairTableLinks(int t) const;
+  bool pairTableBounds(int t, const double* q, double& lower, double& upper) const;
 
  private:
   friend class SphereProblem;
@@ -191,6 +211,10 @@ class SphereRobot {
     int n0 = 1, n1 = 1;
     float margin = 0;
     std::vector<std::uint8_t> free;
+    // tableExact: per cell, bounds of the exact distance over the cell (m); empty: off.
+    std::vector<float> lower, upper;
+    // Index of the cell holding (v0, v1), or -1 outside the ranges.
+    long cellOf(double v0, double v1) const;
   };
   std::vector<PairTable> tables_;
   // Probe cover pc against the field of cover fc, pc's frame -> fc's frame (Rr, tr).
@@ -212,6 +236,10 @@ struct SphereQueryStats {
   double exactSeconds = 0;     // wall time inside the FCL queries
   long vertexBlocks = 0;       // fallback questions a mesh vertex within the inflation decided
   long containmentBlocks = 0;  // FCL queries a mesh piece inside a box / cylinder decided
+  long tableFree = 0;          // self pairs a table's exact lower bound certified free
+  long tableBlocked = 0;       // ... and its upper bound found blocked (no FCL either way)
+  long groupTests = 0;         // edgeBlock group tests (spheres only)
+  long groupPasses = 0;        // ... that certified their whole group
 };
 
 // One problem: robot + scene primitives + frozen state + allowed pairs. Not thread-safe (scratch
@@ -278,27 +306,32 @@ class SphereProblem {
   };
   // 1 free, 0 blocked, -1 unknown (ask FCL); `record` stores a fresh answer. `dofs`: the group
   // joints the pair's distance depends on (|q - q0| over those only).
-  int recallExact(ExactMemory& m, double lipschitz, float h, const std::vector<int>& dofs);
+  // rates: R_k per joint of `dofs` (|d(q) - d(q0)| <= sum_k rates_k |q_k - q0_k|).
+  int recallExact(ExactMemory& m, float h, const std::vector<int>& dofs,
+                  const std::vector<double>& rates);
   void recordExact(ExactMemory& m, double d);
   std::vector<ExactMemory> primMemory_;      // cover * prims + prim
   std::vector<ExactMemory> pairMemory_;      // cover * covers + cover
   const double* curQ_ = nullptr;             // configuration of the running check()
   std::vector<std::vector<int>> linkPrims_;  // per cover: primitives it is checked against
   struct SelfPair {
-    int a, b;               // covers, a moving; b has a field (or -1 field: sphere pairs)
-    bool field;             // a is probed against b's distance field
-    float la, lb;           // Lipschitz bounds relative to their common ancestor (m/rad)
-    int table = -1;         // SphereRobot::tables_
-    int anc = -1;           // common ancestor link
-    std::vector<int> dofs;  // group joints below anc on both paths (the pair depends on these)
+    int a, b;                   // covers, a moving; b has a field (or -1 field: sphere pairs)
+    bool field;                 // a is probed against b's distance field
+    float la, lb;               // Lipschitz bounds relative to their common ancestor (m/rad)
+    int table = -1;             // SphereRobot::tables_
+    int anc = -1;               // common ancestor link
+    std::vector<int> dofs;      // group joints below anc on both paths (the pair depends on these)
+    std::vector<double> rates;  // per dofs entry: R_k of both links summed
   };
-  std::vector<std::vector<int>> coverDofs_;  // per cover: the group joints on its path
+  std::vector<std::vector<int>> coverDofs_;      // per cover: the group joints on its path
+  std::vector<std::vector<double>> coverRates_;  // ... and their R_k
   std::vector<SelfPair> selfPairs_;
   std::vector<int> movingCovers_;
   // Inflation rates (m per rad of the motion parameter) of the current edge: per cover and per
   // self pair; directional bounds sum_k R_k |u_k| for the edge direction u (<= the L2 bounds).
   std::vector<float> coverRate_, pairRate_;
   void setDirection(const double* u);  // u: unit direction, or null for the L2 bounds
+  bool cheap_ = false;                 // check(): spheres only (edgeBlock group tests)
   std::vector<LinkState> ls_;          // per cover
   std::vector<double> sampleScratch_;
   std::vector<int> order_;

@@ -106,9 +106,11 @@ SphereRrtResult planSphereRrt(SphereProblem& P, const Eigen::VectorXd& start,
     }
     return {};
   };
-  if (!(o.resolution > 0) || !(o.range >= 0) || !(o.time_limit > 0))
+  if (!(o.resolution > 0) || !(o.range >= 0) || !(o.time_limit > 0) ||
+      !(o.retry_fraction >= 0 && o.retry_fraction < 1))
     return finish(PlanErrorCode::kInvalidMotionPlan,
-                  "resolution and time limit must be positive, range non-negative");
+                  "resolution and time limit must be positive, range non-negative, "
+                  "retry_fraction in [0, 1)");
   if (std::string m = badState(start, "start"); !m.empty())
     return finish(PlanErrorCode::kInvalidRobotState, m);
   if (std::string m = badState(goal, "goal"); !m.empty())
@@ -124,6 +126,7 @@ SphereRrtResult planSphereRrt(SphereProblem& P, const Eigen::VectorXd& start,
   for (int k = 0; k < n; ++k)
     diag += (robot.upper()[k] - robot.lower()[k]) * (robot.upper()[k] - robot.lower()[k]);
   const double range = o.range > 0 ? o.range : 0.2 * std::sqrt(diag);
+  const double shortRange = o.retry_fraction * range;
   const double deadline = o.time_limit;
   auto elapsed = [&] { return std::chrono::duration<double>(Clock::now() - t0).count(); };
 
@@ -161,7 +164,15 @@ SphereRrtResult planSphereRrt(SphereProblem& P, const Eigen::VectorXd& start,
       const double f = d > range ? range / d : 1.0;
       for (int k = 0; k < n; ++k)
         qnew[k] = qa[k] + (sample[k] - qa[k]) * f;
-      if (P.edgeFree(qa, qnew.data(), o.resolution)) {
+      bool extended = P.edgeFree(qa, qnew.data(), o.resolution);
+      // Blocked: once more with a short step toward the sample.
+      if (!extended && shortRange > 0 && d * f > shortRange) {
+        for (int k = 0; k < n; ++k)
+          qnew[k] = qa[k] + (sample[k] - qa[k]) * (shortRange / d);
+        extended = P.edgeFree(qa, qnew.data(), o.resolution);
+        res.short_extensions += extended;
+      }
+      if (extended) {
         const int added = A.add(qnew.data(), na);
         // Connect B toward the new node, range at a time.
         int nb = B.nearest(qnew.data());
@@ -172,7 +183,18 @@ SphereRrtResult planSphereRrt(SphereProblem& P, const Eigen::VectorXd& start,
           const double g = last ? 1.0 : range / db;
           for (int k = 0; k < n; ++k)
             step[k] = qb[k] + (qnew[k] - qb[k]) * g;
-          if (!P.edgeFree(qb, step.data(), o.resolution)) break;
+          if (!P.edgeFree(qb, step.data(), o.resolution)) {
+            // Blocked: a short step toward the new node still grows B into the passage.
+            if (shortRange > 0 && std::min(db, range) > shortRange) {
+              for (int k = 0; k < n; ++k)
+                step[k] = qb[k] + (qnew[k] - qb[k]) * (shortRange / db);
+              if (P.edgeFree(qb, step.data(), o.resolution)) {
+                B.add(step.data(), nb);
+                ++res.short_extensions;
+              }
+            }
+            break;
+          }
           if (last) {
             found = true;
             connectA = cur == 0 ? added : nb;

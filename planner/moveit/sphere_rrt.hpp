@@ -24,6 +24,11 @@ struct SphereRrtOptions {
   double resolution = 0.01;  // rad, largest L2 spacing of edge samples (continuous guarantee)
   double range = 0.0;        // rad, extension step; 0 = OMPL's default (0.2 x diagonal)
   double time_limit = 1.0;   // s, wall clock, planning and simplification together
+  // An extension (or a connection step) whose edge is blocked is retried once toward the same
+  // point with this fraction of the range (0: off, as OMPL's RRTConnect). Off by default: on
+  // the MBM cage the short edges end near contact, where the exact fallback is expensive, and
+  // 0.1 solved fewer problems (3-4/20 against 7/20, session 6).
+  double retry_fraction = 0.0;
   bool direct_connect = true;
   bool simplify = true;
   int shortcut_attempts = 0;  // random shortcuts; 0 = 2 x the waypoints after reduction (>= 8)
@@ -41,6 +46,7 @@ struct SphereRrtResult {
   double initial_length = 0.0, length = 0.0;  // L2 joint space
   bool solved_direct = false;
   int tree_nodes = 0;
+  int short_extensions = 0;  // nodes added by the retry_fraction retry
   long state_checks = 0, edge_checks = 0;
   long exact_queries = 0, exact_rescues = 0;  // FCL fallback (chain_sphere_checker.hpp)
   long exact_cache_hits = 0;                  // fallback questions the distance cache answered

@@ -341,6 +341,10 @@ TEST(SphereRrt, PlansTheFixtureAndThePathRechecksWithFcl) {
     SphereRrtOptions o;
     o.seed = seed;
     o.direct_connect = seed != 2;  // also grow the trees
+    if (seed == 3) {               // and the short retry of blocked extensions
+      o.direct_connect = false;
+      o.retry_fraction = 0.1;
+    }
     const SphereRrtResult r = planSphereRrt(P, f.start, f.goal, o);
     ASSERT_EQ(r.code, PlanErrorCode::kSuccess) << r.message;
     ASSERT_GE(r.path.size(), 2u);
@@ -387,6 +391,13 @@ TEST(SphereRrt, BadRequestsGetCodes) {
   SphereRrtOptions bad;
   bad.resolution = 0;
   EXPECT_EQ(planSphereRrt(P, f.start, f.goal, bad).code, PlanErrorCode::kInvalidMotionPlan);
+  for (double fraction : {-0.1, 1.0, static_cast<double>(NAN)}) {
+    SphereRrtOptions retry;
+    retry.retry_fraction = fraction;
+    const SphereRrtResult rr = planSphereRrt(P, f.start, f.goal, retry);
+    EXPECT_EQ(rr.code, PlanErrorCode::kInvalidMotionPlan) << fraction;
+    EXPECT_NE(rr.message.find("retry_fraction"), std::string::npos) << rr.message;
+  }
   // Cancelled before it starts growing trees.
   std::atomic<bool> cancel{true};
   SphereRrtOptions c;
@@ -554,4 +565,129 @@ TEST(ChainSpheres, ContainmentDecidesWhenTheSurfacesAreApart) {
     }
     EXPECT_EQ(P.stats().vertexBlocks, 0);
   }
+}
+
+// The pair tables' exact bounds (FCL's distance at a cell centre widened by the cell's reach)
+// hold for FCL's distance between the two links at random configurations: never a lower bound
+// above the true distance (the checker would call a touching pair free) nor an upper bound
+// below it. The reference is the FCL backend's minimum distance with every other pair allowed.
+TEST(ChainSpheres, PairTableBoundsHoldAgainstFcl) {
+  if (!havePanda()) GTEST_SKIP() << "no Panda at " << kPanda;
+  const SphereRobot& R = *pandaSpheres();
+  ASSERT_GT(R.pairTableCount(), 0);
+  const ScenePtr scene = CollisionScene::create(panda().model, panda().srdf, {});
+  const CheckerPtr fcl = makeFclChecker(scene);
+  auto ws = fcl->makeWorkspace();
+  const Model& m = *panda().model;
+  std::vector<AllowedMatrix> only;  // per table: every robot pair allowed but the table's
+  for (int t = 0; t < R.pairTableCount(); ++t) {
+    const auto [la, lb] = R.pairTableLinks(t);
+    ASSERT_GE(la, 0);
+    ASSERT_GE(lb, 0);
+    AllowedCollisions ac;
+    for (std::size_t i = 0; i < m.links.size(); ++i) {
+      for (std::size_t j = i + 1; j < m.links.size(); ++j) {
+        const bool same = (static_cast<int>(i) == la && static_cast<int>(j) == lb) ||
+                          (static_cast<int>(i) == lb && static_cast<int>(j) == la);
+        if (!same) ac.allow(m.links[i].name, m.links[j].name);
+      }
+    }
+    only.emplace_back(*scene, ac);
+  }
+  std::mt19937_64 rng(77);
+  RobotState state = scene->defaultState();
+  int below = 0, above = 0, certifiedFree = 0, certifiedBlocked = 0, outside = 0, queries = 0;
+  double worstSlack = INFINITY;
+  for (int i = 0; i < 1200; ++i) {
+    const Eigen::VectorXd q = randomState(rng);
+    for (int k = 0; k < R.dof(); ++k)
+      state.q[R.qIndices()[k]] = q[k];
+    for (int t = 0; t < R.pairTableCount(); ++t) {
+      double lo = 0, hi = 0;
+      if (!R.pairTableBounds(t, q.data(), lo, hi)) {
+        ++outside;
+        continue;
+      }
+      QueryOptions qo;
+      qo.allowed = &only[t];
+      qo.checkEnvironment = false;
+      const double d = std::max(0.0, ws->minDistance(state, qo));
+      ++queries;
+      below += lo > d;  // would call the pair free at inflations in (d, lo)
+      above += hi < d;
+      if (lo > 0) worstSlack = std::min(worstSlack, d - lo);
+      certifiedFree += lo > 1e-3 && lo < R.options().tableMargin;  // exact, not the sphere bit
+      certifiedBlocked += std::isfinite(hi);
+    }
+  }
+  std::printf(
+      "pair tables: %d, %d lookups (%d outside), exact lower bounds > 1 mm %d, finite upper "
+      "bounds %d, smallest d - lower (lower > 0) %.5f m\n",
+      R.pairTableCount(), queries, outside, certifiedFree, certifiedBlocked, worstSlack);
+  EXPECT_EQ(below, 0);
+  EXPECT_EQ(above, 0);
+  EXPECT_EQ(outside, 0);
+  EXPECT_GT(certifiedBlocked, 0);
+  // Out of range or a bad index: no answer.
+  double lo = 0, hi = 0;
+  std::vector<double> q(R.dof(), 0.0);
+  EXPECT_FALSE(R.pairTableBounds(-1, q.data(), lo, hi));
+  EXPECT_FALSE(R.pairTableBounds(R.pairTableCount(), q.data(), lo, hi));
+  EXPECT_FALSE(R.pairTableBounds(0, nullptr, lo, hi));
+  for (int k = 0; k < R.dof(); ++k)
+    q[k] = R.upper()[k] + 1.0;
+  EXPECT_FALSE(R.pairTableBounds(0, q.data(), lo, hi));
+  EXPECT_EQ(R.pairTableLinks(-1).first, -1);
+}
+
+// Edge sample groups (ChainSphereOptions::edgeBlock): a group passes only when its spheres,
+// inflated over the whole group, clear everything, and a failing group falls back to the same
+// samples as the plain edge check, so the answers are the plain ones (edge by edge), the
+// groups save state tests, and every certified edge is free for FCL when checked densely.
+TEST(ChainSpheres, EdgeGroupsAgreeWithPlainSamples) {
+  if (!havePanda()) GTEST_SKIP() << "no Panda at " << kPanda;
+  ASSERT_GT(pandaSpheres()->options().edgeBlock, 1);
+  ChainSphereOptions plainOptions = testOptions();
+  plainOptions.edgeBlock = 1;
+  const auto plainRobot =
+      SphereRobot::build(panda().model, panda().srdf, "panda_arm", plainOptions);
+  const Fixture f = fixture();
+  Exact exact(f);
+  SphereProblem grouped(pandaSpheres(), *f.scene, f.req.start_state, &exact.acm);
+  SphereProblem plain(plainRobot, *f.scene, f.req.start_state, &exact.acm);
+  std::mt19937_64 rng(31);
+  int mismatch = 0, free = 0, blocked = 0, dense = 0;
+  for (int i = 0; i < 300; ++i) {
+    // Edges near the goal (table and post close) and long ones through the workspace.
+    const Eigen::VectorXd a =
+        i % 3 == 0 ? randomState(rng) : Eigen::VectorXd(f.goal + 0.3 * (randomState(rng) - f.goal));
+    const Eigen::VectorXd b = a + (i % 3 == 0 ? 0.5 : 0.2) * (randomState(rng) - a);
+    const bool g = grouped.edgeFree(a.data(), b.data(), 0.01);
+    const bool p = plain.edgeFree(a.data(), b.data(), 0.01);
+    mismatch += g != p;
+    free += g;
+    blocked += !g;
+    if (g && dense < 20) {
+      ++dense;
+      const int steps = std::max(1, static_cast<int>(std::ceil((b - a).norm() / 1e-3)));
+      for (int s = 0; s <= steps; ++s) {
+        ASSERT_FALSE(exact.collides(a + (b - a) * (static_cast<double>(s) / steps)))
+            << "grouped edge " << i << " collides at " << s << "/" << steps;
+      }
+    }
+  }
+  std::printf(
+      "edge groups: %d free / %d blocked edges, mismatches %d; state tests %ld grouped vs %ld "
+      "plain, %ld of %ld groups passed\n",
+      free, blocked, mismatch, grouped.stats().states, plain.stats().states,
+      grouped.stats().groupPasses, grouped.stats().groupTests);
+  EXPECT_LE(mismatch, 1);  // only float rounding at an exact tie may differ
+  EXPECT_GT(free, 30);
+  EXPECT_GT(blocked, 30);
+  EXPECT_GT(grouped.stats().groupPasses, 0);
+  EXPECT_EQ(plain.stats().groupTests, 0);
+  EXPECT_LT(grouped.stats().states, plain.stats().states);
+  ChainSphereOptions bad = testOptions();
+  bad.edgeBlock = 0;
+  EXPECT_THROW(SphereRobot::build(panda().model, panda().srdf, "panda_arm", bad), Error);
 }
