@@ -106,7 +106,9 @@ std::string seedSplitLabel(const std::vector<std::uint64_t>& seeds) {
   return "other (" + list + ")";
 }
 
-Metrics score(const std::vector<ViewCase>& views, const ScoreParams& params) {
+namespace {
+
+Metrics scoreImpl(const std::vector<ViewCase>& views, const ScoreParams& params, bool locatedOnly) {
   Metrics m;
   std::vector<double> centre, centreOrigin, centreCorrected, centrePed, cut, axis;
   for (std::size_t vi = 0; vi < views.size(); ++vi) {
@@ -134,20 +136,25 @@ Metrics score(const std::vector<ViewCase>& views, const ScoreParams& params) {
         ++m.ripenessTotal;
         m.ripenessCorrect += d.ripe == t->ripe;
       }
-      if (!d.positive) continue;
-      if (t && !inRange(*t)) continue;  // another row: out of working range
+      if (!d.positive || (locatedOnly && !d.located)) continue;
+      if (t && !inRange(*t)) continue;            // another row: out of working range
+      if (t && t->ripe && !counts(*t)) continue;  // barely visible ripe flower: don't care
+      ++m.positives;
+      m.positivesLocated += d.located;
       if (!t || !t->ripe) {
         ++m.fp;
+        m.fpUnlocated += !d.located;
         ++(t ? m.fpNotRipe : m.fpNoFlower);
         continue;
       }
-      if (!counts(*t)) continue;  // barely visible ripe flower: don't care
       if (!matched.insert(t->id).second) {
         ++m.fp;  // a second detection of the same flower
+        m.fpUnlocated += !d.located;
         ++m.fpDuplicate;
         continue;
       }
       ++m.tp;
+      m.tpUnlocated += !d.located;
       if (d.center) {
         centre.push_back(1000.0 * (*d.center - t->visibleCenter.value_or(t->center)).norm());
         centreOrigin.push_back(1000.0 * (*d.center - t->center).norm());
@@ -179,6 +186,19 @@ Metrics score(const std::vector<ViewCase>& views, const ScoreParams& params) {
   m.centrePeduncleErrMm = statsOf(centrePed);
   m.cutErrMm = statsOf(cut);
   m.axisErrDeg = statsOf(axis);
+  m.locatedRate = m.positives ? static_cast<double>(m.positivesLocated) / m.positives : 1.0;
+  return m;
+}
+
+}  // namespace
+
+Metrics score(const std::vector<ViewCase>& views, const ScoreParams& params) {
+  Metrics m = scoreImpl(views, params, false);
+  const Metrics l = scoreImpl(views, params, true);
+  m.tpLocatedOnly = l.tp;
+  m.fpLocatedOnly = l.fp;
+  m.fnLocatedOnly = l.fn;
+  m.f1LocatedOnly = l.f1;
   return m;
 }
 
@@ -502,10 +522,11 @@ EvalReport runEval(const EvalOptions& o) {
             if (best != votes.end() && best->second * 10 >= d.area * 3)
               s.matchedId = truth[best->first].id;
             s.ripe = d.ripe;
-            // A detection without usable depth can be neither localized nor size-checked: the
-            // coordinator skips it (harvester: !location), so it is no positive here either.
-            s.positive =
-                locs[i].has_value() && (close ? d.ripe : d.type != perception::FlowerType::kSmall);
+            // A detection without usable depth can be neither localized nor size-checked, but
+            // the coordinator still sees it (and fails to localize it): it counts by its image
+            // match; `located` lets the scoring report the located rate beside.
+            s.positive = close ? d.ripe : d.type != perception::FlowerType::kSmall;
+            s.located = locs[i].has_value();
             if (evalDebug && !s.positive && best != votes.end() && truth[best->first].ripe)
               std::fprintf(
                   stderr,
@@ -570,6 +591,17 @@ EvalReport runEval(const EvalOptions& o) {
                              run.detector.config().name.c_str(), t.id.c_str(), t.visiblePx,
                              t.distance, neg);
             }
+          if (evalDebug) {
+            const Metrics mv = score({vc}, o.scoring);
+            if (mv.fp || mv.fn)
+              std::fprintf(stderr,
+                           "s%llu %s view %d %s %s %.2f m: TP %d FP %d (n/u/d %d/%d/%d, unlocated "
+                           "%d) FN %d\n",
+                           static_cast<unsigned long long>(seed), worlds::toString(modes[w]), vi,
+                           run.detector.config().name.c_str(), close ? "close" : "far", dist, mv.tp,
+                           mv.fp, mv.fpNotRipe, mv.fpNoFlower, mv.fpDuplicate, mv.fpUnlocated,
+                           mv.fn);
+          }
           drawn[c].dets = std::move(dr.detections);
           drawn[c].peds = std::move(peds);
           drawn[c].scored = vc.detections;
@@ -649,18 +681,19 @@ std::string reportTable(const EvalReport& r) {
   s += "seeds: " + seedSplitLabel(r.seeds) +
        " - the pipeline is tuned on seeds 1-5; the goals are judged on the held-out 101-105\n";
   std::snprintf(line, sizeof line,
-                "%-21s %-6s %5s %4s %4s %4s %-9s %5s %5s %5s %5s %-11s %-11s %-7s %-11s\n", "group",
-                "config", "views", "TP", "FP", "FN", "FP n/u/d", "prec", "rec", "F1", "ripe",
-                "centre mm", "cut mm", "cut", "axis deg");
+                "%-21s %-6s %5s %4s %4s %4s %-9s %5s %5s %5s %-8s %5s %-11s %-11s %-7s %-11s\n",
+                "group", "config", "views", "TP", "FP", "FN", "FP n/u/d", "prec", "rec", "F1",
+                "located", "ripe", "centre mm", "cut mm", "cut", "axis deg");
   s += line;
   std::snprintf(line, sizeof line,
-                "%-21s %-6s %5s %4s %4s %4s %-9s %5s %5s %5s %5s %-11s %-11s %-7s %-11s\n", "", "",
-                "", "", "", "", "", "", "", "", "acc", "med / p95", "med / p95", "found",
-                "med / p95");
+                "%-21s %-6s %5s %4s %4s %4s %-9s %5s %5s %5s %-8s %5s %-11s %-11s %-7s %-11s\n", "",
+                "", "", "", "", "", "", "", "", "", "% / F1", "acc", "med / p95", "med / p95",
+                "found", "med / p95");
   s += line;
   auto row = [&](const std::string& g, const char* cfg, const Metrics& m, bool hasCut) {
-    char c0[32], c1[32], c2[32], c3[32], c4[32];
+    char c0[32], c1[32], c2[32], c3[32], c4[32], c5[32];
     std::snprintf(c0, sizeof c0, "%d/%d/%d", m.fpNotRipe, m.fpNoFlower, m.fpDuplicate);
+    std::snprintf(c5, sizeof c5, "%.0f/%.3f", 100.0 * m.locatedRate, m.f1LocatedOnly);
     if (m.centerErrMm.count)
       std::snprintf(c1, sizeof c1, "%.1f / %.1f", m.centerErrMm.median, m.centerErrMm.p95);
     else
@@ -675,8 +708,8 @@ std::string reportTable(const EvalReport& r) {
     std::snprintf(c3, sizeof c3, "%d/%d", m.cutFound, m.cutTargets);
     std::snprintf(
         line, sizeof line,
-        "%-21s %-6s %5d %4d %4d %4d %-9s %5.3f %5.3f %5.3f %5.3f %-11s %-11s %-7s %-11s\n",
-        g.c_str(), cfg, m.views, m.tp, m.fp, m.fn, c0, m.precision, m.recall, m.f1,
+        "%-21s %-6s %5d %4d %4d %4d %-9s %5.3f %5.3f %5.3f %-8s %5.3f %-11s %-11s %-7s %-11s\n",
+        g.c_str(), cfg, m.views, m.tp, m.fp, m.fn, c0, m.precision, m.recall, m.f1, c5,
         m.ripenessAccuracy, c1, c2, hasCut ? c3 : "n/a", c4);
     s += line;
   };
@@ -702,9 +735,20 @@ std::string reportTable(const EvalReport& r) {
         s += line;
       }
     }
+  for (const GroupMetrics& g : r.groups)
+    if (g.group == "all" && g.fiore.views) {
+      const Metrics& m = g.fiore;
+      std::snprintf(line, sizeof line,
+                    "fiore positives without a 3-D location: %d of %d (%d TP, %d FP); counting "
+                    "located positives only: TP %d FP %d FN %d, F1 %.3f\n",
+                    m.positives - m.positivesLocated, m.positives, m.tpUnlocated, m.fpUnlocated,
+                    m.tpLocatedOnly, m.fpLocatedOnly, m.fnLocatedOnly, m.f1LocatedOnly);
+      s += line;
+    }
   s += "FP n/u/d: matched a non-ripe flower / no flower / a flower already matched. Positives: "
-       "located detections (usable depth) judged ripe (close) / not small (far). Thesis cut "
-       "point n/a: the thesis painted its stems.\n";
+       "detections judged ripe (close) / not small (far), located in 3-D or not (located: % of "
+       "the positives with a location / F1 counting located positives only). Thesis cut point "
+       "n/a: the thesis painted its stems.\n";
   return s;
 }
 

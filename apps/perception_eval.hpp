@@ -45,6 +45,10 @@ struct ScoredDetection {
   // Estimate of the bloom's centre (flower link origin): perception::flowerCentre().
   std::optional<Vec3> centreCorrected;
   bool centreFromPeduncle = false;  // centreCorrected came from the peduncle (else the ray)
+  // The detection got a 3-D location (usable depth). A positive without one is still counted
+  // by its image match (the coordinator sees it and fails to localize it); the located rate
+  // and the F1 of located positives only are reported beside.
+  bool located = true;
 };
 
 struct ViewCase {
@@ -71,6 +75,14 @@ struct Metrics {
   int tp = 0, fp = 0, fn = 0;
   int fpNotRipe = 0, fpNoFlower = 0, fpDuplicate = 0;  // the FPs by cause
   double precision = 0, recall = 0, f1 = 0;  // precision / recall 1 when their base is empty
+  // Positive detections (in range, not ignored) and how many of them were located in 3-D;
+  // TPs / FPs without a location.
+  int positives = 0, positivesLocated = 0, tpUnlocated = 0, fpUnlocated = 0;
+  double locatedRate = 1;  // positivesLocated / positives (1 when there are none)
+  // The same counts when positives without a location are dropped (the session-5 rule): a
+  // flower found only by an unlocated detection becomes an FN there.
+  int tpLocatedOnly = 0, fpLocatedOnly = 0, fnLocatedOnly = 0;
+  double f1LocatedOnly = 0;
   int ripenessCorrect = 0, ripenessTotal = 0;
   double ripenessAccuracy = 0;
   Stats centerErrMm;           // vs the visible-surface centroid (else the link origin)
@@ -87,7 +99,9 @@ struct Metrics {
 // A positive detection matched to such a flower is a TP the first time, an FP when the flower
 // was already matched (a duplicate); matched to a non-ripe flower or to nothing: an FP; matched
 // to a ripe flower below minVisiblePx: ignored; matched to any flower beyond maxDistance from
-// the camera: ignored (out of working range). Unmatched ground-truth positives: FN.
+// the camera: ignored (out of working range). Unmatched ground-truth positives: FN. Positives
+// count whether located or not; the *LocatedOnly figures repeat the count with the unlocated
+// positives dropped.
 // Ripeness: every close-view detection matched to a flower (positive or not), verdict vs truth.
 // Centre error: TPs with a centre, against visibleCenter when the truth has one (else center);
 // centreOriginErrMm always against center, centreCorrectedErrMm (TPs with a centreCorrected)

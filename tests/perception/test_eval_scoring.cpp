@@ -127,6 +127,37 @@ TEST(EvalScoring, CorrectedCentreAgainstTheLinkOrigin) {
   EXPECT_NEAR(m.centreCorrectedErrMm.median, 5.0, 1e-9);
 }
 
+TEST(EvalScoring, UnlocatedPositivesCountByTheirImageMatch) {
+  // Ripe a: found only by an unlocated detection (TP; an FN when located-only). Ripe b: a
+  // located TP plus an unlocated duplicate (FP; dropped when located-only). Female c: an
+  // unlocated FP. An unlocated detection on nothing: FP. Ripe d missed: FN in both counts.
+  ViewCase v;
+  v.close = true;
+  v.truth = {flower("a", true, 5000, Vec3(0, 0, 1)), flower("b", true, 5000, Vec3(1, 0, 1)),
+             flower("c", false, 5000, Vec3(2, 0, 1)), flower("d", true, 5000, Vec3(3, 0, 1))};
+  auto unlocated = [](ScoredDetection d) {
+    d.located = false;
+    return d;
+  };
+  v.detections = {unlocated(det("a", true, true)), det("b", true, true),
+                  unlocated(det("b", true, true)), unlocated(det("c", true, true)),
+                  unlocated(det("", true, true)),  unlocated(det("d", false, true))};
+  const Metrics m = score({v});
+  EXPECT_EQ(m.tp, 2);
+  EXPECT_EQ(m.fp, 3);
+  EXPECT_EQ(m.fn, 1);
+  EXPECT_EQ(m.positives, 5);
+  EXPECT_EQ(m.positivesLocated, 1);
+  EXPECT_DOUBLE_EQ(m.locatedRate, 0.2);
+  EXPECT_EQ(m.tpUnlocated, 1);
+  EXPECT_EQ(m.fpUnlocated, 3);
+  EXPECT_DOUBLE_EQ(m.f1, 2.0 * 2 / (2.0 * 2 + 3 + 1));
+  EXPECT_EQ(m.tpLocatedOnly, 1);
+  EXPECT_EQ(m.fpLocatedOnly, 0);
+  EXPECT_EQ(m.fnLocatedOnly, 2);  // a and d
+  EXPECT_DOUBLE_EQ(m.f1LocatedOnly, 2.0 * 1 / (2.0 * 1 + 0 + 2));
+}
+
 TEST(EvalScoring, SeedSetsAndTheSplitLabel) {
   EXPECT_EQ(parseSeeds("tune"), kTuningSeeds);
   EXPECT_EQ(parseSeeds("test"), kHeldOutSeeds);
