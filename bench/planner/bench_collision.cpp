@@ -8,7 +8,9 @@
 // what the load does not distort); medians by outcome (colliding / free) show the cost spread.
 // --ours-only [planning|random]: only the sphere checker, thread CPU per check of the full query
 // and of its parts, minimum of five passes (profiling); FIORE_BENCH_QUICK=n: n states, one pass
-// (under callgrind / cachegrind).
+// (under callgrind / cachegrind), FIORE_BENCH_REPEAT=k: k such passes (under perf).
+// A/B switches: FIORE_JOINT_TABLES=n (cells per joint of the joint tables; 0: off),
+// FIORE_SPARSE_KEEP, FIORE_LOOSE_COVERS (see main).
 
 #include <algorithm>
 #include <chrono>
@@ -159,6 +161,8 @@ int main(int argc, char** argv) {
   const auto t0 = Clock::now();
   SphereCheckerOptions sphereOptions;
   if (std::getenv("FIORE_LOOSE_COVERS")) sphereOptions.tightCovers = false;  // A/B
+  if (const char* t = std::getenv("FIORE_JOINT_TABLES"); t && *t)            // A/B: cells per joint
+    sphereOptions.jointTableCells = static_cast<int>(std::strtol(t, nullptr, 10));
   // A/B of the brick maps: FIORE_SPARSE_KEEP=0 (brick minima only), =10 (every brick stored).
   if (const char* keep = std::getenv("FIORE_SPARSE_KEEP"); keep && *keep)
     sphereOptions.sparseKeep = std::strtod(keep, nullptr);
@@ -191,6 +195,12 @@ int main(int argc, char** argv) {
       "base-links map %zu kB, self maps %zu kB\n",
       fs.denseBytes / 1024, fs.sparseBytes / 1024, fs.fineBricks, fs.bricks, fs.sparseKeep,
       fs.baseSparseBytes / 1024, fs.selfSparseBytes / 1024);
+  std::printf(
+      "joint tables: %zu, %zu cells, %.1f%% decided, built in %.0f ms (FIORE_JOINT_TABLES=0: "
+      "off)\n",
+      fs.jointTables, fs.jointTableCells,
+      100.0 * fs.jointTableDecided / std::max<std::size_t>(1, fs.jointTableCells),
+      fs.jointTableBuildMs);
   if (std::getenv("FIORE_BENCH_COVER")) return 0;  // cover listing only
   QueryOptions o;
   o.allowed = &w.ground;
@@ -224,7 +234,12 @@ int main(int argc, char** argv) {
       if (quick) {
         const std::size_t n = std::min<std::size_t>(all.size(), std::strtoul(quick, nullptr, 10));
         const std::vector<RobotState> part(all.begin(), all.begin() + n);
-        const auto r = cpuUs(part, o);
+        // FIORE_BENCH_REPEAT=k: k passes (perf needs seconds of queries against the build).
+        const char* repeat = std::getenv("FIORE_BENCH_REPEAT");
+        const long passes = repeat ? std::max(1L, std::strtol(repeat, nullptr, 10)) : 1;
+        auto r = cpuUs(part, o);
+        for (long k = 1; k < passes; ++k)
+          r = cpuUs(part, o);
         std::printf("ours %-8s %zu states: cpu us/check %.3f (%zu hits)\n", set, n, r.first,
                     r.second);
         continue;

@@ -2,8 +2,10 @@
 
 #include <algorithm>
 #include <array>
+#include <chrono>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <limits>
 #include <map>
 #include <string>
@@ -571,26 +573,28 @@ bool anyHit(const Prim& p, const float* __restrict x, const float* __restrict y,
 // arm64, scalar code elsewhere): no intrinsics, no run-time CPU dispatch.
 typedef float V4 __attribute__((vector_size(16)));
 
-// Rigid transform in float: row-major rotation r and translation t (x' = r x + t).
-struct F34 {
-  float r[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
-  float t[3] = {0, 0, 0};
+// Rigid transform in float, three 16-byte rows (r_i0, r_i1, r_i2, t_i): x' = r x + t. The FK
+// chain computes and stores whole rows (no scalar stores per step).
+struct alignas(16) F34 {
+  float m[12] = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0};
+  float r(int i, int k) const { return m[4 * i + k]; }
+  float t(int i) const { return m[4 * i + 3]; }
 };
 
 F34 toF34(const Pose& X) {
   F34 f;
   for (int i = 0; i < 3; ++i) {
     for (int j = 0; j < 3; ++j)
-      f.r[3 * i + j] = static_cast<float>(X.linear()(i, j));
-    f.t[i] = static_cast<float>(X.translation()[i]);
+      f.m[4 * i + j] = static_cast<float>(X.linear()(i, j));
+    f.m[4 * i + 3] = static_cast<float>(X.translation()[i]);
   }
   return f;
 }
 
-inline void apply(const F34& X, const float* p, float* o) {
-  o[0] = X.r[0] * p[0] + X.r[1] * p[1] + X.r[2] * p[2] + X.t[0];
-  o[1] = X.r[3] * p[0] + X.r[4] * p[1] + X.r[5] * p[2] + X.t[1];
-  o[2] = X.r[6] * p[0] + X.r[7] * p[1] + X.r[8] * p[2] + X.t[2];
+[[gnu::always_inline]] inline void apply(const F34& X, const float* p, float* o) {
+  o[0] = X.m[0] * p[0] + X.m[1] * p[1] + X.m[2] * p[2] + X.m[3];
+  o[1] = X.m[4] * p[0] + X.m[5] * p[1] + X.m[6] * p[2] + X.m[7];
+  o[2] = X.m[8] * p[0] + X.m[9] * p[1] + X.m[10] * p[2] + X.m[11];
 }
 
 // out = X * local for points [b, e) of SoA arrays: the one sphere/cluster transform loop of
@@ -598,8 +602,8 @@ inline void apply(const F34& X, const float* p, float* o) {
 inline void transformPoints(const F34& X, const float* __restrict lx, const float* __restrict ly,
                             const float* __restrict lz, float* __restrict x, float* __restrict y,
                             float* __restrict z, int b, int e) {
-  const float r0 = X.r[0], r1 = X.r[1], r2 = X.r[2], r3 = X.r[3], r4 = X.r[4], r5 = X.r[5],
-              r6 = X.r[6], r7 = X.r[7], r8 = X.r[8], t0 = X.t[0], t1 = X.t[1], t2 = X.t[2];
+  const float r0 = X.m[0], r1 = X.m[1], r2 = X.m[2], r3 = X.m[4], r4 = X.m[5], r5 = X.m[6],
+              r6 = X.m[8], r7 = X.m[9], r8 = X.m[10], t0 = X.m[3], t1 = X.m[7], t2 = X.m[11];
   for (int i = b; i < e; ++i) {
     x[i] = r0 * lx[i] + r1 * ly[i] + r2 * lz[i] + t0;
     y[i] = r3 * lx[i] + r4 * ly[i] + r5 * lz[i] + t1;
@@ -627,11 +631,11 @@ inline void transformPrim(const F34& X, const Prim& p, Prim& q) {
     for (int k = 0; k < 3; ++k) {  // rows of a are the box axes
       const float* ax = p.a + 3 * k;
       for (int i = 0; i < 3; ++i)
-        q.a[3 * k + i] = X.r[3 * i] * ax[0] + X.r[3 * i + 1] * ax[1] + X.r[3 * i + 2] * ax[2];
+        q.a[3 * k + i] = X.r(i, 0) * ax[0] + X.r(i, 1) * ax[1] + X.r(i, 2) * ax[2];
     }
   } else if (p.type == kPCylinder || p.type == kPCapsule) {
     for (int i = 0; i < 3; ++i)
-      q.a[i] = X.r[3 * i] * p.a[0] + X.r[3 * i + 1] * p.a[1] + X.r[3 * i + 2] * p.a[2];
+      q.a[i] = X.r(i, 0) * p.a[0] + X.r(i, 1) * p.a[1] + X.r(i, 2) * p.a[2];
   } else if (p.type == kPTriangle) {
     apply(X, p.a, q.a);
     apply(X, p.a + 3, q.a + 3);
@@ -1053,11 +1057,6 @@ struct FkStep {
   V4 J0[3] = {}, Jc[3] = {}, Js[3] = {};
 };
 
-// A base-frame pose as three 4-wide rows (r_i0, r_i1, r_i2, t_i): the FK chain's own layout.
-struct FkRows {
-  V4 row[3] = {{1, 0, 0, 0}, {0, 1, 0, 0}, {0, 0, 1, 0}};
-};
-
 // sin and cos of an angle (rad). Reduced to [-pi/4, pi/4] in double (round-to-nearest by the
 // 1.5 * 2^52 trick: no libm call, no rounding-mode dependence beyond the default), so a large
 // continuous-joint angle keeps its precision, then Cephes' single-precision minimax polynomials
@@ -1160,13 +1159,18 @@ class SphereWorkspace final : public CollisionWorkspace {
   std::vector<std::vector<Prim>> rootPrims_;  // moving links' primitives, base frame
   std::vector<std::uint32_t> sphereTick_, primTick_, clusterTick_;
   std::vector<float> qx_, qy_, qz_;  // cluster centres, base frame
-  std::vector<FkRows> fkRows_;       // F_ as 4-wide rows (the FK chain)
-  // The fast-path test that found the last collision (tried first by the next query).
+  // The fast-path tests that found the last collisions, most recent first (tried first by the
+  // next query, in this order; a hit moves its test to the front). Queries come in coherent
+  // streams: the same few tests (the arm's lower links against the chassis and box, the wrist
+  // against the forearm) find most collisions of a stop.
   static constexpr int kHintFixed = 0, kHintEnv = 1, kHintPair = 2;
+  static constexpr int kHints = 1;  // 2 and 4 measured no faster (session 6)
   struct Hint {
     int kind = -1, link = -1, a = -1, b = -1;  // pairs: (a, b), link = the later of the two
+    int pair = -1;                             // pairs: the movingPairs_ index
+    bool operator==(const Hint&) const = default;
   };
-  Hint hint_;
+  Hint hints_[kHints];
   std::vector<double> fkValue_;  // joint value per FK step
   std::uint32_t queryTick_ = 0;
   const RobotState* state_ = nullptr;
@@ -1179,6 +1183,12 @@ class SphereWorkspace final : public CollisionWorkspace {
   std::uint64_t baseAllowedId_ = 0;
   bool baseValid_ = false, baseEnvHit_ = false;
   std::vector<int> activeLarge_;  // large boxes near a fixed link at the cached base pose
+  // Joint tables: usable under the allowed matrix tableAllowedId_ (a table whose pair the
+  // matrix allows is not read), and the query in which each said "free".
+  std::vector<char> tableOk_;
+  std::uint64_t tableAllowedId_ = ~std::uint64_t{0};
+  std::vector<std::uint32_t> tableFree_;
+  bool tableSaysFree(int t) const { return t >= 0 && tableFree_[t] == queryTick_; }
 };
 
 // Workspaces hold a shared_ptr to their checker, so they may outlive the caller's.
@@ -1219,10 +1229,44 @@ class SphereChecker final : public CollisionChecker,
 
   // Fast path (compileFast).
   void compileFast();
+  // Joint tables (SphereCheckerOptions::jointTableCells), built at the end of compileFast.
+  enum : std::uint8_t { kCellUnsure = 0, kCellFree = 1, kCellHit = 2 };
+  struct JointTable {
+    int link = -1;              // fixed-self test of this moving link, or -1
+    int pair = -1;              // else this movingPairs_ index
+    std::vector<int> partners;  // links whose allowed entries void the table (l's or b)
+    int dims = 0, q[2] = {-1, -1}, n[2] = {1, 1};
+    double lo[2] = {0, 0}, inv[2] = {1, 1};
+    // Row-major over (q[0], q[1]), two bits per cell (four cells a byte: the tables of a robot
+    // stay within a few kB of L1, the reads are random).
+    std::vector<std::uint8_t> bits;
+    std::size_t cells = 0;
+    std::size_t decided = 0;
+    // The cell of configuration q, kCellUnsure outside the joint limits (or NaN).
+    std::uint8_t lookup(const Eigen::VectorXd& qv) const {
+      std::size_t idx = 0;
+      for (int d = 0; d < dims; ++d) {
+        const double f = (qv[q[d]] - lo[d]) * inv[d];
+        if (!(f >= 0 && f <= n[d])) return kCellUnsure;
+        idx = idx * static_cast<std::size_t>(n[d]) +
+              static_cast<std::size_t>(std::min(static_cast<int>(f), n[d] - 1));
+      }
+      return (bits[idx >> 2] >> ((idx & 3) * 2)) & 3u;
+    }
+    void set(std::size_t idx, std::uint8_t v) {
+      bits[idx >> 2] = static_cast<std::uint8_t>(bits[idx >> 2] | (v << ((idx & 3) * 2)));
+    }
+  };
+  void buildJointTables();
+  std::vector<JointTable> jointTables_;
+  std::vector<int> fixedTable_;  // moving link -> jointTables_ index of its fixed-self test, -1
+  std::vector<int> pairTable_;   // movingPairs_ index -> jointTables_ index, -1
+  double jointTableMs_ = 0;
+  std::vector<std::vector<int>> pairsAtIdx_;  // movingPairs_ indices, parallel to pairsAt_
   // Joint values of the FK steps (mimic joints resolved), in double.
   void fkAngles(const Eigen::VectorXd& q, double* v) const;
   // Step s: child = parent * (J0 + c Jc + sn Js) (see FkStep), into rows and F.
-  void fkStep(const FkStep& s, float c, float sn, FkRows* rows, F34* F) const;
+  void fkStep(const FkStep& s, float c, float sn, F34* F) const;
   // Lazy order of the fast path: after FK step k, test the moving links it places
   // (linksAtStep_[k]) and, after link l, its pairs with links placed before (pairsAt_[l]); a
   // collision found early skips the rest of the chain.
@@ -1757,8 +1801,12 @@ void SphereChecker::compileFast() {
     linksAtStep_[stepOf[l]].push_back(l);
   }
   pairsAt_.assign(nl, {});
-  for (auto [a, b] : movingPairs_)
+  pairsAtIdx_.assign(nl, {});
+  for (std::size_t k = 0; k < movingPairs_.size(); ++k) {
+    const auto [a, b] = movingPairs_[k];
     pairsAt_[stepOf[a] > stepOf[b] ? a : b].emplace_back(a, b);
+    pairsAtIdx_[stepOf[a] > stepOf[b] ? a : b].push_back(static_cast<int>(k));
+  }
   partnerField_.assign(nl, -1);
   std::vector<std::vector<int>> sets;
   for (int l : moving_) {
@@ -1809,6 +1857,219 @@ void SphereChecker::compileFast() {
   } else if (!small.empty()) {
     small_ = &envSparse_;  // no large boxes: the same field
   }                        // else no small primitives: the bound is infinite (null)
+  buildJointTables();
+}
+
+void SphereChecker::buildJointTables() {
+  jointTables_.clear();
+  const int nl = static_cast<int>(boundRadius_.size());
+  fixedTable_.assign(nl, -1);
+  pairTable_.assign(movingPairs_.size(), -1);
+  if (opt_.jointTableCells <= 0) return;
+  const auto t0 = std::chrono::steady_clock::now();
+  struct Timer {  // records the build time on every exit
+    std::chrono::steady_clock::time_point t0;
+    double& ms;
+    ~Timer() {
+      ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    }
+  } timer{t0, jointTableMs_};
+  // Sphere tests per cell above which a table is not built (mesh links with hundreds of
+  // spheres: the build would cost seconds, and their pairs are not the fast path's hot tests).
+  constexpr std::size_t kMaxTestsPerCell = 2048;
+  const CollisionScene& S = *scene_;
+  const Model& M = S.robot();
+  // The movable joints between model link `root` and its descendant `tip` (root side first);
+  // false when root is not an ancestor of tip or a joint cannot be tabulated (mimic, no limits).
+  auto pathJoints = [&](int root, int tip, std::vector<int>& out) {
+    out.clear();
+    for (int k = tip; k != root;) {
+      const int j = M.links[k].parentJoint;
+      if (j < 0) return false;
+      const Joint& jt = M.joints[j];
+      if (jt.type != JointType::kFixed) {
+        const bool kind = jt.type == JointType::kRevolute || jt.type == JointType::kPrismatic;
+        if (!kind || jt.qIndex < 0 || jt.mimicJoint || !jt.limits.hasPosition ||
+            !(jt.limits.upper > jt.limits.lower) || !std::isfinite(jt.limits.lower) ||
+            !std::isfinite(jt.limits.upper))
+          return false;
+        out.push_back(j);
+      }
+      k = jt.parentLink;
+    }
+    std::reverse(out.begin(), out.end());
+    return true;
+  };
+  // Any other joint moving a link of the test (a mimic joint elsewhere) would void the table:
+  // the path covers every joint between the two sides, and the root side is rigid in its frame.
+  constexpr double kEps = 5e-5;  // m: far above the float pipeline's rounding (~1e-6 m)
+  struct Element {               // a moving sphere centre or shape (bounding sphere)
+    Vec3 c;
+    double extra;  // how far the element's points reach beyond c (0 for a sphere centre)
+  };
+  RobotState st = S.defaultState();
+  st.X_MapBase = Pose::Identity();
+  std::vector<Pose> P(static_cast<std::size_t>(S.kinematics().numLinks()));
+  auto build = [&](JointTable& T, const std::vector<int>& joints, auto&& distances) {
+    T.dims = static_cast<int>(joints.size());
+    std::size_t total = 1;
+    for (int d = 0; d < T.dims; ++d) {
+      const Joint& jt = M.joints[joints[d]];
+      T.q[d] = jt.qIndex;
+      T.lo[d] = jt.limits.lower;
+      T.n[d] = std::clamp(static_cast<int>(std::ceil((jt.limits.upper - jt.limits.lower) / 0.005)),
+                          1, opt_.jointTableCells);
+      T.inv[d] = T.n[d] / (jt.limits.upper - jt.limits.lower);
+      total *= static_cast<std::size_t>(T.n[d]);
+    }
+    T.cells = total;
+    T.bits.assign((total + 3) / 4, 0);          // kCellUnsure
+    std::vector<std::pair<double, Element>> d;  // signed clearance of a sphere test, its mover
+    for (std::size_t idx = 0; idx < total; ++idx) {
+      double delta[2] = {0, 0};
+      std::size_t rest = idx;
+      for (int k = T.dims - 1; k >= 0; --k) {
+        const int i = static_cast<int>(rest % static_cast<std::size_t>(T.n[k]));
+        rest /= static_cast<std::size_t>(T.n[k]);
+        st.q[T.q[k]] = T.lo[k] + (i + 0.5) / T.inv[k];
+        // Half a cell, plus the rounding of the runtime's cell index at a cell boundary.
+        delta[k] = 0.5 / T.inv[k] * (1 + 1e-6) + 1e-9;
+      }
+      S.kinematics().linkPoses(st, P.data());
+      // The joints' axes at the cell centre.
+      Vec3 o[2], a[2];
+      bool revolute[2] = {false, false};
+      for (int k = 0; k < T.dims; ++k) {
+        const Joint& jt = M.joints[joints[k]];
+        const Pose X = P[jt.parentLink] * jt.X_ParentJoint;
+        o[k] = X.translation();
+        a[k] = (X.linear() * jt.axis).normalized();
+        revolute[k] = jt.type == JointType::kRevolute;
+      }
+      // How far a point of element e can move within the cell: the joint nearer the tip first
+      // (its axis is where it is at the centre while the root-side joint stays), then the
+      // root-side one, whose lever arm grew by at most the first displacement.
+      auto reach = [&](const Element& e) {
+        double D = 0;
+        for (int k = T.dims - 1; k >= 0; --k) {
+          if (!revolute[k]) {
+            D += delta[k];
+            continue;
+          }
+          const Vec3 v = e.c - o[k];
+          const double rho = (v - v.dot(a[k]) * a[k]).norm() + e.extra;
+          D += (rho + D) * delta[k];
+        }
+        return D;
+      };
+      d.clear();
+      distances(P, d);
+      bool free = true, hit = false;
+      for (const auto& [g, e] : d) {
+        const double D = reach(e);
+        if (g - D <= kEps) free = false;
+        if (g + D < -kEps) hit = true;
+      }
+      T.set(idx, hit ? kCellHit : (free ? kCellFree : kCellUnsure));
+      T.decided += hit || free;
+    }
+  };
+  auto sphereCentre = [&](const Pose& X, int i) { return Vec3(X * Vec3(lx_[i], ly_[i], lz_[i])); };
+  std::vector<int> joints;
+  // Moving links against the links fixed on the base (fastFixedSelf: l's spheres against the
+  // partners' base-frame shapes).
+  for (int l : moving_) {
+    if (partners_[l].empty()) continue;
+    if (!pathJoints(M.rootLink, S.robotLinks()[l].link, joints)) continue;
+    if (joints.empty() || joints.size() > 2) continue;
+    std::size_t tests = 0;
+    for (int f : partners_[l])
+      tests += fixedRootPrims_[f].size() * static_cast<std::size_t>(begin_[l + 1] - begin_[l]);
+    if (tests > kMaxTestsPerCell) continue;
+    JointTable T;
+    T.link = l;
+    T.partners = partners_[l];
+    build(T, joints, [&](const std::vector<Pose>& Q, std::vector<std::pair<double, Element>>& d) {
+      const Pose& X = Q[modelLink_[l]];
+      for (int i = begin_[l]; i < begin_[l + 1]; ++i) {
+        const Vec3 c = sphereCentre(X, i);
+        const float cf[3] = {static_cast<float>(c.x()), static_cast<float>(c.y()),
+                             static_cast<float>(c.z())};
+        double g = 1e30;
+        for (int f : partners_[l]) {
+          for (const Prim& q : fixedRootPrims_[f])
+            g = std::min(g, std::sqrt(static_cast<double>(primDist2(q, cf[0], cf[1], cf[2]))));
+        }
+        d.push_back({g - lr_[i], Element{c, 0.0}});
+      }
+    });
+    fixedTable_[l] = static_cast<int>(jointTables_.size());
+    jointTables_.push_back(std::move(T));
+  }
+  // Pairs of moving links, one the other's ancestor (fastMovingPair: one link's spheres against
+  // the other's exact shapes where it has them, else sphere against sphere).
+  for (std::size_t k = 0; k < movingPairs_.size(); ++k) {
+    const auto [a, b] = movingPairs_[k];
+    int A = a, B = b;  // A: the ancestor (its frame is the pair's root)
+    if (!pathJoints(S.robotLinks()[A].link, S.robotLinks()[B].link, joints)) {
+      std::swap(A, B);
+      if (!pathJoints(S.robotLinks()[A].link, S.robotLinks()[B].link, joints)) continue;
+    }
+    if (joints.empty() || joints.size() > 2) continue;
+    const int e = !linkPrims_[b].empty() ? b : (!linkPrims_[a].empty() ? a : -1);
+    auto spheres = [&](int x) { return static_cast<std::size_t>(begin_[x + 1] - begin_[x]); };
+    const std::size_t tests =
+        e >= 0 ? linkPrims_[e].size() * spheres(e == b ? a : b) : spheres(a) * spheres(b);
+    if (tests > kMaxTestsPerCell) continue;
+    JointTable T;
+    T.pair = static_cast<int>(k);
+    T.partners = {b};
+    build(T, joints, [&](const std::vector<Pose>& Q, std::vector<std::pair<double, Element>>& d) {
+      if (e >= 0) {
+        const int s = e == b ? a : b;
+        const F34 Xe = toF34(Q[modelLink_[e]]);
+        const Pose& Xs = Q[modelLink_[s]];
+        for (const Prim& src : linkPrims_[e]) {
+          Prim p = src;
+          transformPrim(Xe, src, p);
+          const Vec3 pc(p.c[0], p.c[1], p.c[2]);
+          for (int i = begin_[s]; i < begin_[s + 1]; ++i) {
+            const Vec3 c = sphereCentre(Xs, i);
+            const double g = std::sqrt(static_cast<double>(primDist2(p, static_cast<float>(c.x()),
+                                                                     static_cast<float>(c.y()),
+                                                                     static_cast<float>(c.z())))) -
+                             lr_[i];
+            // The mover is B: its spheres, or its shape (every point within br of the centre).
+            d.push_back({g, s == B ? Element{c, 0.0} : Element{pc, static_cast<double>(src.br)}});
+          }
+        }
+        return;
+      }
+      const Pose& XA = Q[modelLink_[A]];
+      const Pose& XB = Q[modelLink_[B]];
+      for (int j = begin_[B]; j < begin_[B + 1]; ++j) {
+        const Vec3 cb = sphereCentre(XB, j);
+        for (int i = begin_[A]; i < begin_[A + 1]; ++i)
+          d.push_back({(sphereCentre(XA, i) - cb).norm() - lr_[i] - lr_[j], Element{cb, 0.0}});
+      }
+    });
+    T.partners = {a, b};
+    pairTable_[k] = static_cast<int>(jointTables_.size());
+    jointTables_.push_back(std::move(T));
+  }
+  // Keep only tables that decide a useful share of their cells (each costs a read per query).
+  std::vector<JointTable> kept;
+  std::vector<int> remap(jointTables_.size(), -1);
+  for (std::size_t t = 0; t < jointTables_.size(); ++t) {
+    if (jointTables_[t].decided * 4 < jointTables_[t].cells) continue;
+    remap[t] = static_cast<int>(kept.size());
+    kept.push_back(std::move(jointTables_[t]));
+  }
+  jointTables_ = std::move(kept);
+  for (int& t : fixedTable_)
+    t = t >= 0 ? remap[t] : -1;
+  for (int& t : pairTable_)
+    t = t >= 0 ? remap[t] : -1;
 }
 
 void SphereChecker::tightenField(DistanceField& F, double reach, bool skipLarge) const {
@@ -1918,11 +2179,6 @@ SphereWorkspace::SphereWorkspace(std::shared_ptr<const SphereChecker> keep)
   qz_.resize(checker.cx_.size());
   exactPoses_.resize(checker.scene().kinematics().numLinks());
   fkValue_.resize(checker.fk_.size());
-  fkRows_.resize(F_.size());
-  for (std::size_t k = 0; k < F_.size(); ++k) {
-    for (int i = 0; i < 3; ++i)
-      fkRows_[k].row[i] = V4{F_[k].r[3 * i], F_[k].r[3 * i + 1], F_[k].r[3 * i + 2], F_[k].t[i]};
-  }
 }
 
 void SphereWorkspace::update(const RobotState& state) {
@@ -2050,27 +2306,27 @@ void SphereChecker::fkAngles(const Eigen::VectorXd& q, double* v) const {
   }
 }
 
-void SphereChecker::fkStep(const FkStep& s, float c, float sn, FkRows* rows, F34* F) const {
+void SphereChecker::fkStep(const FkStep& s, float c, float sn, F34* F) const {
   V4 J[3];
   for (int k = 0; k < 3; ++k)
     J[k] = s.J0[k] + c * s.Jc[k] + sn * s.Js[k];
-  const FkRows& P = rows[s.parent];
-  FkRows& C = rows[s.child];
-  F34& X = F[s.child];
+  const float* P = F[s.parent].m;
+  float* C = F[s.child].m;
   for (int i = 0; i < 3; ++i) {
-    const V4 p = P.row[i];
+    V4 p;
+    std::memcpy(&p, P + 4 * i, sizeof p);
     const V4 t = {0, 0, 0, p[3]};
     const V4 r = p[0] * J[0] + p[1] * J[1] + p[2] * J[2] + t;
-    C.row[i] = r;
-    for (int k = 0; k < 3; ++k)
-      X.r[3 * i + k] = r[k];
-    X.t[i] = r[3];
+    std::memcpy(C + 4 * i, &r, sizeof r);
   }
 }
 
 void SphereWorkspace::refreshBase(const RobotState& state, const QueryOptions& o) {
   const std::uint64_t aid = o.allowed ? o.allowed->id() : 0;
-  if (baseValid_ && aid == baseAllowedId_ && state.X_MapBase.matrix() == baseKey_) return;
+  // Bitwise: the same bits, the same cached answers (-0.0 against 0.0 only recomputes).
+  if (baseValid_ && aid == baseAllowedId_ &&
+      std::memcmp(state.X_MapBase.matrix().data(), baseKey_.data(), sizeof(double) * 16) == 0)
+    return;
   baseValid_ = true;
   baseAllowedId_ = aid;
   baseKey_ = state.X_MapBase.matrix();
@@ -2429,6 +2685,30 @@ bool SphereWorkspace::inCollision(const RobotState& state, const QueryOptions& o
     queryTick_ = 1;
   }
   const bool env = o.checkEnvironment && !ck_.envField_.empty();
+  // Joint tables: one byte per table, before any FK; "hit" ends the query, "free" skips a test.
+  if (o.checkSelf && !ck_.jointTables_.empty()) {
+    const std::uint64_t aid = o.allowed ? o.allowed->id() : 0;
+    if (aid != tableAllowedId_) {
+      tableAllowedId_ = aid;
+      const std::size_t nt = ck_.jointTables_.size();
+      tableOk_.assign(nt, 1);
+      tableFree_.assign(nt, 0);
+      for (std::size_t t = 0; t < nt && o.allowed; ++t) {
+        const auto& T = ck_.jointTables_[t];
+        for (int f : T.partners) {
+          const int l = T.link >= 0 ? T.link : T.partners[0];
+          if (f != l && o.allowed->robotRobot(l, f)) tableOk_[t] = 0;
+        }
+      }
+    }
+    const bool hitOk = !ck_.opt_.exactConfirm;
+    for (std::size_t t = 0; t < ck_.jointTables_.size(); ++t) {
+      if (!tableOk_[t]) continue;
+      const std::uint8_t v = ck_.jointTables_[t].lookup(state.q);
+      if (v == SphereChecker::kCellHit && hitOk) return true;
+      if (v == SphereChecker::kCellFree) tableFree_[t] = queryTick_;
+    }
+  }
 
   const int nSteps = static_cast<int>(ck_.fk_.size());
   ck_.fkAngles(state.q, fkValue_.data());
@@ -2444,46 +2724,59 @@ bool SphereWorkspace::inCollision(const RobotState& state, const QueryOptions& o
       } else if (type == JointType::kPrismatic) {
         sn = static_cast<float>(fkValue_[placed]);
       }
-      ck_.fkStep(st, c, sn, fkRows_.data(), F_.data());
+      ck_.fkStep(st, c, sn, F_.data());
       for (int l : ck_.linksAtStep_[placed])
         apply(F_[ck_.modelLink_[l]], ck_.boundC_[l].c, bRoot_[l].c);
     }
   };
-  // The test that found the last collision first (queries come in coherent streams: the same
-  // link meets the same plant or the same part of the base again); it costs the FK up to its
-  // link, which the chain order below would compute anyway.
-  const Hint hint = hint_;
-  bool hintRan = false;
-  if (hint.kind >= 0) {
-    const int l = hint.link;
-    const bool enabled = hint.kind == kHintEnv ? env
-                         : hint.kind == kHintFixed
+  // The tests that found the last collisions first (queries come in coherent streams: the same
+  // link meets the same plant or the same part of the base again); each costs the FK up to its
+  // link, which the chain order below would compute anyway. A test run here is not repeated.
+  int ran = 0;  // hints_[0, ran) were run (and found free)
+  for (; ran < kHints && hints_[ran].kind >= 0; ++ran) {
+    const Hint& h = hints_[ran];
+    const bool enabled = h.kind == kHintEnv ? env
+                         : h.kind == kHintFixed
                              ? o.checkSelf
-                             : o.checkSelf && !(o.allowed && o.allowed->robotRobot(hint.a, hint.b));
-    if (enabled) {
-      placeUpTo(ck_.stepOf_[l]);
-      hintRan = true;
-      if (hint.kind == kHintFixed ? fastFixedSelf(l, o)
-          : hint.kind == kHintEnv ? fastEnvLink(l, o)
-                                  : fastMovingPair(hint.a, hint.b))
-        return true;
+                             : o.checkSelf && !(o.allowed && o.allowed->robotRobot(h.a, h.b));
+    if (!enabled) continue;  // skipped, not run: the chain leaves it out all the same
+    if (tableSaysFree(h.kind == kHintFixed  ? ck_.fixedTable_[h.link]
+                      : h.kind == kHintPair ? ck_.pairTable_[h.pair]
+                                            : -1))
+      continue;  // free by its table: the chain skips it as well
+    placeUpTo(ck_.stepOf_[h.link]);
+    if (h.kind == kHintFixed ? fastFixedSelf(h.link, o)
+        : h.kind == kHintEnv ? fastEnvLink(h.link, o)
+                             : fastMovingPair(h.a, h.b)) {
+      std::rotate(hints_, hints_ + ran, hints_ + ran + 1);  // to the front
+      return true;
     }
   }
-  auto skip = [&](int kind, int l, int a = -1, int b = -1) {
-    return hintRan && hint.kind == kind && hint.link == l && hint.a == a && hint.b == b;
+  auto skip = [&](int kind, int l, int a = -1, int b = -1, int pair = -1) {
+    const Hint t{kind, l, a, b, pair};
+    for (int i = 0; i < ran; ++i) {
+      if (hints_[i] == t) return true;
+    }
+    return false;
   };
-  auto found = [&](int kind, int l, int a = -1, int b = -1) {
-    hint_ = Hint{kind, l, a, b};
+  auto found = [&](int kind, int l, int a = -1, int b = -1, int pair = -1) {
+    std::copy_backward(hints_, hints_ + kHints - 1, hints_ + kHints);
+    hints_[0] = Hint{kind, l, a, b, pair};
     return true;
   };
   for (int k = 0; k < nSteps; ++k) {
     placeUpTo(k);
     for (int l : ck_.linksAtStep_[k]) {
-      if (o.checkSelf && ck_.partnerField_[l] >= 0 && !skip(kHintFixed, l) && fastFixedSelf(l, o))
+      if (o.checkSelf && ck_.partnerField_[l] >= 0 && !skip(kHintFixed, l) &&
+          !tableSaysFree(ck_.fixedTable_[l]) && fastFixedSelf(l, o))
         return found(kHintFixed, l);
       if (env && !skip(kHintEnv, l) && fastEnvLink(l, o)) return found(kHintEnv, l);
       if (!o.checkSelf) continue;
-      for (auto [a, b] : ck_.pairsAt_[l]) {
+      const auto& pairs = ck_.pairsAt_[l];
+      for (std::size_t m = 0; m < pairs.size(); ++m) {
+        const auto [a, b] = pairs[m];
+        const int pk = ck_.pairsAtIdx_[l][m];
+        if (tableSaysFree(ck_.pairTable_[pk])) continue;
         // Bounding spheres apart (most pairs): decided here, before the allowed-matrix lookup
         // and the call (fastMovingPair starts with the same test).
         const float dx = bRoot_[a].c[0] - bRoot_[b].c[0], dy = bRoot_[a].c[1] - bRoot_[b].c[1],
@@ -2491,7 +2784,8 @@ bool SphereWorkspace::inCollision(const RobotState& state, const QueryOptions& o
         const float rr = ck_.boundRadius_[a] + ck_.boundRadius_[b];
         if (dx * dx + dy * dy + dz * dz > rr * rr) continue;
         if (o.allowed && o.allowed->robotRobot(a, b)) continue;
-        if (!skip(kHintPair, l, a, b) && fastMovingPair(a, b)) return found(kHintPair, l, a, b);
+        if (!skip(kHintPair, l, a, b, pk) && fastMovingPair(a, b))
+          return found(kHintPair, l, a, b, pk);
       }
     }
   }
@@ -2757,6 +3051,12 @@ SphereFieldStats sphereFieldStats(const CollisionChecker& checker) {
   st.baseSparseBytes = bytes(s->baseSparse_);
   for (const SparseField& F : s->partnerSparse_)
     st.selfSparseBytes += bytes(F);
+  st.jointTables = s->jointTables_.size();
+  st.jointTableBuildMs = s->jointTableMs_;
+  for (const auto& T : s->jointTables_) {
+    st.jointTableCells += T.cells;
+    st.jointTableDecided += T.decided;
+  }
   return st;
 }
 

@@ -65,6 +65,15 @@ struct SphereCheckerOptions {
   // memory touched per query does. Negative: the largest sphere / cluster radius tested against
   // the fields (then every test the dense field decides is decided by the same value).
   double sparseKeep = -1.0;
+  // Self tests whose relative pose depends on one or two limited joints (a moving link against
+  // the links fixed on the base, e.g. the arm's second link against chassis and box; a pair of
+  // moving links, e.g. wrist against forearm) get a table over those joints' ranges, at most
+  // jointTableCells cells per joint: a cell is "free" when every sphere test of the pair fails
+  // throughout the cell (clearance at the cell centre minus how far the spheres / shapes can
+  // move within it), "hit" when one succeeds throughout, else "unsure" (the test runs). The
+  // answers do not depend on it (free and hit are the sphere tests' own answers); a query reads
+  // one byte per table before any FK. 0: off. Hit cells are not used with exactConfirm.
+  int jointTableCells = 128;
 };
 
 // Sizes of a sphere checker's world fields (bytes): the dense field the clearance queries read
@@ -75,6 +84,10 @@ struct SphereFieldStats {
   std::size_t sparseBytes = 0;             // world field brick map: table + stored bricks
   std::size_t bricks = 0, fineBricks = 0;  // world field: bricks, bricks with values stored
   std::size_t baseSparseBytes = 0, selfSparseBytes = 0;
+  // Joint tables (SphereCheckerOptions::jointTableCells): how many, their cells, and the cells
+  // decided (free or hit) over all tables.
+  std::size_t jointTables = 0, jointTableCells = 0, jointTableDecided = 0;
+  double jointTableBuildMs = 0;  // wall time spent building them (part of the checker's build)
 };
 
 // A sphere in some frame: centre (x, y, z) and radius.

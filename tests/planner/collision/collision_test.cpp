@@ -745,5 +745,87 @@ TEST(SphereChecker, SparseFieldsOnlyPrune) {
   EXPECT_LT(hits, static_cast<int>(states.size()));
 }
 
+// Joint tables (SphereCheckerOptions::jointTableCells) only replace sphere tests by their own
+// answers: the checker with tables answers exactly as the one without, on random, grouped,
+// near-contact and cell-boundary states, outside the joint limits, with self tests only and
+// under an allowed matrix that allows a tabulated pair; and never misses an FCL collision.
+TEST(SphereChecker, JointTablesAnswerAsTheSphereTests) {
+  const auto& w = testWorld();
+  SphereCheckerOptions off;
+  off.jointTableCells = 0;
+  const auto with = makeSphereChecker(w.scene);
+  const auto without = makeSphereChecker(w.scene, off);
+  const SphereFieldStats st = sphereFieldStats(*with);
+  EXPECT_GE(st.jointTables, 2u);  // at least the arm's second link against chassis and box
+  EXPECT_GT(st.jointTableDecided * 2, st.jointTableCells);
+  EXPECT_EQ(sphereFieldStats(*without).jointTables, 0u);
+  auto fcl = makeFclChecker(w.scene)->makeWorkspace();
+  auto a = with->makeWorkspace(), b = without->makeWorkspace();
+  const Model& M = w.scene->robot();
+  std::mt19937_64 rng(6060);
+  std::vector<RobotState> states = testing::groupedStates(w, rng, 10, 60);
+  for (int i = 0; i < 600; ++i)
+    states.push_back(testing::randomState(w, rng));
+  int pairs = 0;
+  for (int trial = 0; trial < 400 && pairs < 60; ++trial) {
+    RobotState x, y;
+    if (!testing::nearContactPair(w, *fcl, rng, x, y)) continue;
+    states.push_back(x);
+    states.push_back(y);
+    ++pairs;
+  }
+  EXPECT_GE(pairs, 20);
+  // Limited joints on cell boundaries of a 128-cell table and at the limits themselves, and
+  // (a few) beyond the limits, where the tables must stand aside.
+  std::uniform_int_distribution<int> k128(0, 128);
+  for (int i = 0; i < 600; ++i) {
+    RobotState s = states[static_cast<std::size_t>(i) % states.size()];
+    for (int j : M.movableJoints()) {
+      const Joint& jt = M.joints[j];
+      if (!jt.limits.hasPosition || jt.qIndex < 0) continue;
+      const double r = jt.limits.upper - jt.limits.lower;
+      if (i % 3 == 0) s.q[jt.qIndex] = jt.limits.lower + r * k128(rng) / 128.0;
+      if (i % 7 == 1) s.q[jt.qIndex] = k128(rng) % 2 ? jt.limits.upper : jt.limits.lower;
+      if (i % 11 == 2) s.q[jt.qIndex] = jt.limits.upper + 0.05 * r;
+    }
+    states.push_back(s);
+  }
+  AllowedCollisions allow = groundContacts(*w.scene);
+  allow.allow("arm_link_2", "base_link");
+  allow.allow("arm_link_2", "collection_box");
+  allow.allow("arm_link_4", "arm_link_6");
+  const AllowedMatrix am(*w.scene, allow);
+  QueryOptions o, selfOnly, allowed;
+  o.allowed = &w.ground;
+  selfOnly.allowed = &w.ground;
+  selfOnly.checkEnvironment = false;
+  allowed.allowed = &am;
+  int hits = 0, exactHits = 0, missed = 0, mismatches = 0;
+  for (std::size_t i = 0; i < states.size(); ++i) {
+    const RobotState& s = states[i];
+    for (const QueryOptions* q : {&o, &selfOnly, &allowed}) {
+      const bool t = a->inCollision(s, *q);
+      if (t != b->inCollision(s, *q)) {
+        ++mismatches;
+        ADD_FAILURE() << "state " << i << ": tables " << t << ", without tables " << !t;
+      }
+      if (q != &o) continue;
+      const bool exact = fcl->inCollision(s, o);
+      if (exact && !t) {
+        ++missed;
+        ADD_FAILURE() << "missed the FCL collision of state " << i;
+      }
+      hits += t;
+      exactHits += exact;
+    }
+  }
+  std::printf(
+      "%zu states x 3 query kinds: %d colliding for FCL, %d for the spheres, %d mismatches\n",
+      states.size(), exactHits, hits, mismatches);
+  EXPECT_EQ(mismatches, 0);
+  EXPECT_EQ(missed, 0);
+  EXPECT_GT(exactHits, static_cast<int>(states.size()) / 5);
+}
+
 }  // namespace
 }  // namespace fiore::planner
