@@ -8,8 +8,11 @@
 #include <cstring>
 #include <limits>
 #include <map>
+#include <memory>
+#include <mutex>
 #include <string>
 #include <tuple>
+#include <type_traits>
 
 #include "core/error.hpp"
 #include "planner/collision/fcl_geometry.hpp"
@@ -1262,6 +1265,7 @@ class SphereChecker final : public CollisionChecker,
   std::vector<int> fixedTable_;  // moving link -> jointTables_ index of its fixed-self test, -1
   std::vector<int> pairTable_;   // movingPairs_ index -> jointTables_ index, -1
   double jointTableMs_ = 0;
+  bool jointTablesShared_ = false;
   std::vector<std::vector<int>> pairsAtIdx_;  // movingPairs_ indices, parallel to pairsAt_
   // Joint values of the FK steps (mimic joints resolved), in double.
   void fkAngles(const Eigen::VectorXd& q, double* v) const;
@@ -1860,6 +1864,49 @@ void SphereChecker::compileFast() {
   buildJointTables();
 }
 
+namespace {
+
+// Every input of SphereChecker::buildJointTables, as bytes: the tables depend only on the robot
+// side (its spheres and shapes, joints, fixed-link partners), never on the environment, so
+// checkers of one robot share them. The harvester and the server build a checker on every
+// scene change, and building the tables costs 0.3-0.5 s.
+struct JointTableInputs {
+  std::vector<unsigned char> bytes;
+  template <class T>
+  void add(const T& v) {
+    static_assert(std::is_trivially_copyable_v<T>);
+    const auto* b = reinterpret_cast<const unsigned char*>(&v);
+    bytes.insert(bytes.end(), b, b + sizeof(T));
+  }
+  template <class T>
+  void add(const std::vector<T>& v) {
+    add(v.size());
+    for (const T& x : v)
+      add(x);
+  }
+  template <class A, class B>
+  void add(const std::pair<A, B>& v) {
+    add(v.first);
+    add(v.second);
+  }
+  void add(const Pose& X) {
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 4; ++c)
+        add(X.matrix()(r, c));
+  }
+};
+
+struct SharedJointTables {
+  std::vector<unsigned char> inputs;
+  std::shared_ptr<const void> tables;  // the checker's tables (type private to the checker)
+};
+
+std::mutex jointTableCacheMutex;
+std::vector<SharedJointTables> jointTableCache;  // newest last, a few robots at most
+constexpr std::size_t kJointTableCacheSize = 4;
+
+}  // namespace
+
 void SphereChecker::buildJointTables() {
   jointTables_.clear();
   const int nl = static_cast<int>(boundRadius_.size());
@@ -1874,6 +1921,66 @@ void SphereChecker::buildJointTables() {
       ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     }
   } timer{t0, jointTableMs_};
+  struct Built {
+    std::vector<JointTable> tables;
+    std::vector<int> fixedTable, pairTable;
+  };
+  JointTableInputs in;
+  {
+    const CollisionScene& S = *scene_;
+    const Model& M = S.robot();
+    in.add(opt_.jointTableCells);
+    in.add(M.rootLink);
+    for (const auto& L : M.links)
+      in.add(L.parentJoint);
+    for (const Joint& j : M.joints) {
+      in.add(j.type);
+      in.add(j.qIndex);
+      in.add(j.parentLink);
+      in.add(j.mimicJoint.has_value());
+      in.add(j.limits.hasPosition);
+      in.add(j.limits.lower);
+      in.add(j.limits.upper);
+      in.add(j.axis.x());
+      in.add(j.axis.y());
+      in.add(j.axis.z());
+      in.add(j.X_ParentJoint);
+    }
+    for (const auto& l : S.robotLinks())
+      in.add(l.link);
+    in.add(S.defaultState().q.size());
+    for (Eigen::Index k = 0; k < S.defaultState().q.size(); ++k)
+      in.add(S.defaultState().q[k]);
+    in.add(moving_);
+    in.add(movingPairs_);
+    in.add(modelLink_);
+    in.add(begin_);
+    in.add(lx_);
+    in.add(ly_);
+    in.add(lz_);
+    in.add(lr_);
+    in.add(partners_.size());
+    for (const auto& v : partners_)
+      in.add(v);
+    in.add(fixedRootPrims_.size());
+    for (const auto& v : fixedRootPrims_)
+      in.add(v);
+    in.add(linkPrims_.size());
+    for (const auto& v : linkPrims_)
+      in.add(v);
+  }
+  {
+    std::lock_guard<std::mutex> lock(jointTableCacheMutex);
+    for (const auto& c : jointTableCache) {
+      if (c.inputs != in.bytes) continue;
+      const auto& b = *static_cast<const Built*>(c.tables.get());
+      jointTables_ = b.tables;
+      fixedTable_ = b.fixedTable;
+      pairTable_ = b.pairTable;
+      jointTablesShared_ = true;
+      return;
+    }
+  }
   // Sphere tests per cell above which a table is not built (mesh links with hundreds of
   // spheres: the build would cost seconds, and their pairs are not the fast path's hot tests).
   constexpr std::size_t kMaxTestsPerCell = 2048;
@@ -2070,6 +2177,14 @@ void SphereChecker::buildJointTables() {
     t = t >= 0 ? remap[t] : -1;
   for (int& t : pairTable_)
     t = t >= 0 ? remap[t] : -1;
+  auto built = std::make_shared<Built>();
+  built->tables = jointTables_;
+  built->fixedTable = fixedTable_;
+  built->pairTable = pairTable_;
+  std::lock_guard<std::mutex> lock(jointTableCacheMutex);
+  if (jointTableCache.size() >= kJointTableCacheSize)
+    jointTableCache.erase(jointTableCache.begin());
+  jointTableCache.push_back({std::move(in.bytes), std::move(built)});
 }
 
 void SphereChecker::tightenField(DistanceField& F, double reach, bool skipLarge) const {
@@ -3053,6 +3168,7 @@ SphereFieldStats sphereFieldStats(const CollisionChecker& checker) {
     st.selfSparseBytes += bytes(F);
   st.jointTables = s->jointTables_.size();
   st.jointTableBuildMs = s->jointTableMs_;
+  st.jointTablesShared = s->jointTablesShared_;
   for (const auto& T : s->jointTables_) {
     st.jointTableCells += T.cells;
     st.jointTableDecided += T.decided;

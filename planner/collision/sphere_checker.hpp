@@ -88,6 +88,9 @@ struct SphereFieldStats {
   // decided (free or hit) over all tables.
   std::size_t jointTables = 0, jointTableCells = 0, jointTableDecided = 0;
   double jointTableBuildMs = 0;  // wall time spent building them (part of the checker's build)
+  // Taken from an earlier checker of the same robot side (same spheres, shapes, joints and
+  // options: the tables never depend on the environment), not built again.
+  bool jointTablesShared = false;
 };
 
 // A sphere in some frame: centre (x, y, z) and radius.

@@ -827,5 +827,52 @@ TEST(SphereChecker, JointTablesAnswerAsTheSphereTests) {
   EXPECT_GT(exactHits, static_cast<int>(states.size()) / 5);
 }
 
+// The tables depend only on the robot side: a checker of the same robot in a changed
+// environment (the harvester adds and removes flowers per attempt) shares them instead of
+// building them again, and answers its self queries exactly as a table-free checker does.
+TEST(SphereChecker, JointTablesAreSharedBetweenCheckersOfOneRobot) {
+  const auto& w = testWorld();
+  SphereCheckerOptions unique;  // a cell count no other test uses: the first build is fresh
+  unique.jointTableCells = 97;
+  const auto first = makeSphereChecker(w.scene, unique);
+  const SphereFieldStats a = sphereFieldStats(*first);
+  ASSERT_GE(a.jointTables, 2u);
+  EXPECT_FALSE(a.jointTablesShared);
+  SceneObject ball;
+  ball.name = "test_ball";
+  Geometry g;
+  g.shape.type = ShapeType::kSphere;
+  g.shape.radius = 0.05;
+  ball.geometries.push_back(g);
+  ball.X_MapObject = Pose::Identity();
+  ball.X_MapObject.translation() = Vec3(0.3, 0.2, 0.9);
+  const auto changed = w.scene->withObject(ball);
+  const auto second = makeSphereChecker(changed, unique);
+  const SphereFieldStats b = sphereFieldStats(*second);
+  EXPECT_TRUE(b.jointTablesShared);
+  EXPECT_EQ(b.jointTables, a.jointTables);
+  EXPECT_EQ(b.jointTableCells, a.jointTableCells);
+  EXPECT_EQ(b.jointTableDecided, a.jointTableDecided);
+  SphereCheckerOptions other = unique;  // another robot-side input: built, not shared
+  other.jointTableCells = 96;
+  EXPECT_FALSE(sphereFieldStats(*makeSphereChecker(changed, other)).jointTablesShared);
+  SphereCheckerOptions off;
+  off.jointTableCells = 0;
+  auto withTables = second->makeWorkspace();
+  auto plain = makeSphereChecker(changed, off)->makeWorkspace();
+  QueryOptions selfOnly;
+  selfOnly.allowed = &w.ground;
+  selfOnly.checkEnvironment = false;
+  std::mt19937_64 rng(7171);
+  int hits = 0;
+  for (int i = 0; i < 400; ++i) {
+    const RobotState s = testing::randomState(w, rng);
+    const bool t = withTables->inCollision(s, selfOnly);
+    EXPECT_EQ(t, plain->inCollision(s, selfOnly)) << "state " << i;
+    hits += t;
+  }
+  EXPECT_GT(hits, 0);  // the states reach self contact: the comparison is not all-free
+}
+
 }  // namespace
 }  // namespace fiore::planner
