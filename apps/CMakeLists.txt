@@ -13,7 +13,6 @@ target_link_libraries(fiore PRIVATE fiore::twin fiore::opencv)
 target_sources(fiore PRIVATE server_commands.cpp)
 target_link_libraries(fiore PRIVATE fiore::server)
 # fiore bench mbm
-target_sources(fiore PRIVATE bench_commands.cpp)
 target_link_libraries(fiore PRIVATE fiore::bench_mbm_runner)
 # fiore perception eval: the harness is a library (bench/perception and tests use it too)
 add_library(fiore_apps_perception_eval STATIC perception_eval.cpp)

@@ -1,11 +1,11 @@
-// The `fiore` command line. Only this file includes CLI11: commands take plain option structs.
+// The `fiore` command line. Only this file (and bench/mbm/mbm_cli.cpp, whose options `fiore bench
+// mbm` shares with fiore_bench_mbm) includes CLI11: commands take plain option structs.
 #include <CLI/CLI.hpp>
 #include <cstdio>
 #include <exception>
 #include <string>
 #include <vector>
 
-#include "apps/bench_commands.hpp"
 #include "apps/exit_codes.hpp"
 #include "apps/kin_commands.hpp"
 #include "apps/perception_commands.hpp"
@@ -14,6 +14,8 @@
 #include "apps/server_commands.hpp"
 #include "apps/twin_commands.hpp"
 #include "apps/world_commands.hpp"
+#include "bench/mbm/mbm_cli.hpp"
+#include "bench/mbm/mbm_runner.hpp"
 #include "core/error.hpp"
 #include "core/log.hpp"
 
@@ -219,36 +221,10 @@ int main(int argc, char** argv) {
   // fiore bench ...
   auto* benchCmd = app.add_subcommand("bench", "Benchmarks that print figures against peers");
   benchCmd->require_subcommand(1);
-  BenchMbmOptions mbm;
+  fiore::bench::MbmOptions mbm;
   auto* mbmCmd = benchCmd->add_subcommand(
       "mbm", "MotionBenchMaker (Panda): our planner vs OMPL RRTConnect + FCL, same run");
-  mbmCmd->add_option("--data", mbm.dataDir, "Dir with problems.tar.bz2, panda.urdf/.srdf")
-      ->capture_default_str();
-  mbmCmd->add_option("--cache", mbm.cacheDir, "Where problems are extracted")
-      ->capture_default_str();
-  mbmCmd->add_option("--out", mbm.outDir, "OMPL benchmark logs (Planner Arena)")
-      ->capture_default_str();
-  mbmCmd->add_option("--scene", mbm.scenes, "Scene(s) to run, e.g. box (default: all seven)");
-  mbmCmd->add_option("--limit", mbm.limit, "Problems per scene (0 = all 100)")
-      ->capture_default_str()
-      ->check(CLI::Range(0, 100));
-  mbmCmd->add_option("--time-limit", mbm.timeLimit, "Seconds per problem and planner")
-      ->capture_default_str()
-      ->check(CLI::Range(0.001, 600.0));
-  mbmCmd->add_option("--edge-resolution", mbm.edgeResolution, "Edge check step (rad), both")
-      ->capture_default_str()
-      ->check(CLI::Range(1e-4, 1.0));
-  mbmCmd->add_option("--range", mbm.range, "RRTConnect range (0 = OMPL default), both")
-      ->capture_default_str()
-      ->check(CLI::Range(0.0, 100.0));
-  mbmCmd->add_option("--seed", mbm.seed, "OMPL random seed")->capture_default_str();
-  mbmCmd->add_flag("--no-baseline", mbm.noBaseline, "Skip OMPL RRTConnect + FCL");
-  mbmCmd->add_flag(
-      "--with-tight", mbm.withTight,
-      "Also run OMPL RRTConnect over the tight sphere checker (sessions 1-3's planner)");
-  mbmCmd->add_flag("--with-sphere-checker", mbm.withSphereChecker,
-                   "Also run OMPL over the tight sphere checker without exact FCL confirmation");
-  mbmCmd->add_flag("--per-problem", mbm.verbose, "One line per problem and planner");
+  fiore::bench::addMbmOptions(*mbmCmd, mbm);
 
   // fiore perception ...
   auto* perceptionCmd = app.add_subcommand("perception", "Perception: evaluation on the twin");
@@ -297,7 +273,7 @@ int main(int argc, char** argv) {
       return runMission(runOpt);
     }
     if (*serveCmd) return serve(serveOpt);
-    if (*mbmCmd) return benchMbm(mbm);
+    if (*mbmCmd) return fiore::bench::runMbm(mbm);
     if (*pevCmd) {
       pev.overlays = !pevNoOverlays;
       return perceptionEval(pev);

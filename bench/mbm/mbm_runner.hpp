@@ -48,7 +48,6 @@ struct MbmOptions {
   double fineCell = -1;      // ChainSphereOptions::fineCell (m), -1: default, 0: off
   double retryFraction = -1;
   bool tableExact = true;
-  int maxSpheresPerGeometry = 256;  // unused (the surface voxel decides); kept for the CLI
   std::uint64_t seed = 1;
   bool verbose = false;  // one line per problem
 };
