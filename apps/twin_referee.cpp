@@ -35,6 +35,7 @@ std::vector<coordinator::RefereeFlower> TwinReferee::flowers() const {
     // torn off inside the jaws is kHeld (and may be dropped into the box afterwards), but it is
     // not a clean harvest.
     if (s.torn) f.status = "torn";
+    f.crushed = s.crushed;
     f.center = s.X_Map_Flower.translation();
     out.push_back(f);
   }

@@ -16,7 +16,8 @@ class TwinReferee final : public coordinator::Referee {
  public:
   explicit TwinReferee(const twin::Twin& twin);
   // A flower torn off its peduncle (FlowerState::torn) reads "torn" wherever it is, also held
-  // in the jaws or in the box: only a blade cut is a harvest.
+  // in the jaws or in the box: only a blade cut is a harvest. A crushed flower
+  // (FlowerState::crushed) keeps its status and reads crushed = true.
   std::vector<coordinator::RefereeFlower> flowers() const override;
   Pose2D trueBasePose() const override;
   std::vector<coordinator::RefereeContact> contacts() const override;

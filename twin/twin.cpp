@@ -35,6 +35,9 @@ constexpr double kJawLossTime = 0.1;    // s without rigid jaw contact: the obje
 constexpr double kJawTouchGap = 0.001;  // m: a contact point this close counts as a touch
 // m: a peduncle origin pulled this far off its place on the stem has torn off.
 constexpr double kPeduncleYield = 0.003;
+// Steps (12.5 ms) the platform must stay deeper than TwinOptions::flowerCrushDepth in a free
+// flower to crush it: a flower dropped into the box may dip that deep for a step or two.
+constexpr int kCrushDepthSteps = 3;
 
 enum class ObjKind { kRobotLink, kStatic, kLeaf, kFlower };
 
@@ -45,6 +48,7 @@ struct ObjInfo {
   int flower = -1;
   bool ground = false;    // the floor the wheels roll on (never a bumper contact)
   bool flexible = false;  // the platform brushes it (leaves, hanging flowers, stubs)
+  int stub = -1;          // index into Impl::stubs (a peduncle stub left on the stem)
 };
 
 // Rotation of a principal inertia frame with the moments; rejects non-physical inertia.
@@ -149,6 +153,12 @@ struct Flower {
   std::array<Vec3, 12> loadForce{}, loadTorque{};
   int loadHead = 0, loadCount = 0;
   std::int64_t hingeStep = -1;  // step the hinge was created (no solve yet)
+  // Crush (twin/README.md, "Crushed flowers"): consecutive steps the platform penetrated the
+  // free flower deeper than TwinOptions::flowerCrushDepth; set when it is to be crushed after
+  // the contact pass (the world is not modified inside it).
+  int deepSteps = 0;
+  std::int64_t deepStep = -2;  // the last step counted in deepSteps
+  bool crushRequest = false;
 };
 
 struct Obstacle {
@@ -243,6 +253,9 @@ struct Twin::Impl {
   std::uint64_t visualsRev = 0;
   std::deque<Geometry> extraGeometry;  // runtime visuals (obstacles, split peduncles)
   std::vector<std::unique_ptr<btCollisionObject>> stubs;  // peduncle stubs on the stems
+  std::vector<int> stubVisuals;                           // parallel to stubs
+  std::vector<int> stubBreaks;  // stubs to bend off after the contact pass (recordContacts)
+  bool crushPending = false;    // some Flower::crushRequest is set
 
   TwinFaults faults;
   bool cutFault = false;  // the current cut attempt is to fail
@@ -362,6 +375,11 @@ struct Twin::Impl {
                       std::to_string(opt.peduncleBreakForce) + " N, " +
                       std::to_string(opt.peduncleBreakTorque) + " N m, " +
                       std::to_string(opt.peduncleBendStiffness) + " N m/rad");
+    if (!(opt.flowerCrushForce > 0) || !(opt.flowerCrushDepth > 0))
+      throw Error(ErrorCode::kInvalidArgument, "twin options", "flower crush",
+                  "crush force and depth must be positive (infinity: never crushed), got " +
+                      std::to_string(opt.flowerCrushForce) + " N, " +
+                      std::to_string(opt.flowerCrushDepth) + " m");
     soc = std::clamp(opt.battery.initialStateOfCharge, 0.0, 1.0);
     config = std::make_unique<btDefaultCollisionConfiguration>();
     dispatcher = std::make_unique<btCollisionDispatcher>(config.get());
@@ -1067,7 +1085,11 @@ struct Twin::Impl {
 
   // A rigid contact's impulse this step: the record's force is the mean over the window.
   void noteImpulse(int a, int b, double impulse, double depth) {
-    const std::size_t r = contactRecord(a, b);
+    noteContact(a, b, windowMean(contactRecord(a, b), impulse), depth);
+  }
+
+  // Enters this step's impulse of record r into its window; the mean force over the window.
+  double windowMean(std::size_t r, double impulse) {
     ImpulseWindow& w = impulseWindows[r];
     const int n = static_cast<int>(w.ring.size());
     // Steps without contact since the last note count as zero impulse.
@@ -1082,7 +1104,7 @@ struct Twin::Impl {
     double sum = 0;
     for (double v : w.ring)
       sum += v;
-    noteContact(a, b, sum / (n * opt.timeStep), depth);
+    return sum / (n * opt.timeStep);
   }
 
   // Exact SE(2) motion under a constant body twist for dt.
@@ -1355,7 +1377,7 @@ struct Twin::Impl {
     f.slipping = true;
     f.slipDelay = -1;
     dw->removeRigidBody(f.body);
-    dw->addRigidBody(f.body, kGroupFlowerFree, kGroupStatic | kGroupBase | kGroupFlowerFree);
+    dw->addRigidBody(f.body, kGroupFlowerFree, freeFlowerMask(i) & ~kGroupArm);
     f.body->activate(true);
     log::debug("twin: flower slipped out of the gripper " + flowerStates[i].id);
   }
@@ -1402,6 +1424,7 @@ struct Twin::Impl {
       extraGeometry.push_back(g);
       return &extraGeometry.back();
     };
+    const int stubVisual = static_cast<int>(visuals.size());
     visuals.push_back(
         {cylinder(cutAt), whole.rgba, whole.instance, staticAnchor, X_Map_Ped * alongZ(cutAt / 2)});
     visuals.push_back(
@@ -1430,9 +1453,11 @@ struct Twin::Impl {
     stub->setActivationState(ISLAND_SLEEPING);
     const int oi = addObj(ObjKind::kStatic, st.id + "_stub");
     objects[oi].flexible = true;
+    objects[oi].stub = static_cast<int>(stubs.size());
     stub->setUserIndex(oi);
     dw->addCollisionObject(stub.get(), kGroupFlowerAttached, kGroupArm);
     stubs.push_back(std::move(stub));
+    stubVisuals.push_back(stubVisual);
   }
 
   // Into the box as if harvested before: cut at the ground-truth cut point, laid in the next
@@ -1475,6 +1500,14 @@ struct Twin::Impl {
     st.X_Map_Flower = X_Map_Ped * f.X_Ped_Flower;
   }
 
+  // What a free (cut, torn, knocked-off) flower collides with: everything but the attached
+  // flowers and leaves; a crushed one no longer with the robot.
+  int freeFlowerMask(int i) const {
+    const int all = kGroupStatic | kGroupArm | kGroupBase | kGroupFlowerFree;
+    return flowerStates[static_cast<std::size_t>(i)].crushed ? all & ~(kGroupBase | kGroupArm)
+                                                             : all;
+  }
+
   void freeFlower(int i, FlowerStatus status) {
     wake(i);
     Flower& f = flowers[i];
@@ -1482,8 +1515,7 @@ struct Twin::Impl {
     if (f.anchor && f.anchor->isEnabled()) f.anchor->setEnabled(false);
     dw->removeRigidBody(f.body);
     f.body->setFlags(f.body->getFlags() & ~BT_DISABLE_WORLD_GRAVITY);
-    dw->addRigidBody(f.body, kGroupFlowerFree,
-                     kGroupStatic | kGroupArm | kGroupBase | kGroupFlowerFree);
+    dw->addRigidBody(f.body, kGroupFlowerFree, freeFlowerMask(i));
     f.body->setGravity(dw->getGravity());
     f.body->activate(true);
     flowerStates[i].status = held == i ? FlowerStatus::kHeld : status;
@@ -1617,10 +1649,10 @@ struct Twin::Impl {
               0.15) {
         f.slipping = false;
         dw->removeRigidBody(f.body);
-        dw->addRigidBody(f.body, kGroupFlowerFree,
-                         kGroupStatic | kGroupArm | kGroupBase | kGroupFlowerFree);
+        dw->addRigidBody(f.body, kGroupFlowerFree, freeFlowerMask(static_cast<int>(i)));
         f.body->activate(true);
       }
+      if (flowerStates[i].crushed) continue;  // passes through the robot: never in the box
       const Vec3 c = X_Base_Map * fromBt(f.body->getCenterOfMassPosition());
       const bool inside = (c.array() >= bmin.array()).all() && (c.array() <= bmax.array()).all();
       const bool slow = f.body->getLinearVelocity().length() < 0.05;
@@ -1684,9 +1716,77 @@ struct Twin::Impl {
       stepPairs[k].impulse += impulse;
       stepPairs[k].depth = std::max(stepPairs[k].depth, depth);
     }
-    for (const auto& sp : stepPairs)
-      noteImpulse(sp.a, sp.b, sp.impulse, sp.depth);
+    for (const auto& sp : stepPairs) {
+      const ObjInfo& o = objects[static_cast<std::size_t>(sp.b)];
+      if (o.stub >= 0) {
+        // A peduncle stub on the stem is as strong as the peduncle was: pressed harder (mean
+        // over the window) it bends off the stem, and the contact reads its strength.
+        const double mean = windowMean(contactRecord(sp.a, sp.b), sp.impulse);
+        noteContact(sp.a, sp.b, std::min(mean, opt.peduncleBreakForce), sp.depth);
+        if (mean > opt.peduncleBreakForce) stubBreaks.push_back(o.stub);
+        continue;
+      }
+      if (o.kind != ObjKind::kFlower || sp.a == objFingerL || sp.a == objFingerR) {
+        noteImpulse(sp.a, sp.b, sp.impulse, sp.depth);  // the jaws: their force limit holds
+        continue;
+      }
+      // A robot link on a free flower. Pressing it into the floor or structure, the kinematic
+      // platform makes the solver answer with any force, the arm with its motors' (hundreds
+      // of N). A real bloom gives way at its crushing strength, so it cannot carry more:
+      // beyond it the flower is crushed and the contact reads the strength (README, "Crushed
+      // flowers").
+      Flower& f = flowers[static_cast<std::size_t>(o.flower)];
+      const FlowerStatus status = flowerStates[static_cast<std::size_t>(o.flower)].status;
+      const double mean = windowMean(contactRecord(sp.a, sp.b), sp.impulse);
+      if (held == o.flower || (status != FlowerStatus::kFree && status != FlowerStatus::kTorn)) {
+        noteContact(sp.a, sp.b, mean, sp.depth);  // in the jaws: the arm's force limits hold
+        continue;
+      }
+      if (sp.depth > opt.flowerCrushDepth && f.deepStep != steps) {
+        f.deepSteps = f.deepStep == steps - 1 ? f.deepSteps + 1 : 1;
+        f.deepStep = steps;
+      }
+      const bool deep = f.deepStep == steps && f.deepSteps >= kCrushDepthSteps;
+      noteContact(sp.a, sp.b, std::min(mean, opt.flowerCrushForce), sp.depth);
+      if (mean > opt.flowerCrushForce || deep) f.crushRequest = crushPending = true;
+    }
     stepPairs.clear();
+  }
+
+  // Stubs pressed beyond their strength (recordContacts): bent off the stem, gone.
+  void breakStubs() {
+    for (int k : stubBreaks) {
+      btCollisionObject* stub = stubs[static_cast<std::size_t>(k)].get();
+      if (!stub->getBroadphaseHandle()) continue;  // already gone (two links on it)
+      dw->removeCollisionObject(stub);
+      visuals[static_cast<std::size_t>(stubVisuals[static_cast<std::size_t>(k)])].visible = false;
+      ++visualsRev;
+      log::debug("twin: peduncle stub bent off " +
+                 objects[static_cast<std::size_t>(stub->getUserIndex())].name);
+    }
+    stubBreaks.clear();
+  }
+
+  // Crushed flowers (requested by recordContacts): damage recorded, no more contacts with the
+  // robot, and the bloom, flattened, keeps none of the solver's push.
+  void crushFlowers() {
+    if (!crushPending) return;
+    crushPending = false;
+    for (std::size_t i = 0; i < flowers.size(); ++i) {
+      Flower& f = flowers[i];
+      if (!f.crushRequest) continue;
+      f.crushRequest = false;
+      FlowerState& st = flowerStates[i];
+      if (!st.crushed) st.crushedAt = t;
+      st.crushed = true;
+      if (st.status != FlowerStatus::kFree && st.status != FlowerStatus::kTorn) continue;
+      dw->removeRigidBody(f.body);
+      dw->addRigidBody(f.body, kGroupFlowerFree, freeFlowerMask(static_cast<int>(i)));
+      f.body->setLinearVelocity(btVector3(0, 0, 0));
+      f.body->setAngularVelocity(btVector3(0, 0, 0));
+      f.body->activate(true);
+      log::debug("twin: flower crushed " + st.id);
+    }
   }
   struct StepPair {
     int a, b;
@@ -1739,6 +1839,8 @@ struct Twin::Impl {
     ++steps;
     refreshFlowerStates();
     recordContacts();
+    crushFlowers();
+    breakStubs();
     wakeTouched();
     stepPeduncles();
     stepGripperLogic();

@@ -73,6 +73,16 @@ struct TwinOptions {
   double peduncleBreakTorque = 0.3;  // N m: 3 N on the bloom 0.1 m out
   // Bending stiffness of an attached peduncle at the stem, N m / rad (the bloom springs back).
   double peduncleBendStiffness = 0.8;
+  // Crushing of a free flower (cut, torn or knocked off, not held) pressed by the robot into
+  // the floor or structure (twin/README.md, "Crushed flowers"): when a robot link other than
+  // the jaws (the kinematic platform, an arm link) presses it with more than flowerCrushForce
+  // (N, mean over 50 ms) or stays more than flowerCrushDepth (m) inside it for 3 steps, the
+  // flower is crushed (FlowerState::crushed, crushedAt), the contact reads at most
+  // flowerCrushForce and the flower collides with the robot no more. Infinity: never.
+  // A peduncle stub left on the stem by a cut bends off (gone) when a robot link presses it
+  // with more than peduncleBreakForce; that contact reads at most peduncleBreakForce.
+  double flowerCrushForce = 20.0;  // N
+  double flowerCrushDepth = 0.01;  // m
   bool loadFlowers = true;
 };
 
@@ -96,6 +106,10 @@ struct FlowerState {
   double maxPeduncleForce = 0, maxPeduncleTorque = 0;
   bool torn = false;
   double tornAt = -1;
+  // Crushed by the robot (TwinOptions::flowerCrushForce / flowerCrushDepth): damaged
+  // wherever it lies; the status stays kFree / kTorn. crushedAt = time, -1 when not crushed.
+  bool crushed = false;
+  double crushedAt = -1;
 };
 
 // Injected faults (mission robustness tests). Each draw comes from the twin's seeded noise

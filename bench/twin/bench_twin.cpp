@@ -137,6 +137,15 @@ int main(int argc, char** argv) {
   const std::string dir = (std::filesystem::temp_directory_path() /
                            ("fiore_bench_twin_world_" + std::to_string(::getpid())))
                               .string();
+  // The scratch world goes on every way out (an exception thrown while writing or loading
+  // it included); loadWorld keeps no reference to its files.
+  struct RemoveDir {
+    std::string path;
+    ~RemoveDir() {
+      std::error_code ec;
+      std::filesystem::remove_all(path, ec);
+    }
+  } scratch{dir};
   auto t0 = Clock::now();
   worlds::writeWorld(worlds::generateWorld(worlds::defaultSpec()), dir);
   const worlds::LoadedWorld world = worlds::loadWorld(dir);

@@ -21,6 +21,8 @@ struct RefereeFlower {
   bool ripe = false;    // the only kind that should be picked
   // "attached", "free" (cut, on the floor or falling), "held" (in the jaws), "in_box", "torn"
   std::string status;
+  // Crushed by the robot after it fell (plant damage; the status still says where it is).
+  bool crushed = false;
   Vec3 center = Vec3::Zero();  // map, now
 };
 

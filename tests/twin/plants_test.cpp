@@ -131,6 +131,7 @@ TEST(TwinFlowers, AReleasedFlowerLandsInTheBox) {
   twin.advance(2.5);
   EXPECT_EQ(twin.flowersInBox(), 1);
   EXPECT_EQ(twin.flowers()[twin.flowerIndex(pick->id)].status, FlowerStatus::kInBox);
+  EXPECT_FALSE(twin.flowers()[twin.flowerIndex(pick->id)].crushed) << "the landing crushed it";
   // It rides with the platform.
   const Vec3 before = twin.flowers()[twin.flowerIndex(pick->id)].X_Map_Flower.translation();
   twin.commandTwist({-0.3, 0, 0});
