@@ -65,6 +65,11 @@ std::string contactKind(const std::string& object) {
   if (endsWith(object, "_stem") || endsWith(object, "_base") || endsWith(object, "_string"))
     return "stem";
   if (endsWith(object, "_peduncle")) return "flower";
+  // The piece of a cut peduncle left on the plant ("<flower>_stub"): was "other", which the
+  // blocked-aisle test took for the crate.
+  if (endsWith(object, "_stub")) return "flower";
+  // Obstacles dropped into the twin at run time (the blocked-aisle crate: "obstacle/<name>").
+  if (object.rfind("obstacle/", 0) == 0) return "obstacle";
   // A flower link: "<plant>_f<digits>".
   const auto pos = object.rfind("_f");
   if (pos != std::string::npos && pos + 2 < object.size() &&
@@ -286,6 +291,7 @@ MissionReport buildReport(const Journal& journal, std::int64_t missionId, const 
         missed[o.reason].push_back(w.id);
       }
       if (o.outcome == "wrongly_picked") r.wronglyPicked.push_back(w.id);
+      if (w.crushed) r.crushed.push_back(w.id);
       if (o.outcome == "knocked_off" || (o.outcome == "missed" && !targeted && offPlant)) {
         r.knockedOff.push_back(w.id);
         r.knockedOffRipe += w.ripe;
@@ -337,7 +343,8 @@ MissionReport buildReport(const Journal& journal, std::int64_t missionId, const 
         r.maxContactForce = std::max(r.maxContactForce, finiteOr(c.maxForce, 0));
       }
     }
-    for (const char* kind : {"stem", "leaves", "flower", "greenhouse", "other", "robot"}) {
+    for (const char* kind :
+         {"stem", "leaves", "flower", "greenhouse", "obstacle", "other", "robot"}) {
       auto it = byKind.find(kind);
       r.contactsByKind.push_back(it != byKind.end() ? it->second
                                                     : ContactKindStats{kind, 0, 0.0, 0.0});
@@ -554,6 +561,8 @@ std::string reportJson(const MissionReport& r) {
   j["knocked_off"] = judged(r.knockedOff.size());
   j["knocked_off_flowers"] = judged(r.knockedOff);
   j["knocked_off_ripe"] = judged(r.knockedOffRipe);
+  j["crushed"] = judged(r.crushed.size());
+  j["crushed_flowers"] = judged(r.crushed);
   j["referee_flowers_in_box"] =
       r.judged && r.refereeFlowersInBox >= 0 ? Json(r.refereeFlowersInBox) : Json(kNotJudged);
   Json kinds = Json::object();
@@ -683,6 +692,7 @@ std::string reportText(const MissionReport& r) {
     o << " (" << r.knockedOff.size() - r.knockedOffRipe << " not ripe, " << r.knockedOffRipe
       << " ripe: counted in missed)";
   o << "\n";
+  o << "Flowers crushed by the robot: " << judgedInt(static_cast<int>(r.crushed.size())) << "\n";
   if (r.judged) {
     o << "Contacts with plants and greenhouse: " << r.contactCount << ", strongest "
       << fmt("%.1f", r.maxContactForce) << " N";

@@ -73,14 +73,16 @@ struct MissedGroup {
 };
 
 struct ContactKindStats {
-  std::string kind;  // "stem", "leaves", "flower", "greenhouse", "robot" (self), "other"
+  // "stem", "leaves", "flower", "greenhouse", "obstacle", "robot" (self), "other"
+  std::string kind;
   int count = 0;
   double maxForce = 0;        // N
   double maxPenetration = 0;  // m
 };
 // Kind of a referee contact object name ("b0_p03_leaves" -> "leaves", "greenhouse/..." ->
-// "greenhouse", "b0_p03_f1" and "..._peduncle" -> "flower", "_stem"/"_base"/"_string" ->
-// "stem", "fiore_mm/..." -> "robot").
+// "greenhouse", "b0_p03_f1", "..._peduncle" and a cut peduncle's "..._stub" -> "flower",
+// "_stem"/"_base"/"_string" -> "stem", "obstacle/..." (dropped at run time) -> "obstacle",
+// "fiore_mm/..." -> "robot").
 std::string contactKind(const std::string& object);
 
 struct PhaseTime {
@@ -153,6 +155,8 @@ struct MissionReport {
   std::vector<std::string> wronglyPicked;
   std::vector<std::string> knockedOff;
   int knockedOffRipe = 0;  // of knockedOff: ripe ones (also counted in missed)
+  // Flowers the robot crushed (RefereeFlower::crushed).
+  std::vector<std::string> crushed;
   // Retries from a shifted base pose (labels "<stop>/s<n>r..."): records made, and of them
   // harvested (the robot's belief). They are not counted again in detected / attempted.
   int retried = 0, retriedHarvested = 0;

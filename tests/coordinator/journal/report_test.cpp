@@ -263,6 +263,11 @@ TEST(ContactKind, NamesOfTheTwin) {
   EXPECT_EQ(contactKind("greenhouse/tub_b0"), "greenhouse");
   EXPECT_EQ(contactKind("fiore_mm/base_link"), "robot");
   EXPECT_EQ(contactKind("b0_p03_fx"), "other");
+  // A cut peduncle's piece left on the plant is the flower's; a crate dropped at run time is an
+  // obstacle (MissionScenario.BlockedAisle... took a stub for the crate when both were "other").
+  EXPECT_EQ(contactKind("b0_p02_f1_stub"), "flower");
+  EXPECT_EQ(contactKind("obstacle/fault_crate"), "obstacle");
+  EXPECT_EQ(contactKind("b0_p02_obstacle/x"), "other");
 }
 
 TEST(Report, FiguresOfAHandBuiltMissionMatchIndependentComputation) {

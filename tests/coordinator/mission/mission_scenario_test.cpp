@@ -12,6 +12,8 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -267,9 +269,49 @@ TEST(MissionScenario, BlockedAisleIsDetectedAndReplanned) {
   for (const auto& s : r.report["plants"]["skipped_plants"])
     EXPECT_FALSE(s["reason"].get<std::string>().empty());
   EXPECT_GT(r.report["plants"]["visited"].get<int>(), 0);
-  // The truth never overlapped the crate: no bumper contact with it.
-  EXPECT_EQ(r.report["contacts"]["by_kind"].value("other", json::object()).value("count", 0), 0)
-      << r.report["contacts"];
+  // Nothing of the robot touched the crate (in the twin only the arm can: the kinematic chassis
+  // has no contacts with static structure, so the laser and the map are what keep it off), and
+  // nothing unclassified was touched either. (A cut peduncle's stub, once "other", made this
+  // fail in about 1 of 8 runs; it is a flower contact now.)
+  const json& kinds = r.report["contacts"]["by_kind"];
+  EXPECT_EQ(kinds.value("obstacle", json::object()).value("count", -1), 0) << r.report["contacts"];
+  EXPECT_EQ(kinds.value("other", json::object()).value("count", 0), 0) << r.report["contacts"];
+  {
+    auto j = openJournal(r);
+    for (const auto& c : j.contacts(j.missions().back().id))
+      EXPECT_NE(c.contact.object.rfind("obstacle/", 0), 0u)
+          << c.contact.robotLink << " touched " << c.contact.object
+          << " at t = " << c.contact.firstTime << " s";
+  }
+  // The chassis never overlapped the crate: the true footprint (0.80 x 0.56 m, sampled every
+  // 2 cm along its edges) at every journaled true pose after the drop stays outside the crate
+  // (where the twin put it, from the injection's log line).
+  const std::string tag = "blocked-aisle: crate 0.4 x ";
+  const auto at = r.stderrText.find(tag);
+  ASSERT_NE(at, std::string::npos) << r.stderrText;
+  double width = 0, cx = 0, cy = 0, dropped = 0;
+  ASSERT_EQ(std::sscanf(r.stderrText.c_str() + at + tag.size(), "%lf m at (%lf, %lf) at t = %lf",
+                        &width, &cx, &cy, &dropped),
+            4)
+      << r.stderrText.substr(at, 120);
+  auto j = openJournal(r);
+  int checked = 0;
+  for (const auto& p : j.poses(j.missions().back().id)) {
+    if (!p.hasTruth || p.simTime < dropped) continue;
+    ++checked;
+    const double c = std::cos(p.truth.yaw), s = std::sin(p.truth.yaw);
+    for (int k = 0; k <= 40; ++k)
+      for (int side = 0; side < 4; ++side) {
+        const double u = -0.5 + k / 40.0;  // along an edge, -0.5 .. 0.5 of its length
+        const double a = side < 2 ? u * 0.80 : (side == 2 ? 0.40 : -0.40);
+        const double b = side < 2 ? (side == 0 ? 0.28 : -0.28) : u * 0.56;
+        const double x = p.truth.x + c * a - s * b, y = p.truth.y + s * a + c * b;
+        EXPECT_FALSE(std::abs(x - cx) < 0.2 && std::abs(y - cy) < 0.5 * width)
+            << "footprint in the crate at t = " << p.simTime << " s, pose (" << p.truth.x << ", "
+            << p.truth.y << ", " << p.truth.yaw << ")";
+      }
+  }
+  EXPECT_GT(checked, 10);
 }
 
 TEST(MissionScenario, LowBatteryReturnsToChargeAndResumes) {
