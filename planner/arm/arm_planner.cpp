@@ -288,44 +288,92 @@ class ClearanceMotionValidator final : public ob::MotionValidator {
   mutable long checks_ = 0;
 };
 
-ob::PlannerPtr makePlanner(const std::string& id, const ob::SpaceInformationPtr& si, double range) {
-  ob::PlannerPtr p;
-  if (id == "RRTConnect" || id.empty()) {
-    auto r = std::make_shared<og::RRTConnect>(si);
-    if (range > 0) r->setRange(range);
-    p = r;
-  } else if (id == "RRT") {
-    auto r = std::make_shared<og::RRT>(si);
-    if (range > 0) r->setRange(range);
-    p = r;
-  } else if (id == "RRTstar") {
-    auto r = std::make_shared<og::RRTstar>(si);
-    if (range > 0) r->setRange(range);
-    p = r;
-  } else if (id == "LazyRRT") {
-    p = std::make_shared<og::LazyRRT>(si);
-  } else if (id == "TRRT") {
-    p = std::make_shared<og::TRRT>(si);
-  } else if (id == "BiTRRT") {
-    p = std::make_shared<og::BiTRRT>(si);
-  } else if (id == "PRM") {
-    p = std::make_shared<og::PRM>(si);
-  } else if (id == "LazyPRM") {
-    p = std::make_shared<og::LazyPRM>(si);
-  } else if (id == "KPIECE1") {
-    p = std::make_shared<og::KPIECE1>(si);
-  } else if (id == "BKPIECE1") {
-    p = std::make_shared<og::BKPIECE1>(si);
-  } else if (id == "LBKPIECE1") {
-    p = std::make_shared<og::LBKPIECE1>(si);
-  } else if (id == "EST") {
-    p = std::make_shared<og::EST>(si);
-  } else if (id == "BiEST") {
-    p = std::make_shared<og::BiEST>(si);
-  } else if (id == "SBL") {
-    p = std::make_shared<og::SBL>(si);
+// splitmix64: well-spread 32-bit seeds from (request seed, stream index).
+std::uint_fast32_t mixSeed(std::uint64_t seed, std::uint64_t stream) {
+  std::uint64_t z = seed + 0x9E3779B97F4A7C15ull * (stream + 1);
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  return static_cast<std::uint_fast32_t>((z ^ (z >> 31)) & 0xFFFFFFFFu);
+}
+
+// The seed of the request being planned in a context: samplers reseed themselves when they see
+// a new generation (whether or not the planner kept them across clear()).
+struct SamplerSeed {
+  bool seeded = false;
+  std::uint64_t seed = 0, generation = 0, nextStream = 0;
+};
+
+// OMPL's uniform sampler of a real vector space, reseeded per seeded request. Stream k of a
+// request (the k-th sampler to draw in it; the order is the planner's, deterministic) uses
+// mixSeed(seed, k + 1).
+class SeededSampler final : public ob::RealVectorStateSampler {
+ public:
+  SeededSampler(const ob::StateSpace* space, std::shared_ptr<SamplerSeed> seed)
+      : ob::RealVectorStateSampler(space), seed_(std::move(seed)) {}
+  void sampleUniform(ob::State* state) override {
+    sync();
+    ob::RealVectorStateSampler::sampleUniform(state);
   }
-  return p;
+  void sampleUniformNear(ob::State* state, const ob::State* near, double distance) override {
+    sync();
+    ob::RealVectorStateSampler::sampleUniformNear(state, near, distance);
+  }
+  void sampleGaussian(ob::State* state, const ob::State* mean, double stdDev) override {
+    sync();
+    ob::RealVectorStateSampler::sampleGaussian(state, mean, stdDev);
+  }
+
+ private:
+  void sync() {
+    if (!seed_->seeded || seen_ == seed_->generation) return;
+    seen_ = seed_->generation;
+    rng_.setLocalSeed(mixSeed(seed_->seed, ++seed_->nextStream));
+  }
+  std::shared_ptr<SamplerSeed> seed_;
+  std::uint64_t seen_ = 0;
+};
+
+// A planner whose own RNG (goal bias, tree selection, ...) can be reseeded: OMPL keeps it in the
+// protected member rng_ of most geometric planners.
+template <class P>
+class Reseedable final : public P {
+ public:
+  explicit Reseedable(const ob::SpaceInformationPtr& si) : P(si) {}
+  void reseed(std::uint_fast32_t s) { this->rng_.setLocalSeed(s); }
+};
+
+// The planner and how to reseed its own RNG (empty for planners without one).
+struct MadePlanner {
+  ob::PlannerPtr planner;
+  std::function<void(std::uint_fast32_t)> reseed;
+};
+
+template <class P>
+MadePlanner makeReseedable(const ob::SpaceInformationPtr& si, double range, bool hasRange) {
+  auto r = std::make_shared<Reseedable<P>>(si);
+  if constexpr (requires(P & q) { q.setRange(1.0); }) {
+    if (hasRange && range > 0) r->setRange(range);
+  }
+  Reseedable<P>* raw = r.get();
+  return {r, [raw](std::uint_fast32_t s) { raw->reseed(s); }};
+}
+
+MadePlanner makePlanner(const std::string& id, const ob::SpaceInformationPtr& si, double range) {
+  if (id == "RRTConnect" || id.empty()) return makeReseedable<og::RRTConnect>(si, range, true);
+  if (id == "RRT") return makeReseedable<og::RRT>(si, range, true);
+  if (id == "RRTstar") return makeReseedable<og::RRTstar>(si, range, true);
+  if (id == "LazyRRT") return makeReseedable<og::LazyRRT>(si, range, false);
+  if (id == "TRRT") return makeReseedable<og::TRRT>(si, range, false);
+  if (id == "BiTRRT") return {std::make_shared<og::BiTRRT>(si), {}};
+  if (id == "PRM") return makeReseedable<og::PRM>(si, range, false);
+  if (id == "LazyPRM") return {std::make_shared<og::LazyPRM>(si), {}};
+  if (id == "KPIECE1") return makeReseedable<og::KPIECE1>(si, range, false);
+  if (id == "BKPIECE1") return makeReseedable<og::BKPIECE1>(si, range, false);
+  if (id == "LBKPIECE1") return makeReseedable<og::LBKPIECE1>(si, range, false);
+  if (id == "EST") return makeReseedable<og::EST>(si, range, false);
+  if (id == "BiEST") return makeReseedable<og::BiEST>(si, range, false);
+  if (id == "SBL") return makeReseedable<og::SBL>(si, range, false);
+  return {};
 }
 
 // OMPL objects built once per (checker, scene version, group, planner, options) and reused by
@@ -346,6 +394,8 @@ struct OmplContext {
   // certification is then discrete).
   std::shared_ptr<ClearanceMotionValidator> certifier;
   ob::PlannerPtr planner;
+  std::function<void(std::uint_fast32_t)> reseedPlanner;  // empty: the planner has no own RNG
+  std::shared_ptr<SamplerSeed> seed = std::make_shared<SamplerSeed>();
 };
 
 struct GroupInfo {
@@ -707,8 +757,14 @@ MotionPlanResponse ArmPlanner::plan(const MotionPlanRequest& req, CollisionWorks
         c.si->setMotionValidator(c.motion);
       }
     }
+    // Seeded requests reseed the space's samplers (every planner's samples come from them).
+    c.space->setStateSamplerAllocator([seed = c.seed](const ob::StateSpace* space) {
+      return std::make_shared<SeededSampler>(space, seed);
+    });
     c.si->setup();
-    c.planner = makePlanner(req.planner_id, c.si, options_.range);
+    MadePlanner made = makePlanner(req.planner_id, c.si, options_.range);
+    c.planner = std::move(made.planner);
+    c.reseedPlanner = std::move(made.reseed);
     if (!c.planner) {
       return fail(PlanErrorCode::kPlanningFailed, "unknown planner_id '" + req.planner_id + "'",
                   t0);
@@ -719,6 +775,14 @@ MotionPlanResponse ArmPlanner::plan(const MotionPlanRequest& req, CollisionWorks
   }
   ctx->validity->reset(ws, req.start_state, qo);
   if (ctx->certifier) ctx->certifier->reset(ws, req.start_state, qo);
+  {
+    SamplerSeed& sd = *ctx->seed;
+    ++sd.generation;
+    sd.seeded = req.seed.has_value();
+    sd.seed = req.seed.value_or(0);
+    sd.nextStream = 0;
+    if (sd.seeded && ctx->reseedPlanner) ctx->reseedPlanner(mixSeed(sd.seed, 0));
+  }
   const auto& space = ctx->space;
   const auto& si = ctx->si;
   const ob::MotionValidatorPtr& mv = si->getMotionValidator();
@@ -870,13 +934,24 @@ MotionPlanResponse ArmPlanner::plan(const MotionPlanRequest& req, CollisionWorks
   prof.solved_direct = direct;
   double solveTime = 0;
   int retries = 0;  // extra attempts after a path failed certification
+  // max_state_checks: the collision queries made from here on (OMPL's search, every attempt).
+  auto searchChecks = [&] {
+    return ctx->validity->checks() + (ctx->certifier ? ctx->certifier->checks() : 0);
+  };
+  const long checksAtSearch = searchChecks();
+  bool budgetHit = false;
+  auto checksOverBudget = [&] {
+    if (searchChecks() - checksAtSearch < req.max_state_checks) return false;
+    budgetHit = true;
+    return true;
+  };
   for (int attempt = 0; !direct && attempt < req.num_planning_attempts; ++attempt) {
     if (cancellable && cancelled()) {
       ctx->planner->clear();
       return preempted(attempt == 0 ? "before the OMPL search" : "between planning attempts");
     }
     const double left = std::chrono::duration<double>(deadline - Clock::now()).count();
-    if (left <= 0) break;
+    if (left <= 0 || budgetHit) break;
     const auto tSolve = Clock::now();
     auto pdef = std::make_shared<ob::ProblemDefinition>(si);
     ob::ScopedState<> st(space);
@@ -904,10 +979,14 @@ MotionPlanResponse ArmPlanner::plan(const MotionPlanRequest& req, CollisionWorks
     const double budget = left / (req.num_planning_attempts - attempt);
     // The caller's cancellation is polled inside OMPL's loop through the termination condition
     // (evaluated on this thread at every iteration; no helper thread).
-    const ob::PlannerStatus status = cancellable ? planner->solve(ob::plannerOrTerminationCondition(
-                                                       ob::timedPlannerTerminationCondition(budget),
-                                                       ob::PlannerTerminationCondition(cancelled)))
-                                                 : planner->solve(budget);
+    ob::PlannerTerminationCondition ptc = ob::timedPlannerTerminationCondition(budget);
+    if (cancellable)
+      ptc = ob::plannerOrTerminationCondition(ptc, ob::PlannerTerminationCondition(cancelled));
+    if (req.max_state_checks > 0) {
+      ptc = ob::plannerOrTerminationCondition(
+          ptc, ob::PlannerTerminationCondition([&] { return checksOverBudget(); }));
+    }
+    const ob::PlannerStatus status = planner->solve(ptc);
     solveTime += std::chrono::duration<double>(Clock::now() - tSolve).count();
     // A cancelled request wants no answer, not even one found just before the stop.
     if (cancellable && cancelled()) {
@@ -951,6 +1030,9 @@ MotionPlanResponse ArmPlanner::plan(const MotionPlanRequest& req, CollisionWorks
     if (req.num_planning_attempts == 1) break;
   }
   ctx->planner->clear();  // drop the trees now, not at the next request
+  if (budgetHit && best.error_code == PlanErrorCode::kTimedOut)
+    best.message = "no solution within max_state_checks (" + std::to_string(req.max_state_checks) +
+                   " collision queries)";
   prof.solve = std::max(0.0, solveTime);
   // Goal states known free: the checked goals and the deferred IK solutions found free.
   best.goal_states =

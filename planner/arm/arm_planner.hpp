@@ -5,8 +5,10 @@
 // OMPL headers stay in the .cpp (pimpl-free: the planner keeps no OMPL state between calls).
 
 #include <atomic>
+#include <cstdint>
 #include <functional>
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -61,6 +63,16 @@ struct MotionPlanRequest {
   // in. cancel is called from the planning thread; cancel_flag may be set from any thread.
   std::function<bool()> cancel;
   const std::atomic<bool>* cancel_flag = nullptr;
+  // Reproducible sampling (fiore addition): when set, OMPL's state samples for this request are
+  // drawn from a generator seeded with this value (reseeded at the start of every request; no
+  // process-wide state), so the same request on the same scene gives the same path whatever
+  // ran before. Unset (default): OMPL's process-wide seed stream, as before. A search that ends
+  // on allowed_planning_time still depends on the machine's speed: see max_state_checks.
+  std::optional<std::uint64_t> seed;
+  // > 0: the OMPL search also stops (TIMED_OUT) after this many collision queries (states plus
+  // edges' states) in solve(), whichever of it and allowed_planning_time comes first: with a
+  // seed, a budget that binds before the clock makes even failures reproducible. 0 = no limit.
+  long max_state_checks = 0;
 };
 
 struct JointTrajectoryPoint {

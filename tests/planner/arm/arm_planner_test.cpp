@@ -389,3 +389,99 @@ TEST(ArmPlanner, CertificationCatchesWhatCoarseEdgesMiss) {
 
 }  // namespace
 }  // namespace fiore::planner
+
+namespace fiore::planner {
+namespace {
+
+bool samePath(const MotionPlanResponse& a, const MotionPlanResponse& b) {
+  if (a.path.size() != b.path.size()) return false;
+  for (std::size_t k = 0; k < a.path.size(); ++k) {
+    if (a.path[k] != b.path[k]) return false;  // bit-identical, not approximately equal
+  }
+  return true;
+}
+
+// MotionPlanRequest::seed: the same seeded request gives the bit-identical path whatever was
+// planned in between (unseeded and other-seed requests on the same cached OMPL context, which
+// keeps its planner and samplers), for RRTConnect (samples only) and KPIECE1 (its own RNG too);
+// other seeds give other searches. The search (OMPL, no straight edge) must really sample:
+// problems whose raw path has more than two waypoints are counted and required.
+TEST(ArmPlanner, SeededRequestsRepeatBitIdentically) {
+  const auto& f = fixture();
+  const ArmPlanner search(f.spheres, ArmPlannerOptions{},
+                          closedFormIk(robots::ArmKinematics(testWorld().robot.arm)));
+  auto ws = f.spheres->makeWorkspace();
+  for (const char* id : {"RRTConnect", "KPIECE1"}) {
+    int sampled = 0, differs = 0;
+    for (std::size_t i = 3; i < problems().size() && sampled < 6; i += 11) {
+      MotionPlanRequest req = problems()[i].request;
+      req.planner_id = id;
+      req.allowed_planning_time = 5.0;  // far beyond what these need: no search hits the clock
+      req.seed = 1234 + i;
+      const auto a = search.plan(req, *ws);
+      if (a.error_code != PlanErrorCode::kSuccess || a.profile.initial_waypoints <= 2) continue;
+      ++sampled;
+      MotionPlanRequest other = req;
+      other.seed.reset();
+      (void)search.plan(other, *ws);  // advances the process-wide stream and the samplers
+      other.seed = 99 + i;
+      const auto c = search.plan(other, *ws);
+      const auto b = search.plan(req, *ws);
+      ASSERT_EQ(b.error_code, PlanErrorCode::kSuccess) << id << " " << i << ": " << b.message;
+      EXPECT_TRUE(samePath(a, b)) << id << " problem " << i << ": same seed, other path";
+      EXPECT_EQ(a.profile.initial_waypoints, b.profile.initial_waypoints) << id << " " << i;
+      EXPECT_EQ(a.profile.initial_length, b.profile.initial_length) << id << " " << i;
+      EXPECT_EQ(a.profile.state_checks, b.profile.state_checks) << id << " " << i;
+      if (c.error_code != PlanErrorCode::kSuccess || !samePath(a, c) ||
+          c.profile.state_checks != a.profile.state_checks)
+        ++differs;
+    }
+    EXPECT_GE(sampled, 3) << id << ": too few problems needed a sampled search";
+    EXPECT_GE(differs, 1) << id << ": another seed never changed the search";
+  }
+}
+
+// max_state_checks: the search stops after that many collision queries with TIMED_OUT and a
+// message naming the budget, long before the clock; the same seed and budget repeat the same
+// outcome; a generous budget changes nothing against no budget (same seed). RRT with a short
+// extension range, so the searches take many iterations (the budget is polled between them).
+TEST(ArmPlanner, StateCheckBudgetStopsTheSearchReproducibly) {
+  const auto& f = fixture();
+  ArmPlannerOptions o;
+  o.range = 0.05;
+  const ArmPlanner search(f.spheres, o, closedFormIk(robots::ArmKinematics(testWorld().robot.arm)));
+  auto ws = f.spheres->makeWorkspace();
+  int sampled = 0;
+  long most = 0;
+  for (std::size_t i = 0; i < problems().size() && sampled < 4; i += 3) {
+    MotionPlanRequest req = problems()[i].request;
+    req.allowed_planning_time = 10.0;
+    req.planner_id = "RRT";
+    req.seed = 7 + i;
+    const auto free = search.plan(req, *ws);
+    if (free.error_code != PlanErrorCode::kSuccess) continue;
+    most = std::max(most, free.profile.state_checks);
+    if (free.profile.state_checks < 1000) continue;
+    ++sampled;
+    MotionPlanRequest roomy = req;
+    roomy.max_state_checks = 100 * free.profile.state_checks;
+    const auto r = search.plan(roomy, *ws);
+    ASSERT_EQ(r.error_code, PlanErrorCode::kSuccess) << r.message;
+    EXPECT_TRUE(samePath(free, r)) << i;
+    MotionPlanRequest tight = req;
+    tight.max_state_checks = free.profile.state_checks / 10;
+    const auto t1 = search.plan(tight, *ws);
+    const auto t2 = search.plan(tight, *ws);
+    EXPECT_EQ(t1.error_code, PlanErrorCode::kTimedOut) << i;
+    EXPECT_NE(t1.message.find("max_state_checks"), std::string::npos) << t1.message;
+    EXPECT_LT(t1.planning_time, 2.0);
+    EXPECT_EQ(t1.error_code, t2.error_code);
+    EXPECT_EQ(t1.profile.state_checks, t2.profile.state_checks);
+    // The budget binds within one OMPL iteration: a handful of edges past it at most.
+    EXPECT_LT(t1.profile.state_checks, free.profile.state_checks / 2);
+  }
+  EXPECT_GE(sampled, 2) << "searches needed at most " << most << " collision queries";
+}
+
+}  // namespace
+}  // namespace fiore::planner
