@@ -22,6 +22,7 @@
 #include "planner/arm/closed_form_ik.hpp"
 #include "planner/collision/checker.hpp"
 #include "planner/collision/scene.hpp"
+#include "planner/collision/sphere_checker.hpp"
 #include "robots/robot_description.hpp"
 #include "worlds/world.hpp"
 
@@ -108,6 +109,7 @@ struct Harvester::Impl {
   Eigen::VectorXd qHome, qDrop;
   HarvestStats st;
   int forcedLeft = 0;
+  std::uint64_t planCounter = 0;  // arm plans requested: with opt.seed, each plan's OMPL seed
   std::string currentPlant;
   std::string lastPlanFailure;
   std::vector<planner::SceneObject> mapObjects;  // the greenhouse without flowers
@@ -181,11 +183,12 @@ struct Harvester::Impl {
         !(opt.accelerationScaling > 0 && opt.accelerationScaling <= 1) ||
         opt.preGraspCandidates < 1 || !(std::abs(opt.graspDepth) <= 0.05) ||
         !(opt.graspForce > 0 && opt.graspForce <= 40) ||
-        !(opt.holdForce > 0 && opt.holdForce <= 40))
+        !(opt.holdForce > 0 && opt.holdForce <= 40) || opt.planningChecks < 0)
       throw Error(
           ErrorCode::kInvalidArgument, kSrc, "options",
           "viewpoints >= 1, retries >= 0, timeouts > 0, scalings in (0, 1], "
-          "preGraspCandidates >= 1, |graspDepth| <= 0.05 m, grasp/hold forces in (0, 40] N");
+          "preGraspCandidates >= 1, |graspDepth| <= 0.05 m, grasp/hold forces in (0, 40] N, "
+          "planningChecks >= 0");
     forcedLeft = opt.forcedPlannerTimeouts;
     pedParams.cut_from_flower = opt.cutFromFlower;
     model = std::make_shared<const Model>(R.model);
@@ -218,7 +221,15 @@ struct Harvester::Impl {
 
   void setScene(planner::ScenePtr s) {
     scene = std::move(s);
-    checker = planner::makeFclChecker(scene);
+    if (opt.sphereChecker) {
+      // FCL's answers (every flagged pair confirmed on the exact geometry), the spheres'
+      // clearance bounds for the planner's edges (conservative advancement).
+      planner::SphereCheckerOptions so;
+      so.exactConfirm = true;
+      checker = planner::makeSphereChecker(scene, so);
+    } else {
+      checker = planner::makeFclChecker(scene);
+    }
     ws = checker->makeWorkspace();
     // The straight joint edge first: when free it is also the fastest motion to the goal.
     planner::ArmPlannerOptions po;
@@ -423,6 +434,7 @@ struct Harvester::Impl {
                      double* planningMs) {
     std::string reason;
     double planningTime = opt.planningTime;
+    long planningChecks = opt.planningChecks;
     for (int attempt = 0; attempt <= opt.maxReplan; ++attempt) {
       planner::MotionPlanRequest req;
       req.start_state = state();
@@ -432,6 +444,9 @@ struct Harvester::Impl {
       req.max_velocity_scaling_factor = opt.velocityScaling;
       req.max_acceleration_scaling_factor = opt.accelerationScaling;
       req.allowed = allowed;
+      // Reproducible: the n-th plan of a harvester seeded with s samples from (s, n).
+      req.seed = (static_cast<std::uint64_t>(opt.seed) << 32) + planCounter++;
+      req.max_state_checks = planningChecks;
       if (attempt > 0 && !currentPlant.empty()) {
         // Re-plan with the current plant's leaves passable: they yield in the greenhouse, the
         // contact is recorded as plant damage.
@@ -463,13 +478,16 @@ struct Harvester::Impl {
         case planner::PlanErrorCode::kTimedOut:
           ++st.planTimeouts;
           reason = "plan_timeout";
-          planningTime *= 2;  // a narrow passage: the re-plan gets twice the time (wall only)
+          planningTime *= 2;    // a narrow passage: the re-plan gets twice the time (wall only)
+          planningChecks *= 2;  // and twice the collision-query budget
           break;
         case planner::PlanErrorCode::kNoIkSolution: reason = "no_ik"; break;
         default: reason = "plan_failed"; break;
       }
       log::debug("harvest: plan attempt " + std::to_string(attempt) +
-                 " failed: " + planner::toString(res.error_code) + " " + res.message);
+                 " failed: " + planner::toString(res.error_code) + " " + res.message + " (" +
+                 std::to_string(res.profile.state_checks) + " collision queries, " +
+                 std::to_string(ms) + " ms)");
     }
     return reason;
   }
@@ -1403,6 +1421,22 @@ struct Harvester::Impl {
       cutOk = cutOk || robot.cutter().cutCount() > before;
       if (!cutOk) robot.clock().sleep(0.15);
     }
+    // No cut, yet the jaws still hold the flower: it may already be off its stem (torn on the
+    // approach or by the closing jaws: the blade then finds no peduncle; measured in the default
+    // mission: every cut_failed flower lay on the floor at the end, released by the jaws). Back
+    // out with the gentle grasp: a flower still on its stem slips out of the jaws (or tears
+    // off, and is carried like a cut one); one still held after the retreat is free.
+    bool freeInJaws = false;
+    if (!cutOk && robot.gripper().holdingObject()) {
+      setPhase("retreat");
+      straightTo(Eigen::Translation3d(-dPre * X_Grasp.linear().col(2)) * X_Grasp, leaves, nullptr,
+                 false);
+      freeInJaws = robot.gripper().holdingObject();
+      log::debug(
+          "harvest: " + a.label + " cut not seen, jaws " +
+          (freeInJaws ? "still holding after the retreat: carried" : "empty after the retreat"));
+      cutOk = freeInJaws;
+    }
     // Severed: the flower hangs on the jaws alone, squeezing harder can no longer load its stem.
     if (cutOk) {
       robot.gripper().close(opt.holdForce);
@@ -1423,9 +1457,11 @@ struct Harvester::Impl {
     // Back out farther than the pre-grasp when the line is free: from 8 cm the first steps of
     // any joint move toward the box swing the blade into the plant's leaves or stem, so the
     // move could not be the straight joint edge (measured: a sampled path about twice as long).
+    // (A flower found free after a failed cut is already at the pre-grasp.)
     if (!straightTo(Eigen::Translation3d(-(dPre + 0.12) * X_Grasp.linear().col(2)) * X_Grasp,
                     leaves, nullptr, false)
-             .empty())
+             .empty() &&
+        !freeInJaws)
       straightTo(Eigen::Translation3d(-dPre * X_Grasp.linear().col(2)) * X_Grasp, leaves, nullptr,
                  false);
 

@@ -53,8 +53,9 @@ struct HarvestOptions {
   // Pre-grasp candidates (approach directions whose straight approach is clear) tried in turn
   // when planning to one fails (>= 1).
   int preGraspCandidates = 3;
-  // Kept for the published contract; NOT honoured yet: OMPL's RNG is process-wide and can only
-  // be seeded before its first use, so runs are not bit-reproducible.
+  // Seeds the arm planner: the n-th plan request of this harvester samples from (seed, n)
+  // (MotionPlanRequest::seed), so the same world, seed and options repeat the same plans as
+  // long as no search ends on the wall clock (a planning timeout under load still can).
   unsigned seed = 1;
   // Close views from pre-approach poses (tool in the grasp orientation expected from the stem,
   // flower in view; see harvester.cpp alignedViews), the eta viewpoints only when none is
@@ -76,6 +77,19 @@ struct HarvestOptions {
   // runs before), ripe in the box 32 instead of 34 of 42 (2 more dropped in transit). Off until
   // measured on the default mission.
   bool smallBloomsAsObstacles = false;
+  // The collision checker of the planner's scene: false = FCL; true = the sphere checker with
+  // every flagged pair confirmed by FCL (the same answers) whose clearance bounds let the
+  // planner skip edge states certified free (planner/collision/sphere_checker.hpp). Scenario
+  // worlds (seeds 11, 23): arm planning 142 + 225 ms wall instead of 2931 + 4699 ms, the same
+  // outcomes; but the default mission ran 3x slower in wall time (x0.9 real time after 4 of 40
+  // plants): the checker is rebuilt with every scene change (2-3 per flower) and its world
+  // distance field spans the greenhouse. Off until the field is limited to the arm's reach.
+  bool sphereChecker = false;
+  // > 0: every arm plan's OMPL search also ends after this many collision queries
+  // (MotionPlanRequest::max_state_checks; reported as a timeout, re-planned as one), with
+  // planningTime kept as a wall-clock backstop. With a budget that binds before the clock,
+  // seeded harvests repeat even on a loaded machine. 0 (default): the clock alone.
+  long planningChecks = 0;
 };
 
 struct FlowerAttempt {

@@ -7,8 +7,3 @@ fiore_add_gtest(fiore_tests_coordinator_harvest_scenario LABELS scenario
   LIBS fiore::coordinator_harvest fiore::twin fiore::planner_base fiore::planner_arm
        fiore::worlds fiore::opencv
   TIMEOUT 300)
-# OMPL's process-wide RNG is seeded by the scenario test (repeatable runs): OMPL for that only.
-find_package(ompl REQUIRED)
-target_include_directories(fiore_tests_coordinator_harvest_scenario SYSTEM PRIVATE
-  ${OMPL_INCLUDE_DIRS})
-target_link_libraries(fiore_tests_coordinator_harvest_scenario PRIVATE ${OMPL_LIBRARIES})

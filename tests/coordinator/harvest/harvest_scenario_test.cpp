@@ -3,7 +3,6 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
-#include <ompl/util/RandomNumbers.h>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -24,13 +23,12 @@
 namespace fiore::coordinator {
 namespace {
 
-// OMPL's RNG is process-wide and can be seeded once, before any planner exists: seeded at static
-// initialization so a run is repeatable (FIORE_HARVEST_OMPL_SEED overrides the seed).
-const bool kOmplSeeded = [] {
+// The harvester's planner seed (HarvestOptions::seed; every plan request is seeded from it):
+// FIORE_HARVEST_OMPL_SEED overrides the tests' default 7 (dev loop: other seeds, same worlds).
+unsigned plannerSeed() {
   const char* e = std::getenv("FIORE_HARVEST_OMPL_SEED");
-  ompl::RNG::setSeed(e ? static_cast<std::uint_fast32_t>(std::strtoul(e, nullptr, 10)) : 7u);
-  return true;
-}();
+  return e ? static_cast<unsigned>(std::strtoul(e, nullptr, 10)) : 7u;
+}
 
 const robots::RobotDescription& description() {
   static const robots::RobotDescription r = robots::loadRobotDescription();
@@ -131,7 +129,11 @@ struct Outcome {
 struct RunConfig {
   std::uint64_t seed = 11;
   int plantIndex = -1;  // -1: the plant with the most ripe flowers facing its stop
-  HarvestOptions options;
+  HarvestOptions options = [] {
+    HarvestOptions o;
+    o.seed = plannerSeed();
+    return o;
+  }();
   int dropPeriod = 0;
   bool survey = true;
   Vec3 baseError = Vec3(0.01, -0.008, 0.004);  // x, y, yaw of the estimate
@@ -182,6 +184,7 @@ Outcome run(const RunConfig& rc) {
   // Measurement switch (dev loop): FIORE_HARVEST_NO_VIA=1 plans every joint move as before.
   if (std::getenv("FIORE_HARVEST_NO_VIA")) options.viaMoves = false;
   if (std::getenv("FIORE_HARVEST_SMALL_OBSTACLES")) options.smallBloomsAsObstacles = true;
+  if (const char* e = std::getenv("FIORE_HARVEST_SPHERES")) options.sphereChecker = e[0] == '1';
   Harvester h(ri, R, known, options, estimate);
   place(stop->X_MapBase);
   tw.advance(0.1);
@@ -379,6 +382,45 @@ TEST(HarvestScenario, HarvestsRipeFlowersWithPerceptionInTheLoop) {
   EXPECT_LE(torn, 4);
 }
 
+// HarvestOptions::seed makes a harvest repeatable: the same world and seed give the same
+// attempts (outcome, reason, grasp attempts, robot-clock times), the same plan counts and the
+// same flowers in the box (twin). Searches end on a collision-query budget (planningChecks)
+// with a generous wall-clock backstop, so a loaded machine does not change them (with the clock
+// alone, 1 s, a loaded CI machine timed out 3-4 plans per run and the runs differed). Another
+// seed changes the plans (the sampled paths, hence the robot-clock times), printed only.
+TEST(HarvestScenario, SameSeedRepeatsTheHarvest) {
+  RunConfig rc;
+  rc.seed = 23;
+  rc.survey = false;
+  rc.options.seed = 5;
+  rc.options.planningChecks = 20000;
+  rc.options.planningTime = 30.0;
+  const Outcome a = run(rc);
+  const Outcome b = run(rc);
+  ASSERT_FALSE(a.attemptsList.empty());
+  ASSERT_EQ(a.attemptsList.size(), b.attemptsList.size());
+  for (std::size_t k = 0; k < a.attemptsList.size(); ++k) {
+    const FlowerAttempt &x = a.attemptsList[k], &y = b.attemptsList[k];
+    EXPECT_EQ(x.label, y.label);
+    EXPECT_EQ(x.result, y.result) << x.label;
+    EXPECT_EQ(x.reason, y.reason) << x.label;
+    EXPECT_EQ(x.attempts, y.attempts) << x.label;
+    EXPECT_EQ(x.startTime, y.startTime) << x.label;
+    EXPECT_EQ(x.endTime, y.endTime) << x.label;
+    EXPECT_EQ(x.p_Map_Cut, y.p_Map_Cut) << x.label;
+  }
+  EXPECT_EQ(a.stats.plans, b.stats.plans);
+  EXPECT_EQ(a.stats.planFailures, b.stats.planFailures);
+  EXPECT_EQ(a.ripeInBox, b.ripeInBox);
+  EXPECT_EQ(a.torn, b.torn);
+  EXPECT_EQ(a.armSeconds, b.armSeconds);
+  rc.options.seed = 6;
+  const Outcome c = run(rc);
+  std::printf("seed 5: arm %.3f s, %d in box; seed 6: arm %.3f s, %d in box\n", a.armSeconds,
+              a.ripeInBox, c.armSeconds, c.ripeInBox);
+  EXPECT_EQ(c.wrongInBox, 0);
+}
+
 TEST(HarvestScenario, SurveyFromTheStopFindsThePlantsFlowers) {
   RunConfig rc;
   rc.seed = 11;
@@ -492,8 +534,9 @@ TEST(HarvestScenario, RejectsBadGraspOptions) {
   twin::Twin tw(R, world, {});
   twin::TwinRobot robot(tw);
   auto estimate = [&]() { return tw.basePose(); };
-  for (int k = 0; k < 7; ++k) {
+  for (int k = 0; k < 8; ++k) {
     HarvestOptions o;
+    if (k == 7) o.planningChecks = -1;
     if (k == 0) o.preGraspCandidates = 0;
     if (k == 1) o.graspDepth = 0.2;
     if (k == 2) o.graspDepth = std::numeric_limits<double>::quiet_NaN();
