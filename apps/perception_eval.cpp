@@ -473,6 +473,7 @@ EvalReport runEval(const EvalOptions& o) {
           const perception::View pv = close ? perception::View::kClose : perception::View::kFar;
           perception::DetectionResult dr = run.detector.detect(frame.color, pv);
           std::vector<std::optional<perception::FlowerLocation>> locs;
+          std::vector<std::string> fruitInfo;  // FIORE_EVAL_DEBUG: the fruit cue's measures
           cv::Mat map;
           if (run.refine) {
             // fiore: merge pieces of one bloom, reject blooms too small for a male flower. One
@@ -485,6 +486,12 @@ EvalReport runEval(const EvalOptions& o) {
             for (auto& ld : refined) {
               dr.detections.push_back(std::move(ld.detection));
               locs.push_back(ld.location);
+              char buf[96] = "";
+              if (ld.fruit)
+                std::snprintf(buf, sizeof buf, " truncated fruit %d r %.1f mm gap %.0f mm px %d",
+                              ld.fruit->found, 1000 * ld.fruit->radius, 1000 * ld.fruit->depth_gap,
+                              ld.fruit->pixels);
+              fruitInfo.emplace_back(buf);
             }
           } else {
             locs =
@@ -527,19 +534,21 @@ EvalReport runEval(const EvalOptions& o) {
             // match; `located` lets the scoring report the located rate beside.
             s.positive = close ? d.ripe : d.type != perception::FlowerType::kSmall;
             s.located = locs[i].has_value();
-            if (evalDebug && !s.positive && best != votes.end() && truth[best->first].ripe)
+            if (evalDebug && !s.positive && best != votes.end() &&
+                (truth[best->first].ripe || (i < fruitInfo.size() && !fruitInfo[i].empty())))
               std::fprintf(
                   stderr,
-                  "s%llu %s view %d %s NEG area %d -> %s votes %d ripe_frac %.2f id_frac %.2f "
-                  "type %d bbox %d,%d %dx%d\n",
+                  "s%llu %s view %d %s NEG area %d -> %s (%s) votes %d ripe_frac %.2f id_frac %.2f "
+                  "type %d bbox %d,%d %dx%d%s\n",
                   static_cast<unsigned long long>(seed), worlds::toString(modes[w]), vi,
                   run.detector.config().name.c_str(), d.area, truth[best->first].id.c_str(),
-                  best->second, d.ripe_fraction, d.identified_fraction, static_cast<int>(d.type),
-                  d.bbox.x, d.bbox.y, d.bbox.width, d.bbox.height);
+                  worlds::toString(truth[best->first].type), best->second, d.ripe_fraction,
+                  d.identified_fraction, static_cast<int>(d.type), d.bbox.x, d.bbox.y, d.bbox.width,
+                  d.bbox.height, i < fruitInfo.size() ? fruitInfo[i].c_str() : "");
             if (evalDebug && s.positive && best != votes.end())
               std::fprintf(stderr,
                            "s%llu %s view %d %s det area %d -> %s (%s) votes %d dist %.2f bbox "
-                           "%d,%d %dx%d at %s\n",
+                           "%d,%d %dx%d at %s%s\n",
                            static_cast<unsigned long long>(seed), worlds::toString(modes[w]), vi,
                            run.detector.config().name.c_str(), d.area,
                            truth[best->first].id.c_str(), worlds::toString(truth[best->first].type),
@@ -549,7 +558,8 @@ EvalReport runEval(const EvalOptions& o) {
                                       std::to_string(locs[i]->p_Camera_Flower.y()) + "," +
                                       std::to_string(locs[i]->p_Camera_Flower.z()))
                                          .c_str()
-                                   : "none");
+                                   : "none",
+                           i < fruitInfo.size() ? fruitInfo[i].c_str() : "");
             if (locs[i]) {
               s.center = X_Map_Color * locs[i]->p_Camera_Flower;
               s.centreCorrected = X_Map_Color * perception::flowerCentre(*locs[i], peds[i]);

@@ -3,6 +3,7 @@
 add_library(fiore_perception
   color.cpp
   depth_split.cpp
+  fruit.cpp
   localization.cpp
   peduncle.cpp
   pipeline.cpp

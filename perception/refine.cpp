@@ -24,6 +24,7 @@ void RefineParams::validate() const {
     bad("max_major_axis", "must be finite and >= 0");
   if (!(std::isfinite(split_axis) && split_axis > 0)) bad("split_axis", "must be finite and > 0");
   if (split_depth) depth_split.validate();
+  if (fruit_cue) fruit.validate();
 }
 
 namespace {
@@ -215,9 +216,17 @@ std::vector<LocatedDetection> refineDetections(std::vector<Detection> dets, cons
       // (a margin of 2 px: the colour stage's clean-up may shave the outermost pixels)
       const bool truncated =
           b.x <= 2 || b.y <= 2 || b.br().x >= f.color.cols - 2 || b.br().y >= f.color.rows - 2;
+      ld.truncated = truncated;
       if (!truncated && !ld.occluded && ld.major_axis < rp.min_major_axis) {
         ld.detection.type = FlowerType::kSmall;
         ld.detection.ripe = false;
+      }
+      if (truncated && rp.fruit_cue) {
+        ld.fruit = findFruit(ld.detection, *ld.location, f, map, index, rp.fruit);
+        if (ld.fruit->found) {
+          ld.detection.type = FlowerType::kSmall;
+          ld.detection.ripe = false;
+        }
       }
     }
     out.push_back(std::move(ld));

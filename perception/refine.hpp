@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "perception/depth_split.hpp"
+#include "perception/fruit.hpp"
 #include "perception/localization.hpp"
 #include "perception/types.hpp"
 
@@ -32,6 +33,11 @@ struct RefineParams {
   // in front of another) are cut into one detection per surface (depth_split.hpp).
   bool split_depth = true;
   DepthSplitParams depth_split;
+  // A bloom cut by the image border gets no size verdict; with fruit_cue, one with the
+  // female's fruit beside it (fruit.hpp: a thick green region adjacent to the bloom at its
+  // depth) is marked kSmall and not ripe.
+  bool fruit_cue = true;
+  FruitParams fruit;
   // Throws fiore::Error(kInvalidArgument) naming the field that is out of range.
   void validate() const;
 };
@@ -43,6 +49,9 @@ struct LocatedDetection {
   // Cut from a detection by a depth jump and not its nearest surface: partly hidden by a
   // nearer bloom, so (as for a bloom cut by the image border) its size is not judged.
   bool occluded = false;
+  bool truncated = false;  // cut by the image border (2 px margin): no size verdict
+  // Fruit cue (RefineParams::fruit_cue), looked for on truncated located detections only.
+  std::optional<FruitResult> fruit;
 };
 
 // Splits by depth (when rp.split_depth), localizes, merges and size-checks one frame's

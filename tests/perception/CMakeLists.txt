@@ -10,6 +10,7 @@ fiore_add_gtest(fiore_tests_perception
     test_depth_split.cpp
     test_touching_centre.cpp
     test_roi_determinism.cpp
+    test_fruit.cpp
   LIBS fiore::perception)
 
 # The evaluation harness' scoring (apps/perception_eval): pure, no rendering.
