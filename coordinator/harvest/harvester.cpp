@@ -107,8 +107,14 @@ struct Harvester::Impl {
   std::map<std::string, std::vector<Vec3>> surveyedSmall;
   std::map<std::string, int> labelCount;
   Eigen::VectorXd qHome, qDrop;
+  // The trajectories executed since the arm was last at home, to retrace them backwards when
+  // planning home fails (the base must never drive with the arm out among the plants).
+  std::vector<planner::JointTrajectory> sinceHome;
+  bool sinceHomeComplete = false;  // the record starts at home (false: not yet, or a move broke)
+  bool retracing = false;
   HarvestStats st;
   int forcedLeft = 0;
+  int forcedSafeLeft = 0;         // HarvestOptions::forcedSafeStatePlanFailures still to inject
   std::uint64_t planCounter = 0;  // arm plans requested: with opt.seed, each plan's OMPL seed
   std::string currentPlant;
   std::string lastPlanFailure;
@@ -183,13 +189,15 @@ struct Harvester::Impl {
         !(opt.accelerationScaling > 0 && opt.accelerationScaling <= 1) ||
         opt.preGraspCandidates < 1 || !(std::abs(opt.graspDepth) <= 0.05) ||
         !(opt.graspForce > 0 && opt.graspForce <= 40) ||
-        !(opt.holdForce > 0 && opt.holdForce <= 40) || opt.planningChecks < 0)
+        !(opt.holdForce > 0 && opt.holdForce <= 40) || opt.planningChecks < 0 ||
+        opt.forcedSafeStatePlanFailures < 0)
       throw Error(
           ErrorCode::kInvalidArgument, kSrc, "options",
           "viewpoints >= 1, retries >= 0, timeouts > 0, scalings in (0, 1], "
           "preGraspCandidates >= 1, |graspDepth| <= 0.05 m, grasp/hold forces in (0, 40] N, "
           "planningChecks >= 0");
     forcedLeft = opt.forcedPlannerTimeouts;
+    forcedSafeLeft = opt.forcedSafeStatePlanFailures;
     pedParams.cut_from_flower = opt.cutFromFlower;
     model = std::make_shared<const Model>(R.model);
     for (auto& obj : planner::CollisionScene::objectsFromWorld(world))
@@ -415,6 +423,28 @@ struct Harvester::Impl {
     robot.arm().executeTrajectory(toCoreTrajectory(t));
     const double dur = t.points.back().time_from_start;
     const bool ok = waitArm(std::min(opt.stepTimeout, dur + 2.0));
+    if (!retracing) {
+      constexpr std::size_t kMaxRetrace = 256;  // moves; far more than one plant's work
+      auto isHome = [&](const std::vector<double>& q) {
+        bool home = q.size() == 6;
+        for (std::size_t k = 0; home && k < 6; ++k)
+          home = std::abs(q[k] - qHome[static_cast<Eigen::Index>(k)]) < 0.01;  // rad
+        return home;
+      };
+      if (isHome(t.points.front().positions)) {  // a record starts at home
+        sinceHome.clear();
+        sinceHomeComplete = true;
+      }
+      if (ok && isHome(t.points.back().positions)) {
+        sinceHome.clear();
+        sinceHomeComplete = true;
+      } else if (ok && sinceHomeComplete && sinceHome.size() < kMaxRetrace) {
+        sinceHome.push_back(t);
+      } else {
+        sinceHome.clear();
+        sinceHomeComplete = false;
+      }
+    }
     {
       std::string d;
       const auto& a = t.points.front().positions;
@@ -520,6 +550,37 @@ struct Harvester::Impl {
     g.kind = planner::PlanGoal::Kind::kNamedState;
     g.namedState = name;
     return moveTo(g, {}, planningMs);
+  }
+
+  // Backs out along the moves since home, one move at a time, planning home again after each
+  // (a wedged arm is usually free after a move or two; retracing everything would re-enter the
+  // plant). Returns the moves retraced, or -1 when the moves are unknown or do not start where
+  // the arm is (nothing moved) or one of them did not finish.
+  int retraceHome() {
+    if (!sinceHomeComplete || sinceHome.empty()) return -1;
+    const Eigen::VectorXd q = armOf(state());
+    const auto& last = sinceHome.back().points.back().positions;
+    for (int k = 0; k < 6; ++k)
+      if (!(std::abs(q[k] - last[static_cast<std::size_t>(k)]) < 0.05)) return -1;
+    int moves = 0;
+    while (!sinceHome.empty()) {
+      const planner::JointTrajectory back = planner::reversed(sinceHome.back());
+      sinceHome.pop_back();
+      retracing = true;
+      const bool ok = execute(back);
+      retracing = false;
+      if (!ok) {
+        sinceHome.clear();
+        sinceHomeComplete = false;
+        return -1;
+      }
+      ++moves;
+      if (sinceHome.empty()) return moves;  // the record started at home
+      std::vector<planner::JointTrajectory> rest = std::move(sinceHome);
+      if (moveToNamed("home", nullptr).empty()) return moves;
+      sinceHome = std::move(rest);  // the failed plan moved nothing
+    }
+    return moves;
   }
 
   // Collision-free IK solution for a tool pose nearest to the current arm (or none).
@@ -1616,8 +1677,23 @@ struct Harvester::Impl {
   void safeStateImpl() {
     robot.gripper().open();
     robot.cutter().open();
-    const std::string r = moveToNamed("home", nullptr);
-    if (!r.empty()) log::warn("harvest: safe state: planning home failed (" + r + ")");
+    std::string r;
+    if (forcedSafeLeft > 0) {
+      --forcedSafeLeft;
+      r = "plan_timeout (forced)";
+    } else {
+      r = moveToNamed("home", nullptr);
+    }
+    if (!r.empty()) {
+      if (const int moves = retraceHome(); moves >= 0) {
+        ++st.homeRetraces;
+        log::warn("harvest: safe state: planning home failed (" + r + "); backed out along " +
+                  std::to_string(moves) + " of the arm's moves, then home");
+      } else {
+        log::warn("harvest: safe state: planning home failed (" + r +
+                  ") and the moves since home cannot be retraced: the arm is not stowed");
+      }
+    }
     robot.clock().sleep(0.1);
   }
 };

@@ -38,7 +38,10 @@ struct HarvestOptions {
   double velocityScaling = 1.0, accelerationScaling = 1.0;
   int forcedPlannerTimeouts = 0;  // fault injection: the first N arm plans get 1e-4 s (a real
                                   // OMPL timeout)
-  std::string overlayDir;         // close-view overlay PNGs written here ("" = none)
+  // Fault injection: the first N plans home of a safe state (end of harvest(), safeState())
+  // fail as timeouts, so the arm retraces its moves since home instead.
+  int forcedSafeStatePlanFailures = 0;
+  std::string overlayDir;  // close-view overlay PNGs written here ("" = none)
   // Additions beyond the published minimum (defaults keep the contract's behaviour).
   double cutFromFlower = 0.05;  // m, grasp point behind the bloom along the peduncle axis
   bool allowLeafContactOnApproach = true;  // leaves are flexible: contacts are measured damage
@@ -123,6 +126,8 @@ struct HarvestStats {
   int captures = 0, frameDrops = 0;
   int plans = 0, planFailures = 0, planTimeouts = 0, replans = 0;
   int reobservations = 0, regrasps = 0, cutRetries = 0;
+  // Safe states reached by running the moves since home backwards (planning home had failed).
+  int homeRetraces = 0;
   double planningMs = 0, perceptionMs = 0;  // wall, summed
   double armSeconds = 0;                    // robot clock spent in survey/harvest/safeState
   double harvestArmSeconds = 0;             // robot clock inside harvest() only

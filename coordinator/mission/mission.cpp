@@ -1203,6 +1203,7 @@ struct Mission::Impl {
     metric("perception.reobservations", hs.reobservations);
     metric("harvest.regrasps", hs.regrasps);
     metric("harvest.cut_retries", hs.cutRetries);
+    metric("harvest.home_retraces", hs.homeRetraces);
     metric("harvest.arm_seconds", hs.armSeconds);
     metric("base.replans", replans);
     metric("base.obstacles_detected", static_cast<double>(addedObstacles.size()));

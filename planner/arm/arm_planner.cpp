@@ -1125,4 +1125,20 @@ JointTrajectory timeParametrize(const std::vector<Eigen::VectorXd>& path,
   return traj;
 }
 
+JointTrajectory reversed(const JointTrajectory& t) {
+  JointTrajectory r;
+  r.joint_names = t.joint_names;
+  if (t.points.empty()) return r;
+  const double T = t.points.back().time_from_start;
+  r.points.reserve(t.points.size());
+  for (auto it = t.points.rbegin(); it != t.points.rend(); ++it) {
+    JointTrajectoryPoint p = *it;
+    p.time_from_start = T - it->time_from_start;
+    for (double& v : p.velocities)
+      v = -v;
+    r.points.push_back(std::move(p));
+  }
+  return r;
+}
+
 }  // namespace fiore::planner

@@ -179,4 +179,9 @@ JointTrajectory timeParametrize(const std::vector<Eigen::VectorXd>& path,
                                 const Eigen::VectorXd& maxAcceleration, double velocityScaling,
                                 double accelerationScaling, double period);
 
+// The same motion run backwards in time: point k of the result is point n-1-k of t at time
+// T - t_(n-1-k), velocities negated, accelerations kept (x(T - s) has x'' unchanged). Limits
+// that hold for t hold for the result; it retraces t's path exactly.
+JointTrajectory reversed(const JointTrajectory& t);
+
 }  // namespace fiore::planner

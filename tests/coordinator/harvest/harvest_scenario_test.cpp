@@ -455,6 +455,19 @@ TEST(HarvestScenario, ForcedPlannerTimeoutIsReplanned) {
   EXPECT_EQ(o.wrongInBox, 0);
 }
 
+// Planning home fails at the end of the harvest: the arm runs its moves since home backwards
+// and ends where it started (home), so the base may drive.
+TEST(HarvestScenario, ArmRetracesItsMovesHomeWhenPlanningHomeFails) {
+  RunConfig rc;
+  rc.seed = 11;
+  rc.options.forcedSafeStatePlanFailures = 1;
+  const Outcome o = run(rc);
+  expectWellFormed(o);
+  ASSERT_GE(o.attempts, 1);
+  EXPECT_EQ(o.stats.homeRetraces, 1);
+  EXPECT_LT(o.armMovedRad, 0.01);
+}
+
 TEST(HarvestScenario, HarvestsWithoutASurveyAndWritesOverlays) {
   RunConfig rc;
   rc.seed = 23;

@@ -483,5 +483,50 @@ TEST(ArmPlanner, StateCheckBudgetStopsTheSearchReproducibly) {
   EXPECT_GE(sampled, 2) << "searches needed at most " << most << " collision queries";
 }
 
+// A reversed trajectory retraces the path backwards in the same time: its velocities agree with
+// its own positions' finite differences (independent of how it was built), and reversing twice
+// gives the original back.
+TEST(ArmPlanner, ReversedTrajectoryRetracesThePathBackwards) {
+  std::vector<Eigen::VectorXd> path(3, Eigen::VectorXd::Zero(6));
+  path[1] << 0.4, -0.3, 0.2, 0.0, 0.5, -0.1;
+  path[2] << 0.9, -0.1, 0.6, 0.3, 0.2, 0.4;
+  const std::vector<std::string> names = {"j1", "j2", "j3", "j4", "j5", "j6"};
+  const Eigen::VectorXd vmax = Eigen::VectorXd::Constant(6, 1.5);
+  const Eigen::VectorXd amax = Eigen::VectorXd::Constant(6, 3.0);
+  const JointTrajectory t = timeParametrize(path, names, vmax, amax, 1.0, 1.0, 0.001);
+  ASSERT_GT(t.points.size(), 100u);
+  const JointTrajectory r = reversed(t);
+  ASSERT_EQ(r.points.size(), t.points.size());
+  EXPECT_EQ(r.joint_names, names);
+  EXPECT_DOUBLE_EQ(r.points.front().time_from_start, 0.0);
+  EXPECT_DOUBLE_EQ(r.points.back().time_from_start, t.points.back().time_from_start);
+  for (int j = 0; j < 6; ++j) {
+    EXPECT_DOUBLE_EQ(r.points.front().positions[j], path[2][j]);
+    EXPECT_DOUBLE_EQ(r.points.back().positions[j], path[0][j]);
+  }
+  double worst = 0;
+  for (std::size_t k = 1; k < r.points.size(); ++k) {
+    const auto& a = r.points[k - 1];
+    const auto& b = r.points[k];
+    const double dt = b.time_from_start - a.time_from_start;
+    ASSERT_GT(dt, 0.0) << "point " << k;
+    if (dt < 1e-4) continue;  // segment ends sampled twice
+    for (int j = 0; j < 6; ++j) {
+      const double fd = (b.positions[j] - a.positions[j]) / dt;
+      worst = std::max(worst, std::abs(fd - 0.5 * (a.velocities[j] + b.velocities[j])));
+    }
+  }
+  EXPECT_LT(worst, 0.01);  // rad/s, 1 ms samples of a 3 rad/s^2 law
+  const JointTrajectory back = reversed(r);
+  for (std::size_t k = 0; k < t.points.size(); ++k) {
+    EXPECT_NEAR(back.points[k].time_from_start, t.points[k].time_from_start, 1e-12);
+    for (int j = 0; j < 6; ++j) {
+      EXPECT_EQ(back.points[k].positions[j], t.points[k].positions[j]);
+      EXPECT_EQ(back.points[k].velocities[j], t.points[k].velocities[j]);
+    }
+  }
+  EXPECT_TRUE(reversed(JointTrajectory{}).points.empty());
+}
+
 }  // namespace
 }  // namespace fiore::planner
