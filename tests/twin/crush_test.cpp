@@ -173,12 +173,7 @@ TEST(TwinCrush, ThePlatformStayingDeepInAFlowerCrushesIt) {
 // the platform carries its weight and drags it, far below the crush bound.
 TEST(TwinCrush, AFlowerCarriedOnTheDeckStaysWhole) {
   const auto& world = smallWorld();
-  const worlds::FlowerTruth* pick = nullptr;
-  for (const auto& f : world.data.truth.flowers)
-    if (f.center.z() > 0.8 && f.aisle == 0 && f.type == worlds::FlowerType::kMaleOpen) {
-      pick = &f;
-      break;
-    }
+  const worlds::FlowerTruth* pick = testing::highOpenMaleInAisle0(world);
   ASSERT_NE(pick, nullptr);
   Twin twin(robotDescription(), world);
   const Vec3 com = 0.5 * (pick->peduncleStart + pick->center);
@@ -236,15 +231,9 @@ TEST(TwinCrush, AStubPressedByTheArmBendsOffAtThePeduncleStrength) {
   std::optional<CutPose> on;
   const worlds::FlowerTruth* f = reachableFlower(&on);
   ASSERT_NE(f, nullptr);
-  const auto& R = robotDescription();
   Pose X_Map_Tool = cutToolPose(*f, kOnTarget);
   X_Map_Tool.translation() += 0.05 * X_Map_Tool.linear().col(2);
-  Pose X_Map_Base = Pose::Identity();
-  X_Map_Base.translation() = Vec3(on->base.x, on->base.y, 0);
-  robots::IkQuery query;
-  query.seed = on->q;
-  const auto sols = robots::ArmKinematics(R.arm).inverse(
-      (X_Map_Base * R.X_Base_ArmBase).inverse() * X_Map_Tool, query);
+  const auto sols = armSolutionsAt(*on, X_Map_Tool);
   ASSERT_FALSE(sols.empty());
   struct Pressed {
     double peak = 0;

@@ -71,6 +71,17 @@ inline const worlds::FlowerTruth* reachableFlower(std::optional<CutPose>* pose) 
   return nullptr;
 }
 
+// Arm solutions that put tool0 at X_Map_Tool with the base where `c` puts it (seeded at c.q).
+inline std::vector<robots::IkSolution> armSolutionsAt(const CutPose& c, const Pose& X_Map_Tool) {
+  const auto& R = robotDescription();
+  Pose X_Map_Base = Pose::Identity();
+  X_Map_Base.translation() = Vec3(c.base.x, c.base.y, 0);
+  robots::IkQuery query;
+  query.seed = c.q;
+  return robots::ArmKinematics(R.arm).inverse(
+      (X_Map_Base * R.X_Base_ArmBase).inverse() * X_Map_Tool, query);
+}
+
 inline void placeAt(Twin& twin, const CutPose& c) {
   twin.setBasePose(c.base);
   twin.setArmPositions(c.q);

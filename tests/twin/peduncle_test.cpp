@@ -179,15 +179,9 @@ TEST(TwinPeduncle, APressedFlowerTearsBeforeItsContactForceLeavesAPhysicalRange)
   std::optional<CutPose> on;
   const worlds::FlowerTruth* f = reachableFlower(&on);
   ASSERT_NE(f, nullptr);
-  const auto& R = robotDescription();
   Pose X_Map_Tool = cutToolPose(*f, kOnTarget);
   X_Map_Tool.translation() += 0.06 * f->peduncleAxis;
-  Pose X_Map_Base = Pose::Identity();
-  X_Map_Base.translation() = Vec3(on->base.x, on->base.y, 0);
-  robots::IkQuery query;
-  query.seed = on->q;
-  const auto sols = robots::ArmKinematics(R.arm).inverse(
-      (X_Map_Base * R.X_Base_ArmBase).inverse() * X_Map_Tool, query);
+  const auto sols = armSolutionsAt(*on, X_Map_Tool);
   ASSERT_FALSE(sols.empty());
   auto sweep = [&](const TwinOptions& o, FlowerState* st) {
     Twin twin(robotDescription(), smallWorld(), o);

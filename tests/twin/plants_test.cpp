@@ -275,12 +275,7 @@ TEST(TwinGripper, HoldingClearsWhenTheFlowerIsPulledOut) {
 // also carries the penetration correction). The impact itself stays in a physical range.
 TEST(TwinContacts, AFlowerRestingOnTheDeckWeighsMG) {
   const auto& world = smallWorld();
-  const worlds::FlowerTruth* pick = nullptr;
-  for (const auto& f : world.data.truth.flowers)
-    if (f.center.z() > 0.8 && f.aisle == 0 && f.type == worlds::FlowerType::kMaleOpen) {
-      pick = &f;
-      break;
-    }
+  const worlds::FlowerTruth* pick = testing::highOpenMaleInAisle0(world);
   ASSERT_NE(pick, nullptr);
   double mass = 0;
   for (std::size_t m = 0; m < world.models.size(); ++m)

@@ -40,6 +40,14 @@ inline const worlds::LoadedWorld& smallWorld() {
   return w;
 }
 
+// The first open male flower facing aisle 0 that hangs above 0.8 m (or null): high enough to
+// fall onto the platform's deck when freed over it.
+inline const worlds::FlowerTruth* highOpenMaleInAisle0(const worlds::LoadedWorld& world) {
+  for (const auto& f : world.data.truth.flowers)
+    if (f.center.z() > 0.8 && f.aisle == 0 && f.type == worlds::FlowerType::kMaleOpen) return &f;
+  return nullptr;
+}
+
 inline const worlds::LoadedWorld& defaultWorld() {
   static const worlds::LoadedWorld w = makeWorld(worlds::defaultSpec(), "default");
   return w;
