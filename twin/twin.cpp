@@ -262,6 +262,12 @@ struct Twin::Impl {
   std::vector<Obstacle> obstacles;
   Vec4 obstacleRgba = Vec4(0.80, 0.45, 0.15, 1.0);
   bool bumped = false;
+  // The largest force (this step's impulse / dt) an arm link's contact with rigid structure
+  // carried in the last contact pass: above the wheels' tractive limit the drives stall.
+  double armSnagForce = 0;
+  // The drives stalled on an arm snag; the arm stays pressed where the platform pushed it
+  // until it is free of rigid structure (its contacts read at most the tractive limit).
+  bool tractionStall = false;
   double baseDepth = 0;  // rigid penetration of the platform at its current pose
   bool refreshed = false;
   double t = 0;
@@ -361,12 +367,13 @@ struct Twin::Impl {
     if (!(opt.timeStep > 0 && opt.timeStep <= 0.02) || opt.solverIterations < 1 ||
         !(opt.collisionMargin >= 0 && opt.collisionMargin < 0.05) ||
         !(opt.base.wheelSlip >= 0 && opt.base.wheelSlip <= 0.5) || opt.base.wheelNoise < 0 ||
-        opt.base.encoderNoise < 0 || opt.laser.beams < 1 || opt.laser.beams > 10000 ||
-        !(opt.battery.capacityWh > 0) || !(opt.contactErp > 0 && opt.contactErp <= 1))
+        opt.base.encoderNoise < 0 || !(opt.base.tractionCoefficient > 0) || opt.laser.beams < 1 ||
+        opt.laser.beams > 10000 || !(opt.battery.capacityWh > 0) ||
+        !(opt.contactErp > 0 && opt.contactErp <= 1))
       throw Error(ErrorCode::kInvalidArgument, "twin options", "",
                   "time step in (0, 0.02], >= 1 solver iteration, margin in [0, 0.05), slip in "
-                  "[0, 0.5], non-negative noise, 1-10000 laser beams, positive capacity, contact "
-                  "ERP in (0, 1]");
+                  "[0, 0.5], non-negative noise, positive traction coefficient, 1-10000 laser "
+                  "beams, positive capacity, contact ERP in (0, 1]");
     if (!(opt.peduncleBreakForce > 0) || !(opt.peduncleBreakTorque > 0) ||
         !(opt.peduncleBendStiffness > 0 && std::isfinite(opt.peduncleBendStiffness)))
       throw Error(ErrorCode::kInvalidArgument, "twin options", "peduncle",
@@ -927,6 +934,11 @@ struct Twin::Impl {
   }
 
   // ------------------------------------------------------------ the step
+  // N, what the wheels can push with before they slip (BaseOptions::tractionCoefficient).
+  double tractionLimit() const {
+    return opt.base.tractionCoefficient * mb->getBaseMass() * opt.gravity;
+  }
+
   void stepBase() {
     const double dt = opt.timeStep;
     const auto& lim = robot.base;
@@ -951,8 +963,12 @@ struct Twin::Impl {
     Pose2D next = pose;
     integrate(next, moved, dt);
     const bool moving = next.x != pose.x || next.y != pose.y || next.yaw != pose.yaw;
-    if (moving && bumperBlocks(next, std::hypot(moved.vx, moved.vy))) {
-      // Bumper: the drives stop where the platform touches rigid geometry.
+    const bool snagged = armSnagForce > tractionLimit();
+    if (armSnagForce == 0) tractionStall = false;
+    if (moving && snagged) tractionStall = true;
+    if (moving && (snagged || bumperBlocks(next, std::hypot(moved.vx, moved.vy)))) {
+      // Bumper: the drives stop where the platform touches rigid geometry; traction: the
+      // wheels slip where an arm link wedged in rigid structure holds the platform back.
       bumped = true;
       twistRef = {};
       twistTrue = {};
@@ -1668,6 +1684,7 @@ struct Twin::Impl {
   }
 
   void recordContacts() {
+    armSnagForce = 0;
     for (auto& f : flowers)
       f.touchLeft = f.touchRight = false;
     jawTouchL = jawTouchR = false;
@@ -1725,6 +1742,18 @@ struct Twin::Impl {
         noteContact(sp.a, sp.b, std::min(mean, opt.peduncleBreakForce), sp.depth);
         if (mean > opt.peduncleBreakForce) stubBreaks.push_back(o.stub);
         continue;
+      }
+      if (o.kind == ObjKind::kStatic && !o.flexible &&
+          sp.a != mb->getBaseCollider()->getUserIndex()) {
+        armSnagForce = std::max(armSnagForce, sp.impulse / opt.timeStep);
+        const bool baseMoving = twistTrue.vx != 0 || twistTrue.vy != 0 || twistTrue.wz != 0;
+        if (baseMoving || tractionStall) {
+          // The platform pushes the arm into rigid structure: the solver answers a kinematic
+          // body with any force, the wheels carry at most their tractive limit (and stall).
+          const double mean = windowMean(contactRecord(sp.a, sp.b), sp.impulse);
+          noteContact(sp.a, sp.b, std::min(mean, tractionLimit()), sp.depth);
+          continue;
+        }
       }
       if (o.kind != ObjKind::kFlower || sp.a == objFingerL || sp.a == objFingerR) {
         noteImpulse(sp.a, sp.b, sp.impulse, sp.depth);  // the jaws: their force limit holds

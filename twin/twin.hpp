@@ -30,6 +30,11 @@ struct BaseOptions {
   double wheelSlip = 0.0;     // fraction of the wheel surface speed lost on the ground, [0, 0.5]
   double wheelNoise = 0.0;    // rad/s, sigma of white noise on each wheel's ground speed
   double encoderNoise = 0.0;  // rad/s, sigma of white noise on each encoder's speed reading
+  // Tractive limit of the wheels as a fraction of the platform's weight (mu m g): when an arm
+  // link's contact with rigid structure needs more force than that, the drives stall as at
+  // the bumper (the kinematic platform would otherwise drag a wedged arm through a stem with
+  // any force). Infinity disables it.
+  double tractionCoefficient = 0.5;
 };
 
 struct LaserOptions {

@@ -1,7 +1,9 @@
 // Cutting, grasping and dropping flowers; plant contacts.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 #include <optional>
 
 #include "core/error.hpp"
@@ -112,32 +114,96 @@ TEST(TwinGripper, ClosingBesideThePeduncleHoldsNothing) {
   EXPECT_LT(twin.gripperOpening(), 1e-3);
 }
 
-TEST(TwinFlowers, AReleasedFlowerLandsInTheBox) {
-  Twin twin(robotDescription(), smallWorld());
+// The base pose that puts the collection box's centre under flower f's centre of mass.
+Pose2D boxUnder(const worlds::FlowerTruth& f) {
   const auto& R = robotDescription();
   const Vec3 boxCentre = 0.5 * (R.collectionBoxInsideMin + R.collectionBoxInsideMax);
-  // A flower well above the box (the twin's base may overlap a tub: it is kinematic).
-  const worlds::FlowerTruth* pick = nullptr;
-  for (const auto& f : smallWorld().data.truth.flowers)
-    if (f.center.z() > 0.8 && f.aisle == 0) {
-      pick = &f;
-      break;
-    }
+  const Vec3 com = 0.5 * (f.peduncleStart + f.center);
+  return Pose2D{com.x() - boxCentre.x(), com.y() - boxCentre.y(), 0.0};
+}
+
+// A flower well above the box whose boxUnder pose leaves the robot clear of rigid structure
+// (the kinematic base may overlap a tub; an arm link inside a stem would hold the platform
+// back at the wheels' tractive limit, BaseOptions::tractionCoefficient).
+const worlds::FlowerTruth* flowerAboveAClearBox() {
+  for (const auto& f : smallWorld().data.truth.flowers) {
+    if (!(f.center.z() > 0.8 && f.aisle == 0)) continue;
+    Twin probe(robotDescription(), smallWorld());
+    probe.setBasePose(boxUnder(f));
+    probe.advance(0.05);
+    bool clear = true;
+    for (const auto& c : probe.contacts())
+      clear = clear && c.object.find("_stem") == std::string::npos &&
+              c.object.find("greenhouse/") == std::string::npos;
+    if (clear) return &f;
+  }
+  return nullptr;
+}
+
+TEST(TwinFlowers, AReleasedFlowerLandsInTheBox) {
+  const worlds::FlowerTruth* pick = flowerAboveAClearBox();
   ASSERT_NE(pick, nullptr);
-  const Vec3 com = 0.5 * (pick->peduncleStart + pick->center);
-  twin.setBasePose({com.x() - boxCentre.x(), com.y() - boxCentre.y(), 0.0});
+  Twin twin(robotDescription(), smallWorld());
+  twin.setBasePose(boxUnder(*pick));
   EXPECT_EQ(twin.flowersInBox(), 0);
   twin.releaseFlower(pick->id);
   twin.advance(2.5);
   EXPECT_EQ(twin.flowersInBox(), 1);
   EXPECT_EQ(twin.flowers()[twin.flowerIndex(pick->id)].status, FlowerStatus::kInBox);
   EXPECT_FALSE(twin.flowers()[twin.flowerIndex(pick->id)].crushed) << "the landing crushed it";
-  // It rides with the platform.
+  // It rides with the platform (which stops short where its arm would meet the next stem).
   const Vec3 before = twin.flowers()[twin.flowerIndex(pick->id)].X_Map_Flower.translation();
+  const Pose2D baseBefore = twin.basePose();
   twin.commandTwist({-0.3, 0, 0});
   twin.advance(2.0);
   const Vec3 after = twin.flowers()[twin.flowerIndex(pick->id)].X_Map_Flower.translation();
-  EXPECT_LT(after.x(), before.x() - 0.4);
+  const double driven = twin.basePose().x - baseBefore.x;
+  EXPECT_LT(driven, -0.2);
+  EXPECT_NEAR(after.x() - before.x(), driven, 0.03);
+  EXPECT_EQ(twin.flowers()[twin.flowerIndex(pick->id)].status, FlowerStatus::kInBox);
+}
+
+// Driving along the bed from under a flower, the arm's turret meets the next plant's stem. A
+// kinematic platform would drag it through with any force (thousands of N); the wheels slip at
+// their tractive limit instead, so the platform stops and the contact stays near mu m g.
+TEST(TwinContacts, AStemInTheArmsWayStopsThePlatformAtTheTractiveLimit) {
+  const worlds::FlowerTruth* pick = flowerAboveAClearBox();
+  ASSERT_NE(pick, nullptr);
+  struct Drive {
+    double driven = 0, stemForce = 0;
+  };
+  auto drive = [&](const TwinOptions& o) {
+    Twin twin(robotDescription(), smallWorld(), o);
+    twin.setBasePose(boxUnder(*pick));
+    twin.advance(0.1);
+    const double x0 = twin.basePose().x;
+    twin.commandTwist({-0.3, 0, 0});
+    twin.advance(4.0);
+    Drive d;
+    d.driven = x0 - twin.basePose().x;
+    for (const auto& c : twin.contacts())
+      if (c.object.find("_stem") != std::string::npos)
+        d.stemForce = std::max(d.stemForce, c.maxForce);
+    return d;
+  };
+  TwinOptions dragging;
+  dragging.base.tractionCoefficient = std::numeric_limits<double>::infinity();
+  const Drive free = drive(dragging);
+  const TwinOptions real;
+  const Drive held = drive(real);
+  constexpr double kPlatformMass = 130.0;  // kg, order of the robot model's base link
+  const double limit = real.base.tractionCoefficient * kPlatformMass * real.gravity;
+  ASSERT_GT(free.stemForce, 2 * limit) << "the arm met no stem: the test is not testing";
+  EXPECT_GT(free.driven, 1.0);
+  EXPECT_LT(held.driven, free.driven - 0.3);
+  EXPECT_GT(held.driven, 0.1);
+  EXPECT_GT(held.stemForce, 0.0);
+  EXPECT_LT(held.stemForce, 2 * limit);
+  for (double bad : {0.0, -0.5, std::nan("")}) {
+    TwinOptions o;
+    o.base.tractionCoefficient = bad;
+    EXPECT_THROW(Twin(robotDescription(), smallWorld(), o), Error) << bad;
+  }
 }
 
 TEST(TwinContacts, ArmSweepingThroughAPlantRecordsContacts) {
