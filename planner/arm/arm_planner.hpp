@@ -68,6 +68,8 @@ struct MotionPlanRequest {
   // process-wide state), so the same request on the same scene gives the same path whatever
   // ran before. Unset (default): OMPL's process-wide seed stream, as before. A search that ends
   // on allowed_planning_time still depends on the machine's speed: see max_state_checks.
+  // Tested for RRTConnect (the default). KPIECE1 repeated in two test runs and differed in a
+  // third (same seed, same process): some generator of its is not reached yet.
   std::optional<std::uint64_t> seed;
   // > 0: the OMPL search also stops (TIMED_OUT) after this many collision queries (states plus
   // edges' states) in solve(), whichever of it and allowed_planning_time comes first: with a
