@@ -195,7 +195,7 @@ struct Harvester::Impl {
           ErrorCode::kInvalidArgument, kSrc, "options",
           "viewpoints >= 1, retries >= 0, timeouts > 0, scalings in (0, 1], "
           "preGraspCandidates >= 1, |graspDepth| <= 0.05 m, grasp/hold forces in (0, 40] N, "
-          "planningChecks >= 0");
+          "planningChecks >= 0, forcedSafeStatePlanFailures >= 0");
     forcedLeft = opt.forcedPlannerTimeouts;
     forcedSafeLeft = opt.forcedSafeStatePlanFailures;
     pedParams.cut_from_flower = opt.cutFromFlower;

@@ -547,9 +547,10 @@ TEST(HarvestScenario, RejectsBadGraspOptions) {
   twin::Twin tw(R, world, {});
   twin::TwinRobot robot(tw);
   auto estimate = [&]() { return tw.basePose(); };
-  for (int k = 0; k < 8; ++k) {
+  for (int k = 0; k < 9; ++k) {
     HarvestOptions o;
     if (k == 7) o.planningChecks = -1;
+    if (k == 8) o.forcedSafeStatePlanFailures = -1;
     if (k == 0) o.preGraspCandidates = 0;
     if (k == 1) o.graspDepth = 0.2;
     if (k == 2) o.graspDepth = std::numeric_limits<double>::quiet_NaN();
