@@ -10,7 +10,8 @@
 // and of its parts, minimum of five passes (profiling); FIORE_BENCH_QUICK=n: n states, one pass
 // (under callgrind / cachegrind), FIORE_BENCH_REPEAT=k: k such passes (under perf).
 // A/B switches: FIORE_JOINT_TABLES=n (cells per joint of the joint tables; 0: off),
-// FIORE_SPARSE_KEEP, FIORE_LOOSE_COVERS (see main).
+// FIORE_SPARSE_KEEP, FIORE_FIELD_CELL, FIORE_LOOSE_COVERS (see main). The full run also prints
+// per-stop checker builds as the harvester does them (whole world, region, field reuse).
 
 #include <algorithm>
 #include <chrono>
@@ -19,6 +20,7 @@
 #include <ctime>
 #include <random>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include "bench/planner/bench_states.hpp"
@@ -166,6 +168,9 @@ int main(int argc, char** argv) {
   // A/B of the brick maps: FIORE_SPARSE_KEEP=0 (brick minima only), =10 (every brick stored).
   if (const char* keep = std::getenv("FIORE_SPARSE_KEEP"); keep && *keep)
     sphereOptions.sparseKeep = std::strtod(keep, nullptr);
+  // A/B of the world field's cell (m; default 0.03).
+  if (const char* cell = std::getenv("FIORE_FIELD_CELL"); cell && *cell)
+    sphereOptions.fieldCell = std::strtod(cell, nullptr);
   auto sphereChecker = makeSphereChecker(w.scene, sphereOptions);
   const double buildMs = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
   auto fcl = makeFclChecker(w.scene)->makeWorkspace();
@@ -202,6 +207,72 @@ int main(int argc, char** argv) {
       100.0 * fs.jointTableDecided / std::max<std::size_t>(1, fs.jointTableCells),
       fs.jointTableBuildMs);
   if (std::getenv("FIORE_BENCH_COVER")) return 0;  // cover listing only
+  if (!oursOnly) {
+    // Per-scene builds as the harvester does them (coordinator/harvest rebuildScene): at a
+    // plant stop, the map objects without the plants farther than 2.5 m, sphere checker with
+    // FCL confirmation; whole-world fields against fields over the arm's reach only
+    // (SphereCheckerOptions::fieldRegionLo / Hi = robotReachRegion). Wall ms and thread CPU ms.
+    std::mt19937_64 srng(77);
+    double wholeMs = 0, regionMs = 0, wholeCpu = 0, regionCpu = 0, fclMs = 0, reuseMs = 0,
+           reuseCpu = 0;
+    std::size_t objects = 0;
+    int reused = 0;
+    const int stops = 3;
+    for (int k = 0; k < stops; ++k) {
+      const RobotState at = testing::randomState(w, srng);
+      const Vec3 b = at.X_MapBase.translation();
+      std::vector<SceneObject> objs;
+      for (const SceneObject& obj : w.scene->objects()) {
+        const bool plant = obj.name.find("_p") != std::string::npos;
+        if (plant && (obj.X_MapObject.translation() - b).head<2>().norm() > 2.5) continue;
+        objs.push_back(obj);
+      }
+      auto flower = [&](int i) {  // a perceived flower (the harvester's 4 cm sphere)
+        SceneObject f;
+        f.name = "perceived_" + std::to_string(i);
+        Geometry g;
+        g.shape.type = ShapeType::kSphere;
+        g.shape.radius = 0.04;
+        f.geometries.push_back(g);
+        f.X_MapObject = Pose::Identity();
+        f.X_MapObject.translation() = at.X_MapBase * Vec3(0.5, 0.25 * (i - 1), 0.9);
+        return f;
+      };
+      for (int i = 0; i < 3; ++i)
+        objs.push_back(flower(i));
+      objects += objs.size();
+      const ScenePtr stopScene = CollisionScene::create(w.scene->robotPtr(), w.scene->srdf(), objs);
+      SphereCheckerOptions so;
+      so.exactConfirm = true;
+      auto timed = [&](const ScenePtr& sc, const SphereCheckerOptions& opt, double& ms, double& cpu,
+                       const CollisionChecker* previous = nullptr) {
+        const auto t = Clock::now();
+        const double c = threadCpuSeconds();
+        auto ck = makeSphereChecker(sc, opt, previous);
+        cpu += 1e3 * (threadCpuSeconds() - c);
+        ms += std::chrono::duration<double, std::milli>(Clock::now() - t).count();
+        return ck;
+      };
+      timed(stopScene, so, wholeMs, wholeCpu);
+      std::tie(so.fieldRegionLo, so.fieldRegionHi) = robotReachRegion(*stopScene, at.X_MapBase);
+      const auto first = timed(stopScene, so, regionMs, regionCpu);
+      // The scene changes of a stop: a flower harvested (removed), one perceived (added).
+      const ScenePtr next = stopScene->withoutObject("perceived_0")->withObject(flower(3));
+      const auto second = timed(next, so, reuseMs, reuseCpu, first.get());
+      reused += sphereFieldStats(*second).fieldsReused;
+      const auto t = Clock::now();
+      (void)makeFclChecker(stopScene);
+      fclMs += std::chrono::duration<double, std::milli>(Clock::now() - t).count();
+    }
+    std::printf(
+        "per-stop scene build (harvester, %zu objects, exactConfirm, mean of %d stops): "
+        "whole-world "
+        "fields %.0f ms (%.0f ms CPU), fields over the arm's reach %.0f ms (%.0f ms CPU); after a "
+        "flower removed and one added, reusing the fields %.0f ms (%.0f ms CPU, %d/%d reused); FCL "
+        "checker %.1f ms\n",
+        objects / stops, stops, wholeMs / stops, wholeCpu / stops, regionMs / stops,
+        regionCpu / stops, reuseMs / stops, reuseCpu / stops, reused, stops, fclMs / stops);
+  }
   QueryOptions o;
   o.allowed = &w.ground;
   std::mt19937_64 rng(4242);

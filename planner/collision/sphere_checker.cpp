@@ -306,14 +306,41 @@ std::vector<Sphere> enclosingSpheres(const Geometry& g, const SphereCheckerOptio
       cell *= 1.2;
     }
   } else {
-    double cell = std::max(options.resolution, 1e-3);
-    for (int iter = 0; iter < 60; ++iter) {
-      local = coverOnce(s, cell);
-      if (static_cast<int>(local.size()) <= cap) break;
-      cell *= 1.2;
+    // The tight covers of boxes and cylinders (a Monte Carlo volume per candidate: ~60 % of a
+    // checker's robot-side build) are a function of the shape and the cover options alone:
+    // kept per process, so the checkers a harvester or server builds per scene reuse them.
+    const bool tight =
+        options.tightCovers && (s.type == ShapeType::kBox || s.type == ShapeType::kCylinder);
+    using Key = std::array<double, 9>;
+    static std::mutex cacheMutex;
+    static std::map<Key, std::vector<Sphere>> cache;
+    const Key key = {static_cast<double>(s.type),
+                     s.size.x(),
+                     s.size.y(),
+                     s.size.z(),
+                     s.radius,
+                     s.length,
+                     options.resolution,
+                     static_cast<double>(cap),
+                     options.coverGrowth};
+    if (tight) {
+      std::lock_guard<std::mutex> lock(cacheMutex);
+      if (auto it = cache.find(key); it != cache.end()) local = it->second;
     }
-    if (options.tightCovers && (s.type == ShapeType::kBox || s.type == ShapeType::kCylinder))
-      local = tightestCover(s, local, cap, options.coverGrowth, cell);
+    if (local.empty()) {
+      double cell = std::max(options.resolution, 1e-3);
+      for (int iter = 0; iter < 60; ++iter) {
+        local = coverOnce(s, cell);
+        if (static_cast<int>(local.size()) <= cap) break;
+        cell *= 1.2;
+      }
+      if (tight) {
+        local = tightestCover(s, local, cap, options.coverGrowth, cell);
+        std::lock_guard<std::mutex> lock(cacheMutex);
+        if (cache.size() > 4096) cache.clear();  // bounded: many distinct shapes
+        cache.emplace(key, local);
+      }
+    }
   }
   for (auto& sp : local)
     sp.center = g.X_LinkGeom * sp.center;
@@ -660,6 +687,7 @@ struct DistanceField {
   std::vector<std::uint8_t> storage;             // bricks (after pack()), 64-byte aligned
   const std::uint8_t* bricks = nullptr;          // into storage
   int nb[3] = {0, 0, 0};                         // bricks per axis
+  bool clipped = false;  // spans a region only (values clamped to the grid's faces' distance)
 
   DistanceField() = default;
   DistanceField(const DistanceField& o) { *this = o; }
@@ -673,6 +701,7 @@ struct DistanceField {
     std::copy(o.gLo, o.gLo + 3, gLo);
     std::copy(o.gHi, o.gHi + 3, gHi);
     std::copy(o.nb, o.nb + 3, nb);
+    clipped = o.clipped;
     value = o.value;
     storage = o.storage;
     bricks = o.bricks ? storage.data() + (o.bricks - o.storage.data()) : nullptr;
@@ -847,7 +876,8 @@ struct SparseField {
   // From a field in its linear layout (before DistanceField::pack()).
   static SparseField from(const DistanceField& F, double keep) {
     SparseField S;
-    if (F.value.empty()) return S;
+    if (F.empty()) return S;
+    const bool packed = F.value.empty();  // bricked layout (a reused, patched field)
     std::copy(F.lo, F.lo + 3, S.lo);
     S.inv = F.inv;
     S.unit = F.unit;
@@ -864,7 +894,8 @@ struct SparseField {
       for (int ix = 4 * bx; ix < std::min(4 * bx + 4, F.dims[0]); ++ix)
         for (int iy = 4 * by; iy < std::min(4 * by + 4, F.dims[1]); ++iy)
           for (int iz = 4 * bz; iz < std::min(4 * bz + 4, F.dims[2]); ++iz)
-            f(ix, iy, iz, F.value[F.index(ix, iy, iz)]);
+            f(ix, iy, iz,
+              packed ? F.bricks[F.brickIndex(ix, iy, iz)] : F.value[F.index(ix, iy, iz)]);
     };
     for (int bx = 0; bx < S.nb[0]; ++bx)
       for (int by = 0; by < S.nb[1]; ++by)
@@ -946,7 +977,14 @@ void edt1d(float* f, int n, std::size_t stride, std::vector<int>& v, std::vector
 // h |max(|D| - 1, 0)|, which equals the smallest centre distance from A to the 3x3x3
 // dilation of B: so the transform of the dilated marks bounds the distance from any point of
 // A to any geometry point (whose cell is marked) from below, with no half-diagonal loss on A.
-DistanceField buildWorldField(const std::vector<Prim>& prims, double cell) {
+//
+// region (SphereCheckerOptions::fieldRegionLo / Hi): the grid spans only that box (clipped to
+// the geometry's box plus a cell). Geometry outside the grid leaves no marks, so every cell's
+// value is also clamped to the distance from the cell to the grid's faces (a point of the
+// cell is at least that far from anything behind them); outside the grid the bound stays the
+// distance to the box of all the geometry (usually 0 there: exact tests decide).
+DistanceField buildWorldField(const std::vector<Prim>& prims, double cell,
+                              const SphereCheckerOptions* region = nullptr) {
   DistanceField F;
   if (prims.empty()) return F;
   Vec3 lo = Vec3::Constant(1e30), hi = Vec3::Constant(-1e30);
@@ -956,7 +994,25 @@ DistanceField buildWorldField(const std::vector<Prim>& prims, double cell) {
     hi = hi.cwiseMax(b.hi);
   }
   F.unit = static_cast<float>(cell / 8);
-  F.setup(lo, hi, cell, cell);
+  const bool clipped = region && region->hasFieldRegion();
+  if (clipped) {
+    Vec3 glo = (lo - Vec3::Constant(cell)).cwiseMax(region->fieldRegionLo);
+    Vec3 ghi = (hi + Vec3::Constant(cell)).cwiseMin(region->fieldRegionHi);
+    for (int i = 0; i < 3; ++i) {
+      if (glo[i] > ghi[i]) {  // the box misses the geometry on this axis: one layer of cells
+        glo[i] = std::clamp(region->fieldRegionLo[i], lo[i] - cell, hi[i] + cell);
+        ghi[i] = glo[i];
+      }
+    }
+    F.setup(glo, ghi, cell, 0.0);
+    F.clipped = true;
+    for (int i = 0; i < 3; ++i) {
+      F.gLo[i] = static_cast<float>(lo[i]);
+      F.gHi[i] = static_cast<float>(hi[i]);
+    }
+  } else {
+    F.setup(lo, hi, cell, cell);
+  }
   const int nx = F.dims[0], ny = F.dims[1], nz = F.dims[2];
   const std::size_t n = F.value.size();
   std::vector<std::uint8_t> occ(n, 0);
@@ -964,6 +1020,12 @@ DistanceField buildWorldField(const std::vector<Prim>& prims, double cell) {
   const float hd2 = static_cast<float>(hd * hd);
   for (const Prim& p : prims) {
     const Aabb b = primAabb(p);
+    if (clipped) {
+      bool away = false;
+      for (int i = 0; i < 3; ++i)
+        away |= b.hi[i] + hd < F.lo[i] || b.lo[i] - hd > F.lo[i] + F.dims[i] * cell;
+      if (away) continue;
+    }
     int i0[3], i1[3];
     for (int i = 0; i < 3; ++i) {
       i0[i] = std::clamp(static_cast<int>(std::floor((b.lo[i] - hd - F.lo[i]) / cell)), 0,
@@ -1014,6 +1076,18 @@ DistanceField buildWorldField(const std::vector<Prim>& prims, double cell) {
       edt1d(f.data() + F.index(0, iy, iz), nx, stride[0], v, z, d);
   for (std::size_t k = 0; k < n; ++k)
     F.store(k, cell * std::sqrt(static_cast<double>(f[k])));
+  if (clipped) {
+    // Clamp to the distance to the grid's faces (in whole cells: from the cell's box). The
+    // last layer of cells may reach past the region's face: measured from the grid's own.
+    for (int ix = 0; ix < nx; ++ix)
+      for (int iy = 0; iy < ny; ++iy)
+        for (int iz = 0; iz < nz; ++iz) {
+          const int c = std::min({ix, nx - 1 - ix, iy, ny - 1 - iy, iz, nz - 1 - iz});
+          const double q = std::floor(c * cell * (1 - 1e-6) / F.unit);
+          std::uint8_t& val = F.value[F.index(ix, iy, iz)];
+          val = std::min(val, static_cast<std::uint8_t>(std::min(255.0, q)));
+        }
+  }
   return F;
 }
 
@@ -1174,7 +1248,6 @@ class SphereWorkspace final : public CollisionWorkspace {
     bool operator==(const Hint&) const = default;
   };
   Hint hints_[kHints];
-  std::vector<double> fkValue_;  // joint value per FK step
   std::uint32_t queryTick_ = 0;
   const RobotState* state_ = nullptr;
   std::vector<Pose> exactPoses_;
@@ -1198,7 +1271,8 @@ class SphereWorkspace final : public CollisionWorkspace {
 class SphereChecker final : public CollisionChecker,
                             public std::enable_shared_from_this<SphereChecker> {
  public:
-  SphereChecker(ScenePtr scene, const SphereCheckerOptions& opt);
+  SphereChecker(ScenePtr scene, const SphereCheckerOptions& opt,
+                const SphereChecker* previous = nullptr);
   std::string_view backendName() const override { return "spheres"; }
   const CollisionScene& scene() const override { return *scene_; }
   std::unique_ptr<CollisionWorkspace> makeWorkspace() const override {
@@ -1229,6 +1303,16 @@ class SphereChecker final : public CollisionChecker,
   int dims_[3] = {0, 0, 0};
   double cell_ = 0.1;
   std::vector<std::uint32_t> cellStart_, cellItems_;
+
+  // World-field reuse (makeSphereChecker with a previous checker): the checker whose fields
+  // compileFast copies (null: built), the prims_ indices of the objects it does not have.
+  const SphereChecker* reuseFrom_ = nullptr;
+  std::vector<int> addedPrims_;
+  bool fieldsReused_ = false;
+  void planFieldReuse(const SphereChecker& prev);
+  // Lowers a packed field's values around primitive p (exact distance from each cell centre
+  // minus the half diagonal), and grows its geometry box to hold p.
+  static void lowerAround(DistanceField& F, const Prim& p);
 
   // Fast path (compileFast).
   void compileFast();
@@ -1267,8 +1351,15 @@ class SphereChecker final : public CollisionChecker,
   double jointTableMs_ = 0;
   bool jointTablesShared_ = false;
   std::vector<std::vector<int>> pairsAtIdx_;  // movingPairs_ indices, parallel to pairsAt_
-  // Joint values of the FK steps (mimic joints resolved), in double.
-  void fkAngles(const Eigen::VectorXd& q, double* v) const;
+  // The moving-pair tests of inCollision, flat per link (parallel to pairsAt_): the two links,
+  // the movingPairs_ index, its joint table (-1: none) and the squared sum of the bounding
+  // radii (float, as the test computes it).
+  struct PairTest {
+    int a, b, pair, table;
+    float rr2;
+  };
+  std::vector<std::vector<PairTest>> pairTests_;
+  void buildPairTests();
   // Step s: child = parent * (J0 + c Jc + sn Js) (see FkStep), into rows and F.
   void fkStep(const FkStep& s, float c, float sn, F34* F) const;
   // Lazy order of the fast path: after FK step k, test the moving links it places
@@ -1307,6 +1398,7 @@ class SphereChecker final : public CollisionChecker,
   std::vector<int> large_;              // prims_ indices
   std::vector<char> isLarge_;           // per prims_ entry
   SparseField baseSparse_;              // empty when there are no large boxes (then envSparse_)
+  DistanceField baseField_;             // the same values, packed (kept for field reuse)
   const SparseField* small_ = nullptr;  // baseSparse_ or envSparse_; null: no small primitive
   std::vector<std::vector<Sphere4>> fixedRootClusters_;  // fixed links, base frame
   Sphere4 fixedUnion_;  // encloses every fixed link's bounding sphere, base frame
@@ -1326,7 +1418,8 @@ class SphereChecker final : public CollisionChecker,
   void tightenField(DistanceField& F, double reach, bool skipLarge) const;
 };
 
-SphereChecker::SphereChecker(ScenePtr scene, const SphereCheckerOptions& opt)
+SphereChecker::SphereChecker(ScenePtr scene, const SphereCheckerOptions& opt,
+                             const SphereChecker* previous)
     : scene_(std::move(scene)), opt_(opt) {
   const auto& S = *scene_;
   begin_.push_back(0);
@@ -1510,6 +1603,7 @@ SphereChecker::SphereChecker(ScenePtr scene, const SphereCheckerOptions& opt)
       p.bc[i] = static_cast<float>(m[i]);
     p.br = static_cast<float>((b.hi - b.lo).norm() / 2 + 1e-5);
   }
+  if (previous) planFieldReuse(*previous);
   if (prims_.empty()) {
     compileFast();
     return;
@@ -1551,6 +1645,93 @@ SphereChecker::SphereChecker(ScenePtr scene, const SphereCheckerOptions& opt)
     forCells(boxes[p], [&](std::size_t c) { cellItems_[fill[c]++] = p; });
   }
   compileFast();
+}
+
+void SphereChecker::planFieldReuse(const SphereChecker& prev) {
+  // Only between checkers of one robot and the same field options (the fields' cells, region
+  // and the robot-side radii they were tightened for); the objects compared by name, pose and
+  // geometry.
+  const SphereCheckerOptions& a = opt_;
+  const SphereCheckerOptions& b = prev.opt_;
+  // Regions: the previous one is kept when each face is within kRegionSlack of the one asked
+  // for (the same stop, the base estimate a few cm off): outside the fields' box the exact
+  // tests decide, so any box gives the same answers; a few cm at its faces are only slower.
+  constexpr double kRegionSlack = 0.1;
+  if (&prev.scene().robot() != &scene().robot() || a.fieldCell != b.fieldCell ||
+      a.sparseKeep != b.sparseKeep || a.hasFieldRegion() != b.hasFieldRegion() ||
+      (a.hasFieldRegion() &&
+       !((a.fieldRegionLo - b.fieldRegionLo).cwiseAbs().maxCoeff() <= kRegionSlack &&
+         (a.fieldRegionHi - b.fieldRegionHi).cwiseAbs().maxCoeff() <= kRegionSlack)))
+    return;
+  auto sameShape = [](const Shape& x, const Shape& y) {
+    return x.type == y.type && x.size == y.size && x.radius == y.radius && x.length == y.length &&
+           x.mesh == y.mesh && x.meshScale == y.meshScale;
+  };
+  const auto& objs = scene().objects();
+  std::vector<char> added(objs.size(), 0);
+  int numAdded = 0;
+  for (std::size_t o = 0; o < objs.size(); ++o) {
+    const auto k = prev.scene().findObject(objs[o].name);
+    bool same = k.has_value();
+    if (same) {
+      const SceneObject& q = prev.scene().objects()[static_cast<std::size_t>(*k)];
+      same = q.X_MapObject.matrix() == objs[o].X_MapObject.matrix() &&
+             q.geometries.size() == objs[o].geometries.size();
+      for (std::size_t g = 0; same && g < q.geometries.size(); ++g) {
+        same = sameShape(q.geometries[g].shape, objs[o].geometries[g].shape) &&
+               q.geometries[g].X_LinkGeom.matrix() == objs[o].geometries[g].X_LinkGeom.matrix();
+      }
+    }
+    if (!same) {
+      added[o] = 1;
+      ++numAdded;
+    }
+  }
+  std::vector<int> prims;
+  for (int i = 0; i < static_cast<int>(prims_.size()); ++i) {
+    if (added[static_cast<std::size_t>(prims_[i].object)]) prims.push_back(i);
+  }
+  // A few small objects (perceived flowers): lowering the fields around each costs about a
+  // metre-sized block of cells; beyond that a fresh build is as cheap.
+  if (numAdded > 32 || prims.size() > 64) return;
+  for (int i : prims) {
+    const Aabb bb = primAabb(prims_[i]);
+    if ((bb.hi - bb.lo).maxCoeff() >= 1.0) return;
+  }
+  reuseFrom_ = &prev;
+  addedPrims_ = std::move(prims);
+}
+
+void SphereChecker::lowerAround(DistanceField& F, const Prim& p) {
+  const Aabb b = primAabb(p);
+  for (int i = 0; i < 3; ++i) {
+    F.gLo[i] = std::min(F.gLo[i], static_cast<float>(b.lo[i]));
+    F.gHi[i] = std::max(F.gHi[i], static_cast<float>(b.hi[i]));
+  }
+  if (!F.bricks) return;
+  const double h = F.h;
+  const double hd = 0.5 * std::sqrt(3.0) * h + 1e-4;
+  const double reachD = 255.0 * F.unit + hd;  // farther, the stored maximum is a bound anyway
+  int i0[3], i1[3];
+  for (int i = 0; i < 3; ++i) {
+    i0[i] = std::max(0, static_cast<int>(std::floor((b.lo[i] - reachD - F.lo[i]) / h)));
+    i1[i] = std::min(F.dims[i] - 1, static_cast<int>(std::floor((b.hi[i] + reachD - F.lo[i]) / h)));
+    if (i0[i] > i1[i]) return;  // the block misses the grid
+  }
+  std::uint8_t* out = F.storage.data() + (F.bricks - F.storage.data());
+  for (int ix = i0[0]; ix <= i1[0]; ++ix)
+    for (int iy = i0[1]; iy <= i1[1]; ++iy)
+      for (int iz = i0[2]; iz <= i1[2]; ++iz) {
+        const Vec3 c = F.center(ix, iy, iz);
+        const double d = std::sqrt(static_cast<double>(primDist2(p, static_cast<float>(c.x()),
+                                                                 static_cast<float>(c.y()),
+                                                                 static_cast<float>(c.z())))) *
+                             (1 - 1e-6) -
+                         hd;
+        const double q = std::floor(std::max(0.0, d) * (1 - 1e-6) / F.unit);
+        std::uint8_t& v = out[F.brickIndex(ix, iy, iz)];
+        v = std::min(v, static_cast<std::uint8_t>(std::min(255.0, q)));
+      }
 }
 
 // Links whose collision geometry is constant in the base frame ("fixed": the chassis, the box,
@@ -1847,21 +2028,72 @@ void SphereChecker::compileFast() {
       small.push_back(p);
     }
   }
+  const bool needBase = !small.empty() && !large_.empty();
+  if (const SphereChecker* prev = reuseFrom_) {
+    // The previous scene's fields bound the distance to a superset of the objects kept here
+    // (removed ones only make them less tight), lowered around the objects added since.
+    bool ok = !prims_.empty() && !prev->envField_.empty() && prev->keep_ == keep &&
+              prev->large_.size() == large_.size() && (!needBase || !prev->baseField_.empty());
+    for (std::size_t k = 0; ok && k < large_.size(); ++k) {
+      const Prim &a = prims_[large_[k]], &b = prev->prims_[prev->large_[k]];
+      ok = std::memcmp(a.c, b.c, sizeof a.c) == 0 && std::memcmp(a.a, b.a, sizeof a.a) == 0 &&
+           std::memcmp(a.h, b.h, sizeof a.h) == 0;
+    }
+    for (int pi : addedPrims_)
+      ok = ok && !isLarge_[pi];
+    if (ok) {
+      envField_ = prev->envField_;
+      for (int pi : addedPrims_)
+        lowerAround(envField_, prims_[pi]);
+      envSparse_ = SparseField::from(envField_, keep);
+      if (needBase) {
+        baseField_ = prev->baseField_;
+        for (int pi : addedPrims_)
+          lowerAround(baseField_, prims_[pi]);
+        baseSparse_ = SparseField::from(baseField_, keep);
+        small_ = &baseSparse_;
+      } else if (!small.empty()) {
+        small_ = &envSparse_;
+      }
+      fieldsReused_ = true;
+      opt_.fieldRegionLo = prev->opt_.fieldRegionLo;  // the region the fields span
+      opt_.fieldRegionHi = prev->opt_.fieldRegionHi;
+      reuseFrom_ = nullptr;
+      buildJointTables();
+      buildPairTests();
+      return;
+    }
+    reuseFrom_ = nullptr;
+  }
   if (!prims_.empty()) {
-    envField_ = buildWorldField(prims_, opt_.fieldCell);
+    envField_ = buildWorldField(prims_, opt_.fieldCell, &opt_);
     tightenField(envField_, reach, false);
     envSparse_ = SparseField::from(envField_, keep);
     envField_.pack();
   }
-  if (!small.empty() && !large_.empty()) {
-    DistanceField F = buildWorldField(small, opt_.fieldCell);
-    tightenField(F, reach, true);
-    baseSparse_ = SparseField::from(F, keep);
+  if (needBase) {
+    baseField_ = buildWorldField(small, opt_.fieldCell, &opt_);
+    tightenField(baseField_, reach, true);
+    baseSparse_ = SparseField::from(baseField_, keep);
+    baseField_.pack();
     small_ = &baseSparse_;
   } else if (!small.empty()) {
     small_ = &envSparse_;  // no large boxes: the same field
   }                        // else no small primitives: the bound is infinite (null)
   buildJointTables();
+  buildPairTests();
+}
+
+void SphereChecker::buildPairTests() {
+  pairTests_.assign(pairsAt_.size(), {});
+  for (std::size_t l = 0; l < pairsAt_.size(); ++l) {
+    for (std::size_t m = 0; m < pairsAt_[l].size(); ++m) {
+      const auto [a, b] = pairsAt_[l][m];
+      const int pk = pairsAtIdx_[l][m];
+      const float rr = boundRadius_[a] + boundRadius_[b];
+      pairTests_[l].push_back({a, b, pk, pairTable_[pk], rr * rr});
+    }
+  }
 }
 
 namespace {
@@ -2199,6 +2431,13 @@ void SphereChecker::tightenField(DistanceField& F, double reach, bool skipLarge)
         const std::size_t k = F.index(ix, iy, iz);
         const double v = F.value[k] * static_cast<double>(F.unit);
         if (v >= reach) continue;
+        // A region's field: the cells within reach of its faces keep their clamped values
+        // (the arm's reach stays inside by the region's margin; exact tests decide there).
+        if (F.clipped &&
+            std::min({ix, F.dims[0] - 1 - ix, iy, F.dims[1] - 1 - iy, iz, F.dims[2] - 1 - iz}) *
+                    static_cast<double>(F.h) <
+                reach)
+          continue;
         const Vec3 c = F.center(ix, iy, iz);
         const float cx = static_cast<float>(c.x()), cy = static_cast<float>(c.y()),
                     cz = static_cast<float>(c.z());
@@ -2293,7 +2532,6 @@ SphereWorkspace::SphereWorkspace(std::shared_ptr<const SphereChecker> keep)
   qy_.resize(checker.cx_.size());
   qz_.resize(checker.cx_.size());
   exactPoses_.resize(checker.scene().kinematics().numLinks());
-  fkValue_.resize(checker.fk_.size());
 }
 
 void SphereWorkspace::update(const RobotState& state) {
@@ -2413,14 +2651,6 @@ bool SphereWorkspace::selfPair(int a, int b) const {
 
 // ----------------------------------------------------------------------- fast inCollision
 
-void SphereChecker::fkAngles(const Eigen::VectorXd& q, double* v) const {
-  for (std::size_t k = 0; k < fk_.size(); ++k) {
-    const FkStep& s = fk_[k];
-    v[k] = s.qIndex >= 0 ? q[s.qIndex]
-                         : (s.mimicOf >= 0 ? s.mimicMul * q[s.mimicOf] + s.mimicOff : 0.0);
-  }
-}
-
 void SphereChecker::fkStep(const FkStep& s, float c, float sn, F34* F) const {
   V4 J[3];
   for (int k = 0; k < 3; ++k)
@@ -2439,9 +2669,15 @@ void SphereChecker::fkStep(const FkStep& s, float c, float sn, F34* F) const {
 void SphereWorkspace::refreshBase(const RobotState& state, const QueryOptions& o) {
   const std::uint64_t aid = o.allowed ? o.allowed->id() : 0;
   // Bitwise: the same bits, the same cached answers (-0.0 against 0.0 only recomputes).
-  if (baseValid_ && aid == baseAllowedId_ &&
-      std::memcmp(state.X_MapBase.matrix().data(), baseKey_.data(), sizeof(double) * 16) == 0)
-    return;
+  if (baseValid_ && aid == baseAllowedId_) {
+    // Branch-free over the 16 words (inlined; memcmp was a library call per query).
+    std::uint64_t w[16], k[16], diff = 0;
+    std::memcpy(w, state.X_MapBase.matrix().data(), sizeof w);
+    std::memcpy(k, baseKey_.data(), sizeof k);
+    for (int i = 0; i < 16; ++i)
+      diff |= w[i] ^ k[i];
+    if (diff == 0) return;
+  }
   baseValid_ = true;
   baseAllowedId_ = aid;
   baseKey_ = state.X_MapBase.matrix();
@@ -2826,18 +3062,22 @@ bool SphereWorkspace::inCollision(const RobotState& state, const QueryOptions& o
   }
 
   const int nSteps = static_cast<int>(ck_.fk_.size());
-  ck_.fkAngles(state.q, fkValue_.data());
+  const Eigen::VectorXd& q = state.q;
 
   int placed = 0;  // FK steps done (and their links' bounding spheres placed)
   auto placeUpTo = [&](int last) {
     for (; placed <= last; ++placed) {
       const FkStep& st = ck_.fk_[placed];
       const JointType type = static_cast<JointType>(st.type);
+      // The step's joint value (mimic joints resolved), only for the steps this query reaches.
+      const double v = st.qIndex >= 0
+                           ? q[st.qIndex]
+                           : (st.mimicOf >= 0 ? st.mimicMul * q[st.mimicOf] + st.mimicOff : 0.0);
       float c = 0, sn = 0;
       if (type == JointType::kRevolute || type == JointType::kContinuous) {
-        sinCos(fkValue_[placed], sn, c);
+        sinCos(v, sn, c);
       } else if (type == JointType::kPrismatic) {
-        sn = static_cast<float>(fkValue_[placed]);
+        sn = static_cast<float>(v);
       }
       ck_.fkStep(st, c, sn, F_.data());
       for (int l : ck_.linksAtStep_[placed])
@@ -2887,17 +3127,14 @@ bool SphereWorkspace::inCollision(const RobotState& state, const QueryOptions& o
         return found(kHintFixed, l);
       if (env && !skip(kHintEnv, l) && fastEnvLink(l, o)) return found(kHintEnv, l);
       if (!o.checkSelf) continue;
-      const auto& pairs = ck_.pairsAt_[l];
-      for (std::size_t m = 0; m < pairs.size(); ++m) {
-        const auto [a, b] = pairs[m];
-        const int pk = ck_.pairsAtIdx_[l][m];
-        if (tableSaysFree(ck_.pairTable_[pk])) continue;
+      for (const SphereChecker::PairTest& pt : ck_.pairTests_[l]) {
+        const int a = pt.a, b = pt.b, pk = pt.pair;
+        if (tableSaysFree(pt.table)) continue;
         // Bounding spheres apart (most pairs): decided here, before the allowed-matrix lookup
         // and the call (fastMovingPair starts with the same test).
         const float dx = bRoot_[a].c[0] - bRoot_[b].c[0], dy = bRoot_[a].c[1] - bRoot_[b].c[1],
                     dz = bRoot_[a].c[2] - bRoot_[b].c[2];
-        const float rr = ck_.boundRadius_[a] + ck_.boundRadius_[b];
-        if (dx * dx + dy * dy + dz * dz > rr * rr) continue;
+        if (dx * dx + dy * dy + dz * dz > pt.rr2) continue;
         if (o.allowed && o.allowed->robotRobot(a, b)) continue;
         if (!skip(kHintPair, l, a, b, pk) && fastMovingPair(a, b))
           return found(kHintPair, l, a, b, pk);
@@ -3151,6 +3388,17 @@ CheckerPtr makeSphereChecker(ScenePtr scene, const SphereCheckerOptions& options
   return std::make_shared<SphereChecker>(std::move(scene), options);
 }
 
+CheckerPtr makeSphereChecker(ScenePtr scene, const SphereCheckerOptions& options,
+                             const CollisionChecker* previous) {
+  if (!scene) throw Error(ErrorCode::kInvalidArgument, "sphere checker", "scene", "null");
+  const auto* prev = dynamic_cast<const SphereChecker*>(previous);
+  if (previous && !prev) {
+    throw Error(ErrorCode::kInvalidArgument, "sphere checker", "previous",
+                "not a sphere checker (backend '" + std::string(previous->backendName()) + "')");
+  }
+  return std::make_shared<SphereChecker>(std::move(scene), options, prev);
+}
+
 SphereFieldStats sphereFieldStats(const CollisionChecker& checker) {
   const auto* s = dynamic_cast<const SphereChecker*>(&checker);
   if (!s) throw Error(ErrorCode::kInvalidArgument, "sphereFieldStats", "checker", "not spheres");
@@ -3169,11 +3417,76 @@ SphereFieldStats sphereFieldStats(const CollisionChecker& checker) {
   st.jointTables = s->jointTables_.size();
   st.jointTableBuildMs = s->jointTableMs_;
   st.jointTablesShared = s->jointTablesShared_;
+  st.fieldCells =
+      static_cast<std::size_t>(s->envField_.dims[0]) * s->envField_.dims[1] * s->envField_.dims[2];
+  st.fieldRegion = s->opt_.hasFieldRegion();
+  st.fieldsReused = s->fieldsReused_;
+  st.fieldObjectsAddedPrims = s->fieldsReused_ ? s->addedPrims_.size() : 0;
   for (const auto& T : s->jointTables_) {
     st.jointTableCells += T.cells;
     st.jointTableDecided += T.decided;
   }
   return st;
+}
+
+std::pair<Vec3, Vec3> robotReachRegion(const CollisionScene& scene, const Pose& X_MapBase,
+                                       double margin) {
+  if (!(margin >= 0) || !std::isfinite(margin)) {
+    throw Error(ErrorCode::kInvalidArgument, "robotReachRegion", "margin",
+                "must be finite and >= 0, got " + std::to_string(margin));
+  }
+  if (!X_MapBase.matrix().allFinite()) {
+    throw Error(ErrorCode::kInvalidArgument, "robotReachRegion", "X_MapBase", "non-finite pose");
+  }
+  const Model& M = scene.robot();
+  // reach[k]: an upper bound of |p| for the origin p of link k's frame in the base frame.
+  std::vector<double> reach(M.links.size(), 0.0);
+  for (int j : M.topologicalJoints()) {
+    const Joint& jt = M.joints[j];
+    double travel = 0;
+    if (jt.type == JointType::kPrismatic) {
+      const Joint* lim = &jt;
+      double mul = 1, off = 0;
+      if (jt.qIndex < 0 && jt.mimicJoint) {
+        if (auto leader = M.findJoint(*jt.mimicJoint)) lim = &M.joints[*leader];
+        mul = jt.mimicMultiplier;
+        off = jt.mimicOffset;
+      }
+      if (!lim->limits.hasPosition) {
+        throw Error(ErrorCode::kUnsupported, "robotReachRegion", "joint '" + jt.name + "'",
+                    "prismatic joint without position limits: the reach is unbounded");
+      }
+      travel = jt.axis.norm() *
+               (std::abs(mul) * std::max(std::abs(lim->limits.lower), std::abs(lim->limits.upper)) +
+                std::abs(off));
+    }
+    reach[jt.childLink] = reach[jt.parentLink] + jt.X_ParentJoint.translation().norm() + travel;
+  }
+  double r = 0;
+  for (const RobotCollisionLink& link : scene.robotLinks()) {
+    for (const Geometry& g : link.geometries) {
+      const Shape& sh = g.shape;
+      double ext = 0;  // |point - geometry origin| over the geometry
+      switch (sh.type) {
+        case ShapeType::kBox: ext = sh.size.norm() / 2; break;
+        case ShapeType::kSphere: ext = sh.radius; break;
+        case ShapeType::kCylinder: ext = std::hypot(sh.radius, sh.length / 2); break;
+        case ShapeType::kCapsule: ext = sh.radius + sh.length / 2; break;
+        case ShapeType::kMesh:
+          if (!sh.mesh) {
+            throw Error(ErrorCode::kUnsupported, "robotReachRegion", "mesh '" + sh.meshPath + "'",
+                        "mesh not loaded (load models with loadMeshes = true)");
+          }
+          for (const Vec3& v : sh.mesh->vertices)
+            ext = std::max(ext, v.norm());
+          break;
+      }
+      r = std::max(r, reach[link.link] + g.X_LinkGeom.translation().norm() + ext);
+    }
+  }
+  r = r * (1 + 1e-9) + margin + 1e-6;
+  const Vec3 c = X_MapBase.translation();
+  return {c - Vec3::Constant(r), c + Vec3::Constant(r)};
 }
 
 std::vector<Sphere> robotLinkSpheres(const CollisionChecker& checker, int link) {

@@ -16,6 +16,7 @@
 // (planner/moveit's makeTightSphereChecker is this checker with mesh-friendly options).
 
 #include <cstddef>
+#include <utility>
 #include <vector>
 
 #include "planner/collision/checker.hpp"
@@ -74,7 +75,28 @@ struct SphereCheckerOptions {
   // answers do not depend on it (free and hit are the sphere tests' own answers); a query reads
   // one byte per table before any FK. 0: off. Hit cells are not used with exactConfirm.
   int jointTableCells = 128;
+  // The world fields (the distance fields inCollision and the clearances read) only over this
+  // map-frame box; default (lo > hi): over the whole world. Building them is most of a
+  // checker's build (the default greenhouse: ~10 M cells), so a caller that rebuilds the
+  // checker per base stop (the harvester: every stop and every perceived flower added or
+  // removed) limits them to the arm's reach: robotReachRegion(scene, X_MapBase). The answers
+  // do not depend on it: inside the box the fields hold the same lower bounds (every value also
+  // clamped to the cell's distance from the box's faces, behind which the field sees nothing),
+  // outside it a sphere is decided by the exact primitive tests (slower, never "free" wrongly);
+  // the clearances of inCollisionWithClearance / WithRadius stay lower bounds (smaller near
+  // and beyond the box's faces).
+  Vec3 fieldRegionLo = Vec3::Constant(1.0), fieldRegionHi = Vec3::Constant(-1.0);
+  bool hasFieldRegion() const { return (fieldRegionLo.array() <= fieldRegionHi.array()).all(); }
 };
+
+// A map-frame box holding every point of every robot link (collision geometry) at any joint
+// values within the limits, with the base at X_MapBase, grown by margin (m) on every side: a
+// bound through the triangle inequality (joint offsets, prismatic travel, geometry extents
+// from the base origin). For SphereCheckerOptions::fieldRegionLo / Hi. Throws
+// kInvalidArgument for a negative or non-finite margin, and kUnsupported when a prismatic
+// joint has no position limits (no finite reach).
+std::pair<Vec3, Vec3> robotReachRegion(const CollisionScene& scene, const Pose& X_MapBase,
+                                       double margin = 0.25);
 
 // Sizes of a sphere checker's world fields (bytes): the dense field the clearance queries read
 // and the brick maps inCollision reads (world field, base-links field, self fields).
@@ -91,6 +113,14 @@ struct SphereFieldStats {
   // Taken from an earlier checker of the same robot side (same spheres, shapes, joints and
   // options: the tables never depend on the environment), not built again.
   bool jointTablesShared = false;
+  // The world field's cells (dense count over its grid) and whether it spans only
+  // SphereCheckerOptions::fieldRegionLo / Hi.
+  std::size_t fieldCells = 0;
+  bool fieldRegion = false;
+  // makeSphereChecker(scene, options, previous): the world fields were taken from `previous`
+  // (lowered around this many primitives of the objects it did not have), not built.
+  bool fieldsReused = false;
+  std::size_t fieldObjectsAddedPrims = 0;
 };
 
 // A sphere in some frame: centre (x, y, z) and radius.
@@ -110,6 +140,22 @@ std::vector<Sphere> enclosingSpheres(const Geometry& geometry,
 std::vector<Sphere> surfaceMeshSpheres(const Geometry& geometry, double cell);
 
 CheckerPtr makeSphereChecker(ScenePtr scene, const SphereCheckerOptions& options = {});
+
+// The same checker, its world fields taken from `previous` (a sphere checker of an earlier
+// version of the scene, e.g. before CollisionScene::withObject / withoutObject) when that is
+// cheaper than building them: the same robot (one Model object) and the same fieldCell,
+// sparseKeep and field region (a region whose faces are all within 0.1 m of the previous one's
+// counts as the same: the previous region is kept; outside a field's box the exact tests
+// decide, so the answers do not depend on it), the large boxes (floor, walls, tubs) unchanged,
+// and the scenes
+// differing by removed objects (the old fields stay lower bounds: only less tight) and at most
+// 32 added small objects (< 1 m, <= 64 primitives; the fields are lowered around each, exactly
+// as a fresh build bounds them). Otherwise built as above. Answers equal a fresh checker's
+// (the fields only prune); SphereFieldStats::fieldsReused says which. The new checker does not
+// keep `previous` alive. Throws kInvalidArgument when previous is not a sphere checker (null:
+// built).
+CheckerPtr makeSphereChecker(ScenePtr scene, const SphereCheckerOptions& options,
+                             const CollisionChecker* previous);
 
 // Throws kInvalidArgument if checker is not a sphere checker.
 SphereFieldStats sphereFieldStats(const CollisionChecker& checker);

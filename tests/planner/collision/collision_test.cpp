@@ -874,5 +874,333 @@ TEST(SphereChecker, JointTablesAreSharedBetweenCheckersOfOneRobot) {
   EXPECT_GT(hits, 0);  // the states reach self contact: the comparison is not all-free
 }
 
+// robotReachRegion holds every point of the robot's collision geometry at any joint values
+// (sampled on and in every geometry, at random and extreme joint values), and rejects bad
+// margins.
+TEST(SphereChecker, ReachRegionHoldsTheRobot) {
+  const auto& w = testWorld();
+  const Model& M = w.scene->robot();
+  std::mt19937_64 rng(6061);
+  std::vector<Pose> X(M.links.size());
+  for (int trial = 0; trial < 60; ++trial) {
+    RobotState s = testing::randomState(w, rng);
+    if (trial % 3 == 0) {  // every joint at a limit
+      for (int i = 0; i < M.nq(); ++i) {
+        const Joint& j = M.joints[M.movableJoints()[i]];
+        if (j.limits.hasPosition) s.q[i] = (trial / 3 + i) % 2 ? j.limits.upper : j.limits.lower;
+      }
+    }
+    const auto [lo, hi] = robotReachRegion(*w.scene, s.X_MapBase, 0.0);
+    const auto [lo2, hi2] = robotReachRegion(*w.scene, s.X_MapBase, 0.5);
+    EXPECT_NEAR((lo - lo2).minCoeff(), 0.5, 1e-5);
+    EXPECT_NEAR((hi2 - hi).minCoeff(), 0.5, 1e-5);
+    EXPECT_LT((hi - lo).maxCoeff(), 6.0);  // a bound, not the world
+    w.scene->kinematics().linkPoses(s, X.data());
+    for (const auto& link : w.scene->robotLinks()) {
+      for (const auto& g : link.geometries) {
+        for (const Vec3& p : samplePoints(g, rng, 40)) {
+          const Vec3 m = X[link.link] * p;
+          EXPECT_TRUE((m.array() >= lo.array()).all() && (m.array() <= hi.array()).all())
+              << link.name << " at " << m.transpose();
+        }
+      }
+    }
+  }
+  EXPECT_THROW(robotReachRegion(*w.scene, Pose::Identity(), -0.1), Error);
+  EXPECT_THROW(robotReachRegion(*w.scene, Pose::Identity(), std::nan("")), Error);
+  Pose bad = Pose::Identity();
+  bad.translation().x() = std::numeric_limits<double>::infinity();
+  EXPECT_THROW(robotReachRegion(*w.scene, bad, 0.1), Error);
+}
+
+// World fields limited to a region (SphereCheckerOptions::fieldRegionLo / Hi): the answers are
+// those of the whole-world field, inside the region (the arm at its stop, near-contact states
+// found by bisection there) and outside it (other base poses, a region far from everything),
+// and never miss an FCL collision; the clearances stay conservative; the field is much
+// smaller and cheaper to build.
+TEST(SphereChecker, FieldRegionAnswersAsTheWholeField) {
+  const auto& w = testWorld();
+  const Model& M = w.scene->robot();
+  using Ms = std::chrono::duration<double, std::milli>;
+  auto t0 = std::chrono::steady_clock::now();
+  const auto full = makeSphereChecker(w.scene);
+  const double fullMs = Ms(std::chrono::steady_clock::now() - t0).count();
+  auto fullWs = full->makeWorkspace();
+  auto fcl = makeFclChecker(w.scene)->makeWorkspace();
+  const SphereFieldStats fs = sphereFieldStats(*full);
+  EXPECT_FALSE(fs.fieldRegion);
+  QueryOptions o, envOnly;
+  o.allowed = &w.ground;
+  envOnly = o;
+  envOnly.checkSelf = false;
+  std::vector<int> armQ;
+  for (int j : groupJointIndices(M, w.scene->srdf(), "arm"))
+    armQ.push_back(M.joints[j].qIndex);
+  std::mt19937_64 rng(9393);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  int compared = 0, hits = 0, missed = 0, outside = 0, moved = 0;
+  std::vector<float> c(w.scene->robotLinks().size()), pc(w.scene->selfPairs().size());
+  for (int stop = 0; stop < 4; ++stop) {
+    const RobotState base = testing::randomState(w, rng);
+    SphereCheckerOptions ro;
+    if (stop < 3) {
+      std::tie(ro.fieldRegionLo, ro.fieldRegionHi) = robotReachRegion(*w.scene, base.X_MapBase);
+    } else {  // a region far from every object: everything through the exact tests
+      ro.fieldRegionLo = Vec3(200, 200, 50);
+      ro.fieldRegionHi = Vec3(201, 201, 51);
+    }
+    t0 = std::chrono::steady_clock::now();
+    const auto reg = makeSphereChecker(w.scene, ro);
+    const double regMs = Ms(std::chrono::steady_clock::now() - t0).count();
+    const SphereFieldStats rs = sphereFieldStats(*reg);
+    EXPECT_TRUE(rs.fieldRegion);
+    EXPECT_LT(rs.fieldCells * 4, fs.fieldCells);
+    std::printf(
+        "stop %d: world field %zu cells in the region, %zu whole; built in %.0f ms (whole "
+        "world %.0f ms)\n",
+        stop, rs.fieldCells, fs.fieldCells, regMs, fullMs);
+    auto ws = reg->makeWorkspace();
+    std::vector<RobotState> states;
+    for (int k = 0; k < 150; ++k) {  // the arm at this stop
+      RobotState s = testing::randomState(w, rng);
+      s.X_MapBase = base.X_MapBase;
+      s.q = base.q;
+      const RobotState r = testing::randomState(w, rng);
+      for (int i : armQ)
+        s.q[i] = r.q[i];
+      states.push_back(s);
+    }
+    for (int k = 0; k < 40; ++k) {  // near contact at this stop: bisection between two arms
+      RobotState a = states[static_cast<std::size_t>(2 * k)], b = states[2 * k + 1];
+      if (fcl->inCollision(a, o) == fcl->inCollision(b, o)) continue;
+      if (fcl->inCollision(a, o)) std::swap(a, b);
+      while ((b.q - a.q).norm() > 1e-4) {
+        RobotState m = a;
+        m.q = 0.5 * (a.q + b.q);
+        (fcl->inCollision(m, o) ? b : a) = m;
+      }
+      states.push_back(a);
+      states.push_back(b);
+    }
+    for (int k = 0; k < 100; ++k)  // elsewhere in the greenhouse (mostly outside the region)
+      states.push_back(testing::randomState(w, rng));
+    for (const RobotState& s : states) {
+      const bool f = fcl->inCollision(s, o);
+      const bool r = ws->inCollision(s, o);
+      EXPECT_EQ(r, fullWs->inCollision(s, o)) << "stop " << stop << ", state " << compared;
+      EXPECT_EQ(ws->inCollision(s, envOnly), fullWs->inCollision(s, envOnly));
+      if (f && !r) ++missed;
+      hits += r;
+      ++compared;
+      const Vec3 p = s.X_MapBase.translation();
+      outside += !((p.array() >= ro.fieldRegionLo.array()).all() &&
+                   (p.array() <= ro.fieldRegionHi.array()).all());
+      // Clearances: moving the arm within the certified budget stays free for the full
+      // checker (which is conservative against FCL).
+      if (ws->inCollisionWithClearance(s, c, pc, o)) continue;
+      double budget = 1e9;
+      for (std::size_t l = 0; l < c.size(); ++l) {
+        if (w.scene->robotLinks()[l].name.rfind("wheel", 0) != 0)
+          budget = std::min<double>(budget, c[l]);
+      }
+      for (float v : pc)
+        budget = std::min<double>(budget, 0.5 * v);
+      budget /= 2.0;
+      if (budget <= 1e-4) continue;
+      ++moved;
+      RobotState m = s;
+      double l1 = 0;
+      std::vector<double> d(armQ.size());
+      for (double& x : d)
+        l1 += std::abs(x = u(rng));
+      for (std::size_t i = 0; i < armQ.size(); ++i)
+        m.q[armQ[i]] += 0.999 * budget * d[i] / l1;
+      EXPECT_FALSE(fullWs->inCollision(m, o));
+    }
+  }
+  std::printf(
+      "field region: %d states (%d outside the region), %d colliding, %d moved within "
+      "their clearance, %d missed\n",
+      compared, outside, hits, moved, missed);
+  EXPECT_EQ(missed, 0);
+  EXPECT_GT(hits, compared / 5);
+  EXPECT_LT(hits, compared);
+  EXPECT_GT(outside, 300);
+  EXPECT_GT(moved, 50);
+}
+
+// makeSphereChecker(scene, options, previous): fields taken from the checker of the scene
+// before an update (flowers removed, added, moved) answer as a freshly built checker, on
+// states at the stop (many touching the added flowers), near contact and elsewhere; the
+// clearances stay conservative; unusable previous checkers are not reused (answers still
+// equal) or rejected.
+TEST(SphereChecker, FieldReuseAnswersAsAFreshBuild) {
+  const auto& w = testWorld();
+  const Model& M = w.scene->robot();
+  std::mt19937_64 rng(4711);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  const RobotState base = testing::randomState(w, rng);
+  std::vector<int> armQ;
+  for (int j : groupJointIndices(M, w.scene->srdf(), "arm"))
+    armQ.push_back(M.joints[j].qIndex);
+  auto atStop = [&] {
+    RobotState s = base;
+    const RobotState r = testing::randomState(w, rng);
+    for (int i : armQ)
+      s.q[i] = r.q[i];
+    return s;
+  };
+  // Flowers where the arm's last link is in random configurations (so states touch them).
+  const int tip = w.scene->robotLinks().back().link;
+  std::vector<Pose> X(M.links.size());
+  std::vector<RobotState> atFlowers;  // the arm touching a flower, and slightly off it
+  auto flower = [&](const std::string& name) {
+    RobotState s = atStop();
+    for (int tries = 0; tries < 1000; ++tries) {  // the camera away from the base's body
+      w.scene->kinematics().linkPoses(s, X.data());
+      const Vec3 rel = X[tip].translation() - base.X_MapBase.translation();
+      if (rel.head<2>().norm() > 0.6 && rel.z() > 0.3) break;
+      s = atStop();
+    }
+    for (int k = 0; k < 8; ++k) {
+      RobotState m = s;
+      for (int i : armQ)
+        m.q[i] += 0.02 * k * u(rng);
+      atFlowers.push_back(m);
+    }
+    w.scene->kinematics().linkPoses(s, X.data());
+    SceneObject f;
+    f.name = name;
+    Geometry g;
+    g.shape.type = ShapeType::kSphere;
+    g.shape.radius = 0.04;
+    f.geometries.push_back(g);
+    f.X_MapObject = Pose::Identity();
+    f.X_MapObject.translation() = X[tip].translation() + Vec3(0.03 * u(rng), 0.03 * u(rng), 0);
+    return f;
+  };
+  ScenePtr a = w.scene;
+  for (int k = 0; k < 4; ++k)
+    a = a->withObject(flower("test_flower_" + std::to_string(k)));
+  SphereCheckerOptions ro;
+  std::tie(ro.fieldRegionLo, ro.fieldRegionHi) = robotReachRegion(*a, base.X_MapBase);
+  const auto ckA = makeSphereChecker(a, ro);
+  // B: one flower harvested, two perceived, one moved.
+  const ScenePtr b = a->withoutObject("test_flower_0")
+                         ->withObject(flower("test_flower_4"))
+                         ->withObject(flower("test_flower_5"))
+                         ->withObjectPose("test_flower_1", flower("x").X_MapObject);
+  const auto reused = makeSphereChecker(b, ro, ckA.get());
+  const SphereFieldStats st = sphereFieldStats(*reused);
+  EXPECT_TRUE(st.fieldsReused);
+  EXPECT_EQ(st.fieldObjectsAddedPrims, 3u);
+  EXPECT_FALSE(sphereFieldStats(*ckA).fieldsReused);
+  const auto fresh = makeSphereChecker(b, ro);
+  EXPECT_FALSE(sphereFieldStats(*fresh).fieldsReused);
+  // Not reusable: other field cells, a region against the whole world, a large box added.
+  SphereCheckerOptions otherCell = ro;
+  otherCell.fieldCell = 0.04;
+  EXPECT_FALSE(sphereFieldStats(*makeSphereChecker(b, otherCell, ckA.get())).fieldsReused);
+  EXPECT_FALSE(
+      sphereFieldStats(*makeSphereChecker(b, SphereCheckerOptions{}, ckA.get())).fieldsReused);
+  SceneObject slab;
+  slab.name = "test_slab";
+  Geometry sg;
+  sg.shape.type = ShapeType::kBox;
+  sg.shape.size = Vec3(2.0, 0.05, 0.05);
+  slab.geometries.push_back(sg);
+  slab.X_MapObject = flower("y").X_MapObject;
+  const ScenePtr c = b->withObject(slab);
+  const auto withSlab = makeSphereChecker(c, ro, reused.get());
+  EXPECT_FALSE(sphereFieldStats(*withSlab).fieldsReused);
+  EXPECT_THROW(makeSphereChecker(b, ro, makeFclChecker(b).get()), Error);
+  // The same stop with the base estimate a few cm off: the previous region is kept (and its
+  // fields); a region 0.5 m away is built.
+  SphereCheckerOptions drift = ro, away = ro;
+  drift.fieldRegionLo += Vec3(0.04, -0.03, 0);
+  drift.fieldRegionHi += Vec3(0.04, -0.03, 0);
+  away.fieldRegionLo.x() += 0.5;
+  away.fieldRegionHi.x() += 0.5;
+  const auto drifted = makeSphereChecker(b, drift, ckA.get());
+  EXPECT_TRUE(sphereFieldStats(*drifted).fieldsReused);
+  EXPECT_FALSE(sphereFieldStats(*makeSphereChecker(b, away, ckA.get())).fieldsReused);
+  EXPECT_TRUE(sphereFieldStats(*makeSphereChecker(b, drift, drifted.get())).fieldsReused);
+  EXPECT_FALSE(sphereFieldStats(*makeSphereChecker(b, ro, nullptr)).fieldsReused);
+
+  auto fcl = makeFclChecker(b)->makeWorkspace();
+  auto rw = reused->makeWorkspace(), fw = fresh->makeWorkspace(), dw = drifted->makeWorkspace();
+  auto slabFresh = makeSphereChecker(c, ro)->makeWorkspace(), slabWs = withSlab->makeWorkspace();
+  QueryOptions o, envOnly;
+  o.allowed = &w.ground;
+  envOnly = o;
+  envOnly.checkSelf = false;
+  std::vector<RobotState> states;
+  for (int k = 0; k < 300; ++k)
+    states.push_back(atStop());
+  for (int k = 0; k < 60; ++k) {  // near contact at the stop
+    RobotState lo = states[static_cast<std::size_t>(2 * k)], hi = states[2 * k + 1];
+    if (fcl->inCollision(lo, envOnly) == fcl->inCollision(hi, envOnly)) continue;
+    if (fcl->inCollision(lo, envOnly)) std::swap(lo, hi);
+    while ((hi.q - lo.q).norm() > 1e-4) {
+      RobotState m = lo;
+      m.q = 0.5 * (lo.q + hi.q);
+      (fcl->inCollision(m, envOnly) ? hi : lo) = m;
+    }
+    states.push_back(lo);
+    states.push_back(hi);
+  }
+  for (int k = 0; k < 100; ++k)
+    states.push_back(testing::randomState(w, rng));
+  states.insert(states.end(), atFlowers.begin(), atFlowers.end());
+  const int firstAdded = static_cast<int>(a->objects().size()) - 1;  // flowers 4, 5 come last
+  std::vector<CollisionPair> pairs;
+  std::vector<float> cl(b->robotLinks().size()), pc(b->selfPairs().size());
+  int hits = 0, flowerHits = 0, missed = 0, moved = 0;
+  for (std::size_t i = 0; i < states.size(); ++i) {
+    const RobotState& s = states[i];
+    const bool r = rw->inCollision(s, o);
+    EXPECT_EQ(r, fw->inCollision(s, o)) << "state " << i;
+    EXPECT_EQ(dw->inCollision(s, o), r) << "state " << i << ", drifted region";
+    EXPECT_EQ(rw->inCollision(s, envOnly), fw->inCollision(s, envOnly)) << "state " << i;
+    EXPECT_EQ(slabWs->inCollision(s, o), slabFresh->inCollision(s, o)) << "state " << i;
+    const bool f = fcl->inCollision(s, o);
+    missed += f && !r;
+    hits += r;
+    fcl->collidingPairs(s, pairs, envOnly);
+    for (const auto& cp : pairs) {
+      const std::string& n = b->objects()[static_cast<std::size_t>(cp.object)].name;
+      if (n.rfind("test_flower_", 0) == 0 && (cp.object >= firstAdded || n == "test_flower_1")) {
+        ++flowerHits;
+        break;
+      }
+    }
+    if (rw->inCollisionWithClearance(s, cl, pc, o)) continue;
+    double budget = 1e9;
+    for (std::size_t l = 0; l < cl.size(); ++l) {
+      if (b->robotLinks()[l].name.rfind("wheel", 0) != 0) budget = std::min<double>(budget, cl[l]);
+    }
+    for (float v : pc)
+      budget = std::min<double>(budget, 0.5 * v);
+    budget /= 2.0;
+    if (budget <= 1e-4) continue;
+    ++moved;
+    RobotState m = s;
+    double l1 = 0;
+    std::vector<double> d(armQ.size());
+    for (double& x : d)
+      l1 += std::abs(x = u(rng));
+    for (std::size_t k = 0; k < armQ.size(); ++k)
+      m.q[armQ[k]] += 0.999 * budget * d[k] / l1;
+    EXPECT_FALSE(fw->inCollision(m, o));
+  }
+  std::printf(
+      "field reuse: %zu states, %d colliding, %d touching an added or moved flower, %d "
+      "moved within their clearance, %d missed\n",
+      states.size(), hits, flowerHits, moved, missed);
+  EXPECT_EQ(missed, 0);
+  EXPECT_GT(flowerHits, 10);
+  EXPECT_GT(moved, 30);
+}
+
 }  // namespace
 }  // namespace fiore::planner
