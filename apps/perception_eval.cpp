@@ -361,7 +361,17 @@ EvalReport runEval(const EvalOptions& o) {
   ConfigRun runs[2] = {
       {perception::FlowerDetector(perception::PipelineConfig::thesis()), false, false, {}, 0},
       {perception::FlowerDetector(perception::PipelineConfig::fiore()), true, true, {}, 0}};
-  const perception::RefineParams refineParams;
+  // FIORE_EVAL_ABLATE=session7: session 7's refine rules off (merge of pieces cut by a thing in
+  // front, near-range depth check), to measure what they change on a seed set.
+  const perception::RefineParams refineParams = [] {
+    perception::RefineParams rp;
+    const char* ablate = std::getenv("FIORE_EVAL_ABLATE");
+    if (ablate && std::string(ablate) == "session7") {
+      rp.merge_union_axis = 0;
+      rp.min_depth_coverage = 0;
+    }
+    return rp;
+  }();
   const bool enabled[2] = {o.thesis, o.fiore};
   const perception::PeduncleParams pedParams;
   double renderMs = 0;
@@ -486,10 +496,16 @@ EvalReport runEval(const EvalOptions& o) {
             for (auto& ld : refined) {
               dr.detections.push_back(std::move(ld.detection));
               locs.push_back(ld.location);
-              char buf[96] = "";
-              if (ld.fruit)
-                std::snprintf(buf, sizeof buf, " truncated fruit %d r %.1f mm gap %.0f mm px %d",
-                              ld.fruit->found, 1000 * ld.fruit->radius, 1000 * ld.fruit->depth_gap,
+              char buf[160] = "";
+              int n = 0;
+              if (ld.location)
+                n = std::snprintf(buf, sizeof buf, " major %.0f mm valid %d%s",
+                                  1000 * ld.major_axis, ld.location->depth.valid,
+                                  ld.occluded ? " occluded" : "");
+              if (ld.fruit && n >= 0 && n < static_cast<int>(sizeof buf))
+                std::snprintf(buf + n, sizeof buf - static_cast<std::size_t>(n),
+                              " truncated fruit %d r %.1f mm gap %.0f mm px %d", ld.fruit->found,
+                              1000 * ld.fruit->radius, 1000 * ld.fruit->depth_gap,
                               ld.fruit->pixels);
               fruitInfo.emplace_back(buf);
             }

@@ -23,6 +23,14 @@ void RefineParams::validate() const {
   if (!(std::isfinite(max_major_axis) && max_major_axis >= 0))
     bad("max_major_axis", "must be finite and >= 0");
   if (!(std::isfinite(split_axis) && split_axis > 0)) bad("split_axis", "must be finite and > 0");
+  if (!(std::isfinite(merge_reach) && merge_reach >= 0))
+    bad("merge_reach", "must be finite and >= 0");
+  if (!(std::isfinite(merge_depth_step) && merge_depth_step >= 0))
+    bad("merge_depth_step", "must be finite and >= 0");
+  if (!(std::isfinite(merge_union_axis) && merge_union_axis >= 0))
+    bad("merge_union_axis", "must be finite and >= 0");
+  if (!(min_depth_coverage >= 0 && min_depth_coverage <= 1))
+    bad("min_depth_coverage", "must be in [0, 1]");
   if (split_depth) depth_split.validate();
   if (fruit_cue) fruit.validate();
 }
@@ -63,6 +71,69 @@ double majorAxisPx(const Detection& d) {
   const double a = mo.mu20 / mo.m00, b = mo.mu11 / mo.m00, c = mo.mu02 / mo.m00;
   const double l = 0.5 * (a + c) + std::sqrt(0.25 * (a - c) * (a - c) + b * b);
   return 4.0 * std::sqrt(std::max(l, 0.0));
+}
+
+// True when detections a and b (located at za, zb, colour centroids ca, cb) look like one
+// bloom cut apart by something in front of it: their union spans at most `max_extent` (m)
+// along the line between their centroids, and that line's pixels outside both masks (the
+// gap: at least 2, half of them with a return) see no farther than the pieces (+ `step`) in
+// at least 80 % of their returns: a stem or leaf in front (a leaf touching the bloom may lie
+// only 1-2 cm nearer). A gap showing the background is two blooms; no gap (blooms touching)
+// is left to the 3-D distance rule.
+bool cutByOccluder(const Detection& a, const Detection& b, double za, double zb, const RgbdFrame& f,
+                   double max_extent, double step) {
+  const cv::Point2d ca = a.centroid_color, cb = b.centroid_color;
+  const cv::Point2d dir = cb - ca;
+  const double len = std::hypot(dir.x, dir.y);
+  if (len < 1) return false;
+  const cv::Point2d u = dir / len;
+  double lo = 0, hi = 0;
+  for (const Detection* d : {&a, &b})
+    for (int y = 0; y < d->mask.rows; ++y) {
+      const auto* row = d->mask.ptr<std::uint8_t>(y);
+      for (int x = 0; x < d->mask.cols; ++x)
+        if (row[x]) {
+          const double t = (x + d->bbox.x - ca.x) * u.x + (y + d->bbox.y - ca.y) * u.y;
+          lo = std::min(lo, t);
+          hi = std::max(hi, t);
+        }
+    }
+  const double z = 0.5 * (za + zb);
+  if ((hi - lo) * z / f.color_intrinsics.fx > max_extent) return false;
+  auto inMask = [](const Detection& d, int x, int y) {
+    const cv::Point p(x - d.bbox.x, y - d.bbox.y);
+    return p.x >= 0 && p.y >= 0 && p.x < d.mask.cols && p.y < d.mask.rows &&
+           d.mask.at<std::uint8_t>(p) != 0;
+  };
+  const Pose X_DepthColor = f.X_ColorDepth.inverse();
+  int gap = 0, valid = 0, behind = 0;
+  for (int k = 0; k <= static_cast<int>(len); ++k) {
+    const int x = static_cast<int>(std::lround(ca.x + k * u.x));
+    const int y = static_cast<int>(std::lround(ca.y + k * u.y));
+    if (inMask(a, x, y) || inMask(b, x, y)) continue;
+    ++gap;
+    // The gap pixel at the pieces' depth, seen by the depth camera: what is there.
+    const Vec3 p = X_DepthColor * backProject(f.color_intrinsics, cv::Point2d(x, y), z);
+    if (p.z() <= 0) continue;
+    const cv::Point2d q = project(f.depth_intrinsics, p);
+    const int qx = static_cast<int>(std::lround(q.x)), qy = static_cast<int>(std::lround(q.y));
+    if (qx < 0 || qy < 0 || qx >= f.depth.cols || qy >= f.depth.rows) continue;
+    const float d = f.depth.at<float>(qy, qx);
+    if (!(std::isfinite(d) && d > 0)) continue;
+    ++valid;
+    if (d > std::max(za, zb) + step) ++behind;
+  }
+  return gap >= 2 && valid >= 0.5 * gap && behind <= 0.2 * valid;
+}
+
+// A detection whose valid depth covers less than min_depth_coverage of its mask (counted in
+// depth pixels: the two cameras' pixel densities): with a size too large for one bloom, the
+// returns are background seen past a bloom nearer than the sensor's minimum range.
+bool tooNearForDepth(const Detection& d, const FlowerLocation& loc, const RgbdFrame& f,
+                     const RefineParams& rp) {
+  const double depthArea = d.area * f.depth_intrinsics.fx * f.depth_intrinsics.fy /
+                           (f.color_intrinsics.fx * f.color_intrinsics.fy);
+  return loc.depth.valid < rp.min_depth_coverage * depthArea;
 }
 
 // Cuts an oversized detection into k pieces (splitInto) judged by colour as FlowerDetector
@@ -151,7 +222,9 @@ std::vector<LocatedDetection> refineDetections(std::vector<Detection> dets, cons
       if (locs[i]) {
         const double major =
             majorAxisPx(dets[i]) * locs[i]->p_Camera_Flower.z() / f.color_intrinsics.fx;
-        if (major > rp.max_major_axis) {
+        if (major > rp.max_major_axis && tooNearForDepth(dets[i], *locs[i], f, rp)) {
+          locs[i].reset();  // background seen past a bloom too near for the depth sensor
+        } else if (major > rp.max_major_axis) {
           const int k = std::clamp(static_cast<int>(std::ceil(major / rp.split_axis)), 2, 4);
           pieces = splitOversized(dets[i], f, rp, k, close_view);
         }
@@ -189,6 +262,20 @@ std::vector<LocatedDetection> refineDetections(std::vector<Detection> dets, cons
       if (locs[i] && locs[j] && (cutGroup[i] < 0 || cutGroup[i] != cutGroup[j]) &&
           (locs[i]->p_Camera_Flower - locs[j]->p_Camera_Flower).norm() < rp.merge_distance)
         parent[root(j)] = root(i);
+  // Pieces of one bloom farther apart than merge_distance: cut by a stem or leaf in front.
+  if (rp.merge_union_axis > 0)
+    for (std::size_t i = 0; i < dets.size(); ++i)
+      for (std::size_t j = i + 1; j < dets.size(); ++j) {
+        if (!locs[i] || !locs[j] || (cutGroup[i] >= 0 && cutGroup[i] == cutGroup[j])) continue;
+        if (root(i) == root(j)) continue;
+        const Vec3& pi = locs[i]->p_Camera_Flower;
+        const Vec3& pj = locs[j]->p_Camera_Flower;
+        if ((pi - pj).norm() >= rp.merge_reach || std::abs(pi.z() - pj.z()) > rp.merge_depth_step)
+          continue;
+        if (cutByOccluder(dets[i], dets[j], pi.z(), pj.z(), f, rp.merge_union_axis,
+                          rp.merge_depth_step))
+          parent[root(j)] = root(i);
+      }
 
   std::vector<LocatedDetection> out;
   for (std::size_t i = 0; i < dets.size(); ++i) {
@@ -211,6 +298,14 @@ std::vector<LocatedDetection> refineDetections(std::vector<Detection> dets, cons
     if (ld.location) {
       ld.major_axis =
           majorAxisPx(ld.detection) * ld.location->p_Camera_Flower.z() / f.color_intrinsics.fx;
+      // (merged pieces are located again: the same check on the union)
+      if (rp.max_major_axis > 0 && ld.major_axis > rp.max_major_axis &&
+          tooNearForDepth(ld.detection, *ld.location, f, rp)) {
+        ld.location.reset();
+        ld.major_axis = 0;
+      }
+    }
+    if (ld.location) {
       // A bloom cut by the image border is only partly seen: its size says nothing.
       const cv::Rect& b = ld.detection.bbox;
       // (a margin of 2 px: the colour stage's clean-up may shave the outermost pixels)

@@ -17,6 +17,22 @@ namespace fiore::perception {
 
 struct RefineParams {
   double merge_distance = 0.05;  // m; two open blooms touching are >= 0.09 m apart
+  // Pieces of one bloom cut apart by a stem or leaf in front can lie farther apart than
+  // merge_distance (two halves of a 9 cm bloom behind a 2.4 cm stem: ~5 cm). Two located
+  // detections closer than merge_reach, at depths within merge_depth_step, are one bloom when
+  // together they span at most merge_union_axis along the line between their centroids and
+  // that line's pixels between them see something in front (not background farther than
+  // merge_depth_step behind them): the occluder. A gap that shows background, or no gap
+  // (touching blooms), keeps them apart.
+  // merge_union_axis = 0 turns it off.
+  double merge_reach = 0.09;        // m
+  double merge_depth_step = 0.03;   // m
+  double merge_union_axis = 0.105;  // m
+  // A detection too large for one bloom at its measured depth whose valid depth covers less
+  // than this share of its mask (in depth pixels) is not cut (max_major_axis): the returns are
+  // background seen past a bloom nearer than the sensor's minimum range, so it is left without
+  // a location instead (the coordinator backs off). 0 turns the check off.
+  double min_depth_coverage = 0.5;
   // m; open male ~0.09 m across, female petals ~0.055 m. 0.055: on the tuning seeds (1-5)
   // 0.06 rejected partly hidden males (kSmall FN) that 0.055 keeps at no female FP; 0.045
   // let females through (FP 15 -> 37).

@@ -11,6 +11,7 @@ fiore_add_gtest(fiore_tests_perception
     test_touching_centre.cpp
     test_roi_determinism.cpp
     test_fruit.cpp
+    test_merge.cpp
   LIBS fiore::perception)
 
 # The evaluation harness' scoring (apps/perception_eval): pure, no rendering.
