@@ -52,6 +52,11 @@ void addMbmOptions(CLI::App& c, MbmOptions& o) {
                "Retry blocked extensions at this step fraction (-1 = default, 0 = off)")
       ->capture_default_str()
       ->check(CLI::Range(-1.0, 1.0));
+  c.add_option("--root-retry-fraction", o.rootRetryFraction,
+               "Retry blocked extensions of a root-only tree at this step fraction (-1 = "
+               "default, 0 = off)")
+      ->capture_default_str()
+      ->check(CLI::Range(-1.0, 1.0));
   c.add_option("--exact-cache-slots", o.exactCacheSlots,
                "Remembered FCL distances per pair (-1 = default)")
       ->capture_default_str()
@@ -60,6 +65,7 @@ void addMbmOptions(CLI::App& c, MbmOptions& o) {
       ->capture_default_str()
       ->check(CLI::Range(-1.0, 1.0));
   c.add_flag("!--no-table-exact", o.tableExact, "Self-pair tables without exact FCL bounds");
+  c.add_flag("!--no-hull", o.hullBounds, "Ours without the convex-hull GJK tier");
 
   // Sessions 1-3's OMPL planner over planner/collision-style tight sphere checkers.
   c.add_flag("--with-tight", o.withTight,

@@ -48,6 +48,7 @@ struct Run {
   double planTime = 0, simplifyTime = 0;  // s
   PlanProfile profile;                    // the planner's own stage times and query counts
   double cpuTime = 0;                     // s, thread CPU time of plan() (load-independent)
+  double planCpu = 0;                     // s, ours: thread CPU up to the raw path (no simplify)
   double initialLength = 0, simplifiedLength = 0;
   int initialWaypoints = 0, simplifiedWaypoints = 0;
 };
@@ -352,6 +353,7 @@ int runMbm(const MbmOptions& o) {
   if (o.exactCacheSlots >= 0) co.exactCacheSlots = o.exactCacheSlots;
   if (o.fineCell >= 0) co.fineCell = o.fineCell;
   co.tableExact = o.tableExact;
+  co.hullBounds = o.hullBounds;
   const auto tr0 = Clock::now();
   const auto sphereRobot = moveit::SphereRobot::build(robot.model, robot.srdf, "panda_arm", co);
   const double robotBuild = std::chrono::duration<double>(Clock::now() - tr0).count();
@@ -372,6 +374,7 @@ int runMbm(const MbmOptions& o) {
   fo.direct_connect = o.directConnect;
   fo.seed = o.seed;
   if (o.retryFraction >= 0) fo.retry_fraction = o.retryFraction;
+  if (o.rootRetryFraction >= 0) fo.root_retry_fraction = o.rootRetryFraction;
 
   std::vector<PlannerSetup> planners;
   planners.push_back({"fiore_SphereRRTConnect",
@@ -484,6 +487,7 @@ int runMbm(const MbmOptions& o) {
             const double c1 = threadCpuSeconds();
             const moveit::SphereRrtResult res = moveit::planSphereRrt(problem, start, goal, fo);
             r.cpuTime = threadCpuSeconds() - c1;
+            r.planCpu = res.plan_cpu_time;
             r.code = res.code;
             r.planTime = res.plan_time;
             r.profile.solve = res.plan_time;
@@ -501,14 +505,17 @@ int runMbm(const MbmOptions& o) {
             }
             if (o.verbose) {
               std::printf(
-                  "%s %03d %-26s valid=%d %-26s plan %s simp %s cpu %s len %.2f -> %.2f states "
-                  "%ld edges %ld exact %ld/%ld nodes %d direct %d fcl %s cached %ld %s\n",
+                  "%s %03d %-26s valid=%d %-26s plan %s simp %s cpu %s pcpu %s len %.2f -> %.2f "
+                  "states "
+                  "%ld edges %ld exact %ld/%ld nodes %d direct %d fcl %s cached %ld hull %ld/%ld "
+                  "%s\n",
                   scene.c_str(), i, p.name.c_str(), r.valid, toString(r.code),
                   fmtUs(r.planTime).c_str(), fmtUs(r.simplifyTime).c_str(),
-                  fmtUs(r.cpuTime).c_str(), r.initialLength, r.simplifiedLength, res.state_checks,
-                  res.edge_checks, res.exact_rescues, res.exact_queries, res.tree_nodes,
-                  res.solved_direct, fmtUs(res.exact_time).c_str(), res.exact_cache_hits,
-                  res.message.c_str());
+                  fmtUs(r.cpuTime).c_str(), fmtUs(r.planCpu).c_str(), r.initialLength,
+                  r.simplifiedLength, res.state_checks, res.edge_checks, res.exact_rescues,
+                  res.exact_queries, res.tree_nodes, res.solved_direct,
+                  fmtUs(res.exact_time).c_str(), res.exact_cache_hits, res.hull_free,
+                  res.hull_tests, res.message.c_str());
             }
             p.runs.push_back(r);
             continue;
@@ -589,6 +596,16 @@ int runMbm(const MbmOptions& o) {
     std::printf("  on the problems both solved: ours %s, OMPL + FCL %s: %.1fx lower\n",
                 fmtUs(cpuMedian(P, &B)).c_str(), fmtUs(cpuMedian(B, &P)).c_str(),
                 cpuMedian(B, &P) / cpuMedian(P, &B));
+  }
+  {
+    // Ours: thread CPU time of planning alone (up to the raw path, as the published planning
+    // time), which the machine's load does not inflate.
+    std::vector<double> t;
+    for (const Run& r : planners.front().runs) {
+      if (r.valid && r.solved) t.push_back(r.planCpu);
+    }
+    std::printf("ours: median planning thread CPU (raw path, no simplification) %s, p95 %s\n",
+                fmtUs(quantile(t, 0.5)).c_str(), fmtUs(quantile(t, 0.95)).c_str());
   }
   if (built > 0) {
     std::printf(

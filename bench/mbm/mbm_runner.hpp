@@ -47,7 +47,9 @@ struct MbmOptions {
   int exactCacheSlots = -1;  // ChainSphereOptions::exactCacheSlots, -1: default
   double fineCell = -1;      // ChainSphereOptions::fineCell (m), -1: default, 0: off
   double retryFraction = -1;
+  double rootRetryFraction = -1;  // SphereRrtOptions::root_retry_fraction, -1: default
   bool tableExact = true;
+  bool hullBounds = true;  // ChainSphereOptions::hullBounds
   std::uint64_t seed = 1;
   bool verbose = false;  // one line per problem
 };

@@ -9,6 +9,7 @@ add_library(fiore_planner_moveit
   tight_sphere_checker.cpp
   chain_sphere_checker.cpp
   sphere_rrt.cpp
+  convex_distance.cpp
 )
 add_library(fiore::planner_moveit ALIAS fiore_planner_moveit)
 target_link_libraries(fiore_planner_moveit
@@ -22,8 +23,8 @@ install(TARGETS fiore_planner_moveit
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
   LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(FILES moveit_io.hpp sphere_model.hpp tight_sphere_checker.hpp chain_sphere_checker.hpp
-  sphere_rrt.hpp DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/fiore/planner/moveit)
+  sphere_rrt.hpp convex_distance.hpp DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/fiore/planner/moveit)
 # tight_sphere_checker.cpp only configures planner/collision's sphere checker (its hot loops
 # are compiled there with -O3).
 # The fast checker's sphere loops are written to vectorize (float SoA); -O3 turns them on.
-set_source_files_properties(chain_sphere_checker.cpp PROPERTIES COMPILE_OPTIONS "-O3")
+set_source_files_properties(chain_sphere_checker.cpp convex_distance.cpp PROPERTIES COMPILE_OPTIONS "-O3")

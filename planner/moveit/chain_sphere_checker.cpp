@@ -314,6 +314,31 @@ std::shared_ptr<const SphereRobot> SphereRobot::build(std::shared_ptr<const Mode
     R.coverOfLink_[li] = static_cast<int>(R.covers_.size());
     R.covers_.push_back(cover);
   }
+  R.hulls_.resize(R.covers_.size());
+  for (std::size_t c = 0; options.hullBounds && c < R.covers_.size(); ++c) {
+    const Link& link = m.links[R.covers_[c].modelLink];
+    std::vector<std::array<double, 3>> pts;
+    bool meshes = true;
+    for (const Geometry& g : link.collisions) {
+      if (g.shape.type != ShapeType::kMesh || !g.shape.mesh) {
+        meshes = false;
+        break;
+      }
+      for (const Vec3& v : g.shape.mesh->vertices) {
+        const Vec3 w = g.X_LinkGeom * v;
+        pts.push_back({w.x(), w.y(), w.z()});
+      }
+    }
+    if (!meshes || pts.empty()) continue;
+    std::sort(pts.begin(), pts.end());
+    pts.erase(std::unique(pts.begin(), pts.end()), pts.end());
+    HullPoints& H = R.hulls_[c];
+    for (const auto& p : pts) {
+      H.x.push_back(p[0]);
+      H.y.push_back(p[1]);
+      H.z.push_back(p[2]);
+    }
+  }
   if (options.exactFallback) {
     auto ex = std::make_shared<ChainSphereExact>();
     FclMeshCache cache;
@@ -736,6 +761,27 @@ SphereProblem::SphereProblem(std::shared_ptr<const SphereRobot> robot, const Col
       }
       p.bound = p.bound * 1.0001f + 1e-5f;
       prims_.push_back(p);
+      {
+        ConvexShape cs;
+        cs.R = X.linear();
+        cs.t = X.translation();
+        switch (sh.type) {
+          case ShapeType::kBox:
+            cs.type = ConvexShape::Type::kBox;
+            cs.half = sh.size / 2;
+            break;
+          case ShapeType::kSphere:
+            cs.type = ConvexShape::Type::kSphere;
+            cs.half = Vec3(sh.radius, sh.radius, sh.radius);
+            break;
+          default:
+            cs.type = sh.type == ShapeType::kCylinder ? ConvexShape::Type::kCylinder
+                                                      : ConvexShape::Type::kCapsule;
+            cs.half = Vec3(sh.radius, sh.radius, sh.length / 2);
+            break;
+        }
+        primShapes_.push_back(cs);
+      }
       if (exactPrims) {
         ChainSphereExact::Part part;
         part.geometry = makeFclGeometry(sh, fclCache);
@@ -825,6 +871,8 @@ SphereProblem::SphereProblem(std::shared_ptr<const SphereRobot> robot, const Col
       coverRates_[c].push_back(cv.pathR[k]);
     }
   }
+  primWarm_.assign(R.covers_.size() * prims_.size(), Vec3::Zero());
+  pairWarm_.assign(selfPairs_.size(), Vec3::Zero());
   if (R.options_.exactCacheSlots > 0) {
     primMemory_.resize(R.covers_.size() * prims_.size());
     pairMemory_.resize(R.covers_.size() * R.covers_.size());
@@ -1030,6 +1078,9 @@ bool SphereProblem::linkVsPrims(int c, float h) {
     if (dx * dx + dy * dy + dz * dz > reach * reach) continue;
     const PrimView p = viewOf(pr);
     if (!sphereHits(p, bx, by, bz, cv.br + h)) continue;
+    // The link's hull (exact within the mesh's concavity, warm-started GJK) before the coarse
+    // spheres: near an object it usually decides alone.
+    if (hullPrimFree(c, pi, h)) continue;
     if (!levelHits(p, R.cl_, R.x_.data(), R.y_.data(), R.z_.data(), R.r_.data(), cv.clusterBegin,
                    cv.clusterEnd, st.R, st.t, h, stats_.sphereTests))
       continue;
@@ -1213,6 +1264,44 @@ bool SphereProblem::exactPrimFree(int c, int p, float h) {
   if (mem) recordExact(*mem, d);
   const bool free = d > static_cast<double>(h);
   stats_.exactRescues += free;
+  return free;
+}
+
+ConvexShape SphereProblem::hullOf(int c) const {
+  const SphereRobot::HullPoints& H = robot_->hulls_[c];
+  const Pose& X = X_[robot_->covers_[c].modelLink];
+  ConvexShape s;
+  s.type = ConvexShape::Type::kPoints;
+  s.R = X.linear();
+  s.t = X.translation();
+  s.px = H.x.data();
+  s.py = H.y.data();
+  s.pz = H.z.data();
+  s.count = static_cast<int>(H.x.size());
+  return s;
+}
+
+bool SphereProblem::hullPrimFree(int c, int p, float h) {
+  if (robot_->hulls_[c].x.empty()) return false;
+  ++stats_.hullTests;
+  // Stop as soon as the hull is proven beyond h, or found within h (the mesh may still be
+  // free: the finer tiers decide).
+  const double hh = static_cast<double>(h);
+  Vec3& warm = primWarm_[static_cast<std::size_t>(c) * prims_.size() + p];
+  const ConvexBounds b = convexDistance(hullOf(c), primShapes_[p], hh, hh, 64, &warm);
+  const bool free = b.lower > hh;
+  stats_.hullFree += free;
+  return free;
+}
+
+bool SphereProblem::hullPairFree(int pair, float h) {
+  const SelfPair& sp = selfPairs_[pair];
+  if (robot_->hulls_[sp.a].x.empty() || robot_->hulls_[sp.b].x.empty()) return false;
+  ++stats_.hullTests;
+  const double hh = static_cast<double>(h);
+  const ConvexBounds b = convexDistance(hullOf(sp.a), hullOf(sp.b), hh, hh, 64, &pairWarm_[pair]);
+  const bool free = b.lower > hh;
+  stats_.hullFree += free;
   return free;
 }
 
@@ -1429,6 +1518,7 @@ bool SphereProblem::check(const double* q, float scale, std::string* contact) {
       }
     }
     if (blocked || ((sp.field ? !probeFree(b, a, h) : !pairFree(a, b, h)) &&
+                    !hullPairFree(static_cast<int>(pi), h) &&
                     (cheap_ || !exactPairFree(static_cast<int>(pi), h)))) {
       if (contact) {
         *contact = R.model().links[R.covers_[a].modelLink].name + " -- " +

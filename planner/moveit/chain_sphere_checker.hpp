@@ -19,10 +19,12 @@
 //   state, the checked pairs (moving link vs object, moving link vs link; SRDF disabled pairs,
 //   same-body pairs and the request's allowed pairs removed).
 //
-// A (link, object) test descends bound -> clusters -> spheres; where the coarse spheres touch,
-// the fine cover decides, and where it touches too, FCL's exact distance between the link's
-// meshes and the primitive does (exactFallback). A self pair: the pair table, then the probe
-// link's coarse then fine spheres looked up in the other link's fields, then FCL's mesh-mesh
+// A (link, object) test: bound sphere, then the convex hull of the link's mesh vertices against
+// the primitive by warm-started GJK (hullBounds, a certified lower bound: the hull contains the
+// mesh), then clusters -> spheres; where the coarse spheres touch, the fine cover decides, and
+// where it touches too, FCL's exact distance between the link's meshes and the primitive does
+// (exactFallback). A self pair: the pair table, then the probe link's coarse then fine spheres
+// looked up in the other link's fields, then the two hulls by GJK, then FCL's mesh-mesh
 // distance. Before FCL, for a (link, primitive) pair: a mesh vertex of the link within the
 // inflation decides "not free"; remembered FCL distances of the pair at nearby configurations
 // (Lipschitz reach over the joints the pair depends on) decide either way; boxes and cylinders
@@ -53,6 +55,7 @@
 
 #include "planner/collision/checker.hpp"
 #include "planner/collision/sphere_checker.hpp"
+#include "planner/moveit/convex_distance.hpp"
 
 namespace fiore::planner::moveit {
 
@@ -98,6 +101,12 @@ struct ChainSphereOptions {
   // then halves, then the samples themselves: away from obstacles an edge costs a fraction of
   // its samples, near contact the full test decides as before.
   int edgeBlock = 4;
+  // Where the coarse spheres of a pair touch, the convex hulls of the links' mesh vertices
+  // (links whose collision geometry is all meshes) are tested against the primitive or the
+  // other link's hull by GJK (convex_distance.hpp): the hull contains the mesh, so a certified
+  // hull distance above the inflation proves the pair free without the fine cover or FCL. The
+  // MBM Panda's collision meshes are convex within 1 mm except link6's.
+  bool hullBounds = true;
 };
 
 struct ChainSphereExact;  // FCL geometry of links / primitives (chain_sphere_checker.cpp)
@@ -224,6 +233,12 @@ class SphereRobot {
   std::vector<Cluster> cl_;
   Level fine_;
   std::vector<float> x_, y_, z_, r_;  // spheres, link frames, grouped by cluster
+  // hullBounds: per cover, the distinct mesh vertices in the link frame (empty: no hull, the
+  // link has non-mesh geometry or the option is off).
+  struct HullPoints {
+    std::vector<double> x, y, z;
+  };
+  std::vector<HullPoints> hulls_;
 };
 
 struct SphereQueryStats {
@@ -240,6 +255,8 @@ struct SphereQueryStats {
   long tableBlocked = 0;       // ... and its upper bound found blocked (no FCL either way)
   long groupTests = 0;         // edgeBlock group tests (spheres only)
   long groupPasses = 0;        // ... that certified their whole group
+  long hullTests = 0;          // hullBounds GJK tests (link hull vs primitive or hull)
+  long hullFree = 0;           // ... that proved the pair free
 };
 
 // One problem: robot + scene primitives + frozen state + allowed pairs. Not thread-safe (scratch
@@ -298,6 +315,14 @@ class SphereProblem {
   // A mesh vertex of cover c within h of primitive p (so the pair is not free at h).
   bool vertexWithin(int c, int p, float h) const;
   bool exactPairFree(int pair, float h);  // selfPairs_[pair]
+  // hullBounds: the link hull of cover c (or of both covers of a self pair) provably more than
+  // h from primitive p (from the other hull).
+  ConvexShape hullOf(int c) const;
+  bool hullPrimFree(int c, int p, float h);
+  bool hullPairFree(int pair, float h);
+  std::vector<ConvexShape> primShapes_;  // per primitive (hullBounds)
+  // GJK warm starts: the last separating direction per (cover, primitive) and per self pair.
+  std::vector<Vec3> primWarm_, pairWarm_;
   // Remembered exact distances (ChainSphereOptions::exactCacheSlots) of one pair.
   struct ExactMemory {
     int count = 0, next = 0;

@@ -5,11 +5,19 @@
 #include <cmath>
 #include <random>
 
+#include <time.h>
+
 namespace fiore::planner::moveit {
 
 namespace {
 
 using Clock = std::chrono::steady_clock;
+
+double threadCpu() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
 
 struct Tree {
   int n = 0;              // dof
@@ -77,6 +85,7 @@ std::vector<Eigen::VectorXd> reduceVertices(SphereProblem& P, const std::vector<
 SphereRrtResult planSphereRrt(SphereProblem& P, const Eigen::VectorXd& start,
                               const Eigen::VectorXd& goal, const SphereRrtOptions& o) {
   const auto t0 = Clock::now();
+  const double cpu0 = threadCpu();
   SphereRrtResult res;
   const SphereRobot& robot = P.robot();
   const int n = robot.dof();
@@ -90,8 +99,11 @@ SphereRrtResult planSphereRrt(SphereProblem& P, const Eigen::VectorXd& start,
     res.exact_rescues = P.stats().exactRescues;
     res.exact_cache_hits = P.stats().exactCacheHits;
     res.exact_time = P.stats().exactSeconds;
+    res.hull_tests = P.stats().hullTests;
+    res.hull_free = P.stats().hullFree;
     if (res.plan_time == 0)
       res.plan_time = std::chrono::duration<double>(Clock::now() - t0).count();
+    if (res.plan_cpu_time == 0) res.plan_cpu_time = threadCpu() - cpu0;
     return res;
   };
   auto badState = [&](const Eigen::VectorXd& q, const char* what) -> std::string {
@@ -107,10 +119,11 @@ SphereRrtResult planSphereRrt(SphereProblem& P, const Eigen::VectorXd& start,
     return {};
   };
   if (!(o.resolution > 0) || !(o.range >= 0) || !(o.time_limit > 0) ||
-      !(o.retry_fraction >= 0 && o.retry_fraction < 1))
+      !(o.retry_fraction >= 0 && o.retry_fraction < 1) ||
+      !(o.root_retry_fraction >= 0 && o.root_retry_fraction < 1))
     return finish(PlanErrorCode::kInvalidMotionPlan,
                   "resolution and time limit must be positive, range non-negative, "
-                  "retry_fraction in [0, 1)");
+                  "retry_fraction and root_retry_fraction in [0, 1)");
   if (std::string m = badState(start, "start"); !m.empty())
     return finish(PlanErrorCode::kInvalidRobotState, m);
   if (std::string m = badState(goal, "goal"); !m.empty())
@@ -127,6 +140,7 @@ SphereRrtResult planSphereRrt(SphereProblem& P, const Eigen::VectorXd& start,
     diag += (robot.upper()[k] - robot.lower()[k]) * (robot.upper()[k] - robot.lower()[k]);
   const double range = o.range > 0 ? o.range : 0.2 * std::sqrt(diag);
   const double shortRange = o.retry_fraction * range;
+  const double rootRange = o.root_retry_fraction * range;
   const double deadline = o.time_limit;
   auto elapsed = [&] { return std::chrono::duration<double>(Clock::now() - t0).count(); };
 
@@ -166,9 +180,10 @@ SphereRrtResult planSphereRrt(SphereProblem& P, const Eigen::VectorXd& start,
         qnew[k] = qa[k] + (sample[k] - qa[k]) * f;
       bool extended = P.edgeFree(qa, qnew.data(), o.resolution);
       // Blocked: once more with a short step toward the sample.
-      if (!extended && shortRange > 0 && d * f > shortRange) {
+      const double retry = shortRange > 0 ? shortRange : (A.size() == 1 ? rootRange : 0.0);
+      if (!extended && retry > 0 && d * f > retry) {
         for (int k = 0; k < n; ++k)
-          qnew[k] = qa[k] + (sample[k] - qa[k]) * (shortRange / d);
+          qnew[k] = qa[k] + (sample[k] - qa[k]) * (retry / d);
         extended = P.edgeFree(qa, qnew.data(), o.resolution);
         res.short_extensions += extended;
       }
@@ -209,6 +224,7 @@ SphereRrtResult planSphereRrt(SphereProblem& P, const Eigen::VectorXd& start,
     res.tree_nodes = T[0].size() + T[1].size();
     if (!found) {
       res.plan_time = elapsed();
+      res.plan_cpu_time = threadCpu() - cpu0;
       return finish(PlanErrorCode::kTimedOut,
                     "no path within " + std::to_string(o.time_limit) + " s (" +
                         std::to_string(res.tree_nodes) + " tree nodes" +
@@ -232,6 +248,7 @@ SphereRrtResult planSphereRrt(SphereProblem& P, const Eigen::VectorXd& start,
     }
   }
   res.plan_time = elapsed();
+  res.plan_cpu_time = threadCpu() - cpu0;
   res.raw_path = raw;
   res.initial_length = pathLength(raw);
   std::vector<Eigen::VectorXd> path = raw;
@@ -282,6 +299,8 @@ SphereRrtResult planSphereRrt(SphereProblem& P, const Eigen::VectorXd& start,
   res.exact_rescues = P.stats().exactRescues;
   res.exact_cache_hits = P.stats().exactCacheHits;
   res.exact_time = P.stats().exactSeconds;
+  res.hull_tests = P.stats().hullTests;
+  res.hull_free = P.stats().hullFree;
   return res;
 }
 

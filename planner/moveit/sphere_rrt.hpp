@@ -29,6 +29,12 @@ struct SphereRrtOptions {
   // the MBM cage the short edges end near contact, where the exact fallback is expensive, and
   // 0.1 solved fewer problems (3-4/20 against 7/20, session 6).
   double retry_fraction = 0.0;
+  // The same retry, but only while the tree being extended is its root alone: a start or goal
+  // in a pocket (a hand inside a shelf) that no full-range edge leaves (all 17 non-cage
+  // timeouts of the session 7 full run). Applies when retry_fraction is 0. Off by default
+  // until a full run measures it: 0.1 solved bookshelf_small --limit 25 in 24 against 21 and
+  // cage --limit 20 in 13 against 12, at ~8 % more CPU on table_pick / box / bookshelf_small.
+  double root_retry_fraction = 0.0;
   bool direct_connect = true;
   bool simplify = true;
   int shortcut_attempts = 0;  // random shortcuts; 0 = 2 x the waypoints after reduction (>= 8)
@@ -42,6 +48,7 @@ struct SphereRrtResult {
   std::vector<Eigen::VectorXd> path;  // simplified (or raw, simplify off), start and goal included
   std::vector<Eigen::VectorXd> raw_path;
   double plan_time = 0.0;                     // s, wall clock up to the raw path
+  double plan_cpu_time = 0.0;                 // s, this thread's CPU time up to the raw path
   double simplify_time = 0.0;                 // s, wall clock of the simplification
   double initial_length = 0.0, length = 0.0;  // L2 joint space
   bool solved_direct = false;
@@ -51,6 +58,7 @@ struct SphereRrtResult {
   long exact_queries = 0, exact_rescues = 0;  // FCL fallback (chain_sphere_checker.hpp)
   long exact_cache_hits = 0;                  // fallback questions the distance cache answered
   double exact_time = 0.0;                    // s inside FCL queries (planning + simplification)
+  long hull_tests = 0, hull_free = 0;         // hull GJK tiers (ChainSphereOptions::hullBounds)
 };
 
 // start / goal: dof() group joint values. Codes: kSuccess; kInvalidRobotState (wrong size,

@@ -337,13 +337,17 @@ TEST(SphereRrt, PlansTheFixtureAndThePathRechecksWithFcl) {
   const Fixture f = fixture();
   Exact exact(f);
   SphereProblem P(pandaSpheres(), *f.scene, f.req.start_state, &exact.acm);
-  for (std::uint64_t seed : {1ull, 2ull, 3ull}) {
+  for (std::uint64_t seed : {1ull, 2ull, 3ull, 4ull}) {
     SphereRrtOptions o;
     o.seed = seed;
     o.direct_connect = seed != 2;  // also grow the trees
     if (seed == 3) {               // and the short retry of blocked extensions
       o.direct_connect = false;
       o.retry_fraction = 0.1;
+    }
+    if (seed == 4) {  // the retry of root-only trees
+      o.direct_connect = false;
+      o.root_retry_fraction = 0.1;
     }
     const SphereRrtResult r = planSphereRrt(P, f.start, f.goal, o);
     ASSERT_EQ(r.code, PlanErrorCode::kSuccess) << r.message;
@@ -397,6 +401,11 @@ TEST(SphereRrt, BadRequestsGetCodes) {
     const SphereRrtResult rr = planSphereRrt(P, f.start, f.goal, retry);
     EXPECT_EQ(rr.code, PlanErrorCode::kInvalidMotionPlan) << fraction;
     EXPECT_NE(rr.message.find("retry_fraction"), std::string::npos) << rr.message;
+    SphereRrtOptions root;
+    root.root_retry_fraction = fraction;
+    const SphereRrtResult rt = planSphereRrt(P, f.start, f.goal, root);
+    EXPECT_EQ(rt.code, PlanErrorCode::kInvalidMotionPlan) << fraction;
+    EXPECT_NE(rt.message.find("root_retry_fraction"), std::string::npos) << rt.message;
   }
   // Cancelled before it starts growing trees.
   std::atomic<bool> cancel{true};
@@ -440,6 +449,7 @@ TEST(ChainSpheres, ExactShortcutsAgreeWithThePlainFallback) {
   if (!havePanda()) GTEST_SKIP() << "no Panda at " << kPanda;
   ChainSphereOptions off = testOptions();
   off.exactCacheSlots = 0;
+  off.hullBounds = false;
   const auto plainRobot = SphereRobot::build(panda().model, panda().srdf, "panda_arm", off);
   const Fixture f = fixture();
   Exact exact(f);
@@ -468,10 +478,11 @@ TEST(ChainSpheres, ExactShortcutsAgreeWithThePlainFallback) {
     q = next;
   }
   std::printf(
-      "shortcuts: FCL queries %ld (plain %ld), remembered %ld, vertex decisions %ld; %d free / "
-      "%d blocked edges; mismatches %d states, %d edges\n",
+      "shortcuts: FCL queries %ld (plain %ld), remembered %ld, vertex decisions %ld, hull "
+      "%ld/%ld; %d free / %d blocked edges; mismatches %d states, %d edges\n",
       fast.stats().exactQueries, plain.stats().exactQueries, fast.stats().exactCacheHits,
-      fast.stats().vertexBlocks, freeEdges, blockedEdges, stateMismatch, edgeMismatch);
+      fast.stats().vertexBlocks, fast.stats().hullFree, fast.stats().hullTests, freeEdges,
+      blockedEdges, stateMismatch, edgeMismatch);
   // Both decide d > h from the same exact distances; only rounding at d == h may differ.
   EXPECT_LE(stateMismatch, 2);
   EXPECT_LE(edgeMismatch, 1);
@@ -479,6 +490,8 @@ TEST(ChainSpheres, ExactShortcutsAgreeWithThePlainFallback) {
   EXPECT_GT(blockedEdges, 5);
   EXPECT_GT(fast.stats().exactCacheHits, 0);
   EXPECT_GT(fast.stats().vertexBlocks, 0);
+  EXPECT_GT(fast.stats().hullFree, 0);
+  EXPECT_EQ(plain.stats().hullTests, 0);
   EXPECT_LT(fast.stats().exactQueries, plain.stats().exactQueries);
   EXPECT_EQ(plain.stats().exactCacheHits, 0);
   off.exactCacheSlots = -1;
