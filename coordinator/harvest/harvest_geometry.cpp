@@ -180,4 +180,49 @@ std::vector<FlowerCandidate> matchAcrossViews(const std::vector<Observation>& ob
   return out;
 }
 
+std::vector<int> cheapestChain(const Eigen::VectorXd& start,
+                               const std::vector<std::vector<Eigen::VectorXd>>& stages,
+                               const std::optional<Eigen::VectorXd>& end, const MoveCost& cost) {
+  if (stages.empty()) return {};
+  for (const auto& st : stages)
+    if (st.empty()) return {};
+  // best[s][j]: the cheapest chain from start to candidate j of stage s; from[s][j] its
+  // predecessor in stage s - 1.
+  std::vector<std::vector<double>> best(stages.size());
+  std::vector<std::vector<int>> from(stages.size());
+  for (std::size_t s = 0; s < stages.size(); ++s) {
+    best[s].assign(stages[s].size(), std::numeric_limits<double>::infinity());
+    from[s].assign(stages[s].size(), -1);
+    for (std::size_t j = 0; j < stages[s].size(); ++j) {
+      if (s == 0) {
+        best[0][j] = cost(start, stages[0][j]);
+        continue;
+      }
+      for (std::size_t i = 0; i < stages[s - 1].size(); ++i) {
+        const double c = best[s - 1][i] + cost(stages[s - 1][i], stages[s][j]);
+        if (c < best[s][j] || from[s][j] < 0) {  // always a predecessor, even at infinite cost
+          best[s][j] = c;
+          from[s][j] = static_cast<int>(i);
+        }
+      }
+    }
+  }
+  const std::size_t last = stages.size() - 1;
+  int j = -1;
+  double bestTotal = std::numeric_limits<double>::infinity();
+  for (std::size_t k = 0; k < stages[last].size(); ++k) {
+    const double c = best[last][k] + (end ? cost(stages[last][k], *end) : 0.0);
+    if (j < 0 || c < bestTotal) {
+      bestTotal = c;
+      j = static_cast<int>(k);
+    }
+  }
+  std::vector<int> out(stages.size());
+  for (std::size_t s = last + 1; s-- > 0;) {
+    out[s] = j;
+    if (s > 0) j = from[s][static_cast<std::size_t>(j)];
+  }
+  return out;
+}
+
 }  // namespace fiore::coordinator

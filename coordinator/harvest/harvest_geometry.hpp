@@ -6,6 +6,8 @@
 //  - the IK branch choice (pre-grasp on the grasp's branch),
 //  - matching of detections across views (one candidate per flower).
 
+#include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -80,5 +82,15 @@ struct FlowerCandidate {
 // (at most one member per view; the nearest). Candidates ordered by first appearance.
 std::vector<FlowerCandidate> matchAcrossViews(const std::vector<Observation>& observations,
                                               double radius);
+
+// One configuration per stage of a chain of moves (e.g. the survey's views, each with its camera
+// rolls and IK branches): the choice minimising cost(start, c_0) + sum cost(c_i, c_i+1) (+
+// cost(c_last, *end) when `end` is given), by dynamic programming over the stages (exact: the
+// cost of a chain is the sum of its links). Returns the chosen index per stage; empty when
+// there are no stages or a stage has no candidate.
+using MoveCost = std::function<double(const Eigen::VectorXd&, const Eigen::VectorXd&)>;
+std::vector<int> cheapestChain(const Eigen::VectorXd& start,
+                               const std::vector<std::vector<Eigen::VectorXd>>& stages,
+                               const std::optional<Eigen::VectorXd>& end, const MoveCost& cost);
 
 }  // namespace fiore::coordinator

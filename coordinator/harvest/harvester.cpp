@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <limits>
 #include <map>
@@ -10,6 +11,7 @@
 #include <opencv2/imgproc.hpp>
 #include <optional>
 #include <regex>
+#include <tuple>
 
 #include "coordinator/harvest/harvest_geometry.hpp"
 #include "core/error.hpp"
@@ -91,6 +93,7 @@ struct Harvester::Impl {
   robots::ArmKinematics kin;
   planner::ScenePtr baseScene, scene;
   planner::CheckerPtr checker;
+  bool checkerIsSphere = false;
   std::unique_ptr<planner::CollisionWorkspace> ws;
   std::unique_ptr<planner::ArmPlanner> armPlanner, searchOnlyPlanner;
   std::unique_ptr<planner::CartesianApproach> approach;
@@ -196,6 +199,7 @@ struct Harvester::Impl {
           "viewpoints >= 1, retries >= 0, timeouts > 0, scalings in (0, 1], "
           "preGraspCandidates >= 1, |graspDepth| <= 0.05 m, grasp/hold forces in (0, 40] N, "
           "planningChecks >= 0, forcedSafeStatePlanFailures >= 0");
+    applyEnvironmentOverrides(opt);
     forcedLeft = opt.forcedPlannerTimeouts;
     forcedSafeLeft = opt.forcedSafeStatePlanFailures;
     pedParams.cut_from_flower = opt.cutFromFlower;
@@ -216,6 +220,56 @@ struct Harvester::Impl {
     X_ColorDepth = R.X_Tool0_CameraColor.inverse() * R.X_Tool0_CameraDepth;
   }
 
+  // Measurement hooks (documented in README.md): FIORE_HARVEST_PLANNING_CHECKS=<n>,
+  // FIORE_HARVEST_PLANNING_TIME=<s>, FIORE_HARVEST_SPHERE_CHECKER=0|1,
+  // FIORE_HARVEST_LEAVE_STEM=0|1, FIORE_HARVEST_FAST_HOME=0|1, FIORE_HARVEST_FAST_PRE_GRASP=0|1
+  // override the options of every harvester of the process (e.g. `fiore run`). A malformed value
+  // is an error.
+  static void applyEnvironmentOverrides(HarvestOptions& o) {
+    auto get = [](const char* name) -> std::optional<std::string> {
+      const char* e = std::getenv(name);
+      if (!e) return std::nullopt;
+      return std::string(e);
+    };
+    auto flag = [&](const char* name, bool& v) {
+      if (auto e = get(name)) {
+        if (*e != "0" && *e != "1")
+          throw Error(ErrorCode::kInvalidArgument, kSrc, name, "must be 0 or 1, got '" + *e + "'");
+        v = *e == "1";
+      }
+    };
+    if (auto e = get("FIORE_HARVEST_PLANNING_CHECKS")) {
+      std::size_t used = 0;
+      long n = -1;
+      try {
+        n = std::stol(*e, &used);
+      } catch (const std::exception&) {
+        used = 0;
+      }
+      if (used != e->size() || n < 0)
+        throw Error(ErrorCode::kInvalidArgument, kSrc, "FIORE_HARVEST_PLANNING_CHECKS",
+                    "must be a count >= 0, got '" + *e + "'");
+      o.planningChecks = n;
+    }
+    if (auto e = get("FIORE_HARVEST_PLANNING_TIME")) {
+      std::size_t used = 0;
+      double t = -1;
+      try {
+        t = std::stod(*e, &used);
+      } catch (const std::exception&) {
+        used = 0;
+      }
+      if (used != e->size() || !(t > 0))
+        throw Error(ErrorCode::kInvalidArgument, kSrc, "FIORE_HARVEST_PLANNING_TIME",
+                    "must be seconds > 0, got '" + *e + "'");
+      o.planningTime = t;
+    }
+    flag("FIORE_HARVEST_SPHERE_CHECKER", o.sphereChecker);
+    flag("FIORE_HARVEST_LEAVE_STEM", o.leaveStemContact);
+    flag("FIORE_HARVEST_FAST_HOME", o.fastHome);
+    flag("FIORE_HARVEST_FAST_PRE_GRASP", o.fastPreGrasp);
+  }
+
   Eigen::VectorXd named(const std::string& state) const {
     const NamedState* s = R.srdf.findState(state, "arm");
     if (!s)
@@ -232,11 +286,18 @@ struct Harvester::Impl {
     if (opt.sphereChecker) {
       // FCL's answers (every flagged pair confirmed on the exact geometry), the spheres'
       // clearance bounds for the planner's edges (conservative advancement).
+      // World fields over the arm's reach only, taken from the previous scene's checker when
+      // the scenes differ by flowers (planner/collision README: per-scene builds).
       planner::SphereCheckerOptions so;
       so.exactConfirm = true;
-      checker = planner::makeSphereChecker(scene, so);
+      std::tie(so.fieldRegionLo, so.fieldRegionHi) =
+          planner::robotReachRegion(*scene, poseFrom2D(basePose()));
+      const bool sphere = checker && checkerIsSphere;
+      checker = planner::makeSphereChecker(scene, so, sphere ? checker.get() : nullptr);
+      checkerIsSphere = true;
     } else {
       checker = planner::makeFclChecker(scene);
+      checkerIsSphere = false;
     }
     ws = checker->makeWorkspace();
     // The straight joint edge first: when free it is also the fastest motion to the goal.
@@ -309,8 +370,12 @@ struct Harvester::Impl {
   }
 
   // Pairs of the state touching yielding things (leaves, perceived flowers): allowed for a motion
-  // that starts there, so the arm can leave a contact it is already in.
-  void allowStartContacts(const planner::RobotState& s, planner::AllowedCollisions& a) {
+  // that starts there, so the arm can leave a contact it is already in. stems: also a stem the
+  // state touches (for the straight moves backing out along the approach: measured in the
+  // default mission, a blade left touching the stem after a failed cut made every later plan of
+  // the flower fail, START_STATE_IN_COLLISION, 45 plans at two plants).
+  void allowStartContacts(const planner::RobotState& s, planner::AllowedCollisions& a,
+                          bool stems = false) {
     const planner::AllowedMatrix m(*scene, withGroundContacts(a));
     planner::QueryOptions qo;
     qo.allowed = &m;
@@ -319,7 +384,8 @@ struct Harvester::Impl {
     for (const auto& p : pairs) {
       if (p.object < 0) continue;
       const std::string& obj = scene->objects()[static_cast<std::size_t>(p.object)].name;
-      if (obj.rfind("perceived/", 0) == 0 || obj.ends_with("_leaves"))
+      if (obj.rfind("perceived/", 0) == 0 || obj.ends_with("_leaves") ||
+          (stems && obj.ends_with("_stem")))
         a.allow(scene->robotLinks()[static_cast<std::size_t>(p.link)].name, obj);
     }
   }
@@ -641,7 +707,7 @@ struct Harvester::Impl {
           req.allowed.allow(e.first, e.second);
       }
       if (pass == 2) req.allowed.allowPrefix("*", "perceived/");
-      allowStartContacts(req.start_state, req.allowed);
+      allowStartContacts(req.start_state, req.allowed, opt.leaveStemContact);
       const auto t0 = WallClock::now();
       const planner::CartesianApproachResponse r = approach->plan(req, *ws);
       const double ms = msSince(t0);
@@ -786,7 +852,23 @@ struct Harvester::Impl {
   }
 
   // ------------------------------------------------------------------ survey
-  PlantSurvey survey(const std::string& plantId, int side) {
+  // Every IK solution of a camera pose over its 12 rolls about the optical axis (unchecked).
+  std::vector<Eigen::VectorXd> cameraSolutions(const Pose& X_Map_Camera) const {
+    std::vector<Eigen::VectorXd> out;
+    const Pose X_ArmMap = X_Map_ArmBase().inverse();
+    for (int k = 0; k < 12; ++k) {
+      const double roll = (k % 2 ? 1 : -1) * ((k + 1) / 2) * M_PI / 6;
+      Pose X = X_Map_Camera;
+      X.linear() =
+          X_Map_Camera.linear() * Eigen::AngleAxisd(roll, Vec3::UnitZ()).toRotationMatrix();
+      for (const auto& sol : kin.inverse(X_ArmMap * toolForCamera(X)))
+        out.push_back(Eigen::VectorXd(sol.q));
+    }
+    return out;
+  }
+
+  // ------------------------------------------------------------------ survey
+  PlantSurvey survey(const std::string& plantId, int side, bool endAtHome) {
     if (side != 1 && side != -1)
       throw Error(ErrorCode::kInvalidArgument, kSrc, "side", "must be +1 or -1");
     const double t0 = robot.clock().now();
@@ -804,20 +886,87 @@ struct Harvester::Impl {
     const double lo = band.min + 0.1, hi = band.max - 0.1;
     std::vector<Observation> obs, small;
     const int n = std::max(2, opt.surveyViewpoints);
+    std::vector<Pose> cams;
+    std::vector<std::vector<Eigen::VectorXd>> sols;
     for (int i = 0; i < n; ++i) {
       const double h = n == 1 ? 0.5 * (lo + hi) : lo + (hi - lo) * i / (n - 1);
       const double az = (i % 2 ? 1.0 : -1.0) * 12.0;
       const Vec3 target(stem.x(), stem.y(), h);
       // Camera at shoulder height-ish, tilted toward the target height.
-      Pose cam;
       const Vec3 eyeDir = viewFrom(target, dist, az, 0.0, side).translation() - target;
       Vec3 eye = target + eyeDir;
       eye.z() = std::clamp(0.5 * (h + shoulder.z()) + 0.05, 0.5, 1.15);
-      cam = lookAtOptical(eye, target);
-      std::string why = moveCamera(cam, nullptr);
+      cams.push_back(lookAtOptical(eye, target));
+      sols.push_back(cameraSolutions(cams.back()));
+    }
+    // The views' order and each view's roll and IK branch: the cheapest chain of straight joint
+    // moves from the current joints through the remaining views (and home when the survey ends
+    // there), re-chosen from the measured joints after every move. Goals are checked for
+    // collisions lazily (the chain's next goal only; a colliding one is dropped and the chain
+    // re-chosen).
+    const planner::AllowedCollisions leaves = leavesOf(currentPlant), none;
+    const std::optional<Eigen::VectorXd> end =
+        endAtHome ? std::optional<Eigen::VectorXd>(qHome) : std::nullopt;
+    const MoveCost cost = [this](const Eigen::VectorXd& x, const Eigen::VectorXd& y) {
+      return moveTime(x, y);
+    };
+    std::vector<int> order;
+    {
+      std::vector<int> fwd(static_cast<std::size_t>(n)), rev;
+      for (int i = 0; i < n; ++i)
+        fwd[static_cast<std::size_t>(i)] = i;
+      rev.assign(fwd.rbegin(), fwd.rend());
+      const Eigen::VectorXd q0 = armOf(state());
+      auto chainCost = [&](const std::vector<int>& ord) {
+        std::vector<std::vector<Eigen::VectorXd>> stages;
+        for (int i : ord)
+          stages.push_back(sols[static_cast<std::size_t>(i)]);
+        const std::vector<int> pick = cheapestChain(q0, stages, end, cost);
+        if (pick.empty()) return std::numeric_limits<double>::infinity();
+        double c = 0;
+        const Eigen::VectorXd* x = &q0;
+        for (std::size_t k = 0; k < pick.size(); ++k) {
+          const Eigen::VectorXd* y = &stages[k][static_cast<std::size_t>(pick[k])];
+          c += moveTime(*x, *y);
+          x = y;
+        }
+        return c + (end ? moveTime(*x, *end) : 0.0);
+      };
+      order = chainCost(rev) < chainCost(fwd) ? rev : fwd;
+    }
+    for (std::size_t oi = 0; oi < order.size(); ++oi) {
+      const int i = order[oi];
+      const planner::RobotState s = state();
+      const Eigen::VectorXd qNow = armOf(s);
+      std::optional<Eigen::VectorXd> goal;
+      while (!goal && !sols[static_cast<std::size_t>(i)].empty()) {
+        std::vector<std::vector<Eigen::VectorXd>> stages;
+        for (std::size_t k = oi; k < order.size(); ++k)
+          stages.push_back(sols[static_cast<std::size_t>(order[k])]);
+        std::vector<int> pick = cheapestChain(qNow, stages, end, cost);
+        // Later views without any candidate left: the next view alone.
+        if (pick.empty()) pick = cheapestChain(qNow, {stages.front()}, std::nullopt, cost);
+        auto& cand = sols[static_cast<std::size_t>(i)];
+        const std::size_t j = static_cast<std::size_t>(pick.front());
+        if (inCollision(withArm(s, cand[j]), leaves))
+          cand.erase(cand.begin() + static_cast<std::ptrdiff_t>(j));
+        else
+          goal = cand[j];
+      }
+      std::string why = "no_ik";
+      if (goal) {
+        // A goal brushing the leaves was accepted as such: the move may brush them too.
+        const bool touches = inCollision(withArm(s, *goal), none);
+        why = moveJointsFast(*goal, touches ? leaves : none, nullptr);
+      } else {
+        const Pose X = X_Map_ArmBase().inverse() * toolForCamera(cams[static_cast<std::size_t>(i)]);
+        const std::string e = kin.explainNoSolution(X);
+        log::debug("harvest: survey view " + std::to_string(i) + ": " +
+                   (e.empty() ? std::string("every IK solution collides") : e));
+      }
       if (!why.empty()) {
         // Fallback: the SRDF look state of that side (one view).
-        if (i == 0) why = moveToNamed(side > 0 ? "look_left" : "look_right", nullptr);
+        if (oi == 0) why = moveToNamed(side > 0 ? "look_left" : "look_right", nullptr);
         if (!why.empty()) {
           out.failure = why;
           continue;
@@ -855,8 +1004,10 @@ struct Harvester::Impl {
         near = near || (q - c.p_Map).norm() < 0.06;
       if (!near) smallOf.push_back(c.p_Map);
     }
-    const std::string why = moveToNamed("home", nullptr);
-    if (!why.empty() && out.failure.empty()) out.failure = "home: " + why;
+    if (endAtHome) {
+      const std::string why = moveJointsFast(qHome, {}, nullptr);
+      if (!why.empty() && out.failure.empty()) out.failure = "home: " + why;
+    }
     st.armSeconds += robot.clock().now() - t0;
     setPhase("");
     return out;
@@ -1428,7 +1579,8 @@ struct Harvester::Impl {
       // reach in time is better left for another approach direction than retried.
       opt.maxReplan =
           i + 1 < pres.size() && static_cast<int>(i) + 1 < opt.preGraspCandidates ? 0 : maxReplan;
-      r = moveToJoints(pres[i].q, *moveAllowed[pres[i].pass], &a.planningMs);
+      r = opt.fastPreGrasp ? moveJointsFast(pres[i].q, *moveAllowed[pres[i].pass], &a.planningMs)
+                           : moveToJoints(pres[i].q, *moveAllowed[pres[i].pass], &a.planningMs);
       opt.maxReplan = maxReplan;
       if (r.empty()) {
         X_Grasp = pres[i].X_Grasp;
@@ -1681,6 +1833,9 @@ struct Harvester::Impl {
     if (forcedSafeLeft > 0) {
       --forcedSafeLeft;
       r = "plan_timeout (forced)";
+    } else if (opt.fastHome) {
+      // The straight joint edge, else two straight moves through a via, else a sampled plan.
+      r = moveJointsFast(qHome, {}, nullptr);
     } else {
       r = moveToNamed("home", nullptr);
     }
@@ -1705,8 +1860,8 @@ Harvester::Harvester(RobotInterface& robot, const robots::RobotDescription& desc
                                    std::move(basePose))) {}
 Harvester::~Harvester() = default;
 
-PlantSurvey Harvester::survey(const std::string& plantId, int side) {
-  return impl_->survey(plantId, side);
+PlantSurvey Harvester::survey(const std::string& plantId, int side, bool endAtHome) {
+  return impl_->survey(plantId, side, endAtHome);
 }
 std::vector<FlowerAttempt> Harvester::harvest(
     const std::string& plantId, int side,

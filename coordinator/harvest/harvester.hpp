@@ -34,7 +34,7 @@ struct HarvestOptions {
   int maxReobserve = 1, maxReplan = 2, maxRegrasp = 1, maxCutRetries = 1;  // bounded retries
   double stepTimeout = 20.0;  // s of robot time per step before it is abandoned
   std::string plannerId = "RRTConnect";
-  double planningTime = 1.0;
+  double planningTime = 30.0;  // s, wall-clock backstop of the planningChecks budget (below)
   double velocityScaling = 1.0, accelerationScaling = 1.0;
   int forcedPlannerTimeouts = 0;  // fault injection: the first N arm plans get 1e-4 s (a real
                                   // OMPL timeout)
@@ -86,13 +86,29 @@ struct HarvestOptions {
   // worlds (seeds 11, 23): arm planning 142 + 225 ms wall instead of 2931 + 4699 ms, the same
   // outcomes; but the default mission ran 3x slower in wall time (x0.9 real time after 4 of 40
   // plants): the checker is rebuilt with every scene change (2-3 per flower) and its world
-  // distance field spans the greenhouse. Off until the field is limited to the arm's reach.
+  // distance field spans the greenhouse. Session 7: the fields now span the arm's reach and are
+  // reused across scene changes (planner/collision README); default mission (20000-query
+  // budget): planning 23 s wall instead of 441 s, 4.7x instead of 2.0x real time, 75 instead
+  // of 79 of 102 ripe in the box (one run each). Off until the harvest is measured equal.
   bool sphereChecker = false;
   // > 0: every arm plan's OMPL search also ends after this many collision queries
   // (MotionPlanRequest::max_state_checks; reported as a timeout, re-planned as one), with
   // planningTime kept as a wall-clock backstop. With a budget that binds before the clock,
-  // seeded harvests repeat even on a loaded machine. 0 (default): the clock alone.
-  long planningChecks = 0;
+  // seeded harvests repeat even on a loaded machine. 0: the clock (planningTime) alone.
+  // Session 7 default 20000 (with the 30 s backstop): the default mission repeated bit for bit
+  // under load and harvested as the 1 s clock did (79 of 102 both; planning wall time 338-441 s
+  // instead of 193 s on a machine loaded 8-12 on 2 cores, where a search checks 8000-12000
+  // states per second). The clock alone as before: planningChecks = 0, planningTime = 1.
+  long planningChecks = 20000;
+  // Session 7: the move home (end of harvest(), safeState()) and to the pre-grasp as the
+  // straight joint edge when free, else two straight moves through a via (viaMoves), before a
+  // sampled plan (false: planned directly, the planner's own straight edge first).
+  bool fastHome = true;
+  bool fastPreGrasp = true;
+  // The straight moves along the approach line (approach, retreats) may leave a stem contact
+  // the arm is already in (a blade left on the stem after a failed cut: before, every later
+  // plan of that flower failed with the start state in collision).
+  bool leaveStemContact = true;
 };
 
 struct FlowerAttempt {
@@ -148,9 +164,14 @@ class Harvester {
   Harvester(const Harvester&) = delete;
   Harvester& operator=(const Harvester&) = delete;
 
-  // At the aisle stop: far views from >= surveyViewpoints viewpoints; the arm ends at a safe pose.
-  // side: +1 the plant is on the base's left (+y of base_link), -1 on its right.
-  PlantSurvey survey(const std::string& plantId, int side);
+  // At the aisle stop: far views from >= surveyViewpoints viewpoints; the arm ends at a safe pose
+  // (home). side: +1 the plant is on the base's left (+y of base_link), -1 on its right.
+  // endAtHome = false: the arm stays at the last view (it must not drive like that); the next
+  // survey() or harvest() call starts from the current joints, so two plants of one stop are
+  // surveyed without the move home between them. The views' order, rolls and IK branches are
+  // chosen for the shortest chain of moves from the current joints (through home when
+  // endAtHome).
+  PlantSurvey survey(const std::string& plantId, int side, bool endAtHome = true);
 
   // After the lateral approach: every flower of the plant seen from here is attempted (believed
   // ripe) or skipped (not ripe); onAttempt is called as each outcome is known.

@@ -1,7 +1,10 @@
 // The pure parts of the harvest skill against independent checks (brute force, closed forms).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
+#include <optional>
 #include <random>
 
 #include "coordinator/harvest/harvest_geometry.hpp"
@@ -224,6 +227,85 @@ TEST(HarvestGeometry, MatchingAcrossViewsRecoversEachFlowerOnce) {
     }
   }
   EXPECT_TRUE(matchAcrossViews({}, 0.05).empty());
+}
+
+// The chain's dynamic programme against brute force over every combination, random stages and a
+// non-metric cost (the trapezoid times are not a metric either).
+TEST(CheapestChain, MatchesBruteForce) {
+  std::mt19937 rng(42);
+  std::uniform_real_distribution<double> U(-3.0, 3.0);
+  std::uniform_int_distribution<int> nStages(1, 4), nCand(1, 5);
+  const MoveCost cost = [](const Eigen::VectorXd& a, const Eigen::VectorXd& b) {
+    return (a - b).cwiseAbs().maxCoeff() + 0.3 * std::abs(a[0] - b[0]) * std::abs(a[1]);
+  };
+  auto rnd = [&] {
+    Eigen::VectorXd q(3);
+    q << U(rng), U(rng), U(rng);
+    return q;
+  };
+  for (int trial = 0; trial < 200; ++trial) {
+    const Eigen::VectorXd start = rnd();
+    std::vector<std::vector<Eigen::VectorXd>> stages(static_cast<std::size_t>(nStages(rng)));
+    for (auto& st : stages) {
+      const int m = nCand(rng);
+      for (int k = 0; k < m; ++k)
+        st.push_back(rnd());
+    }
+    const bool withEnd = trial % 2 == 0;
+    const std::optional<Eigen::VectorXd> end =
+        withEnd ? std::optional<Eigen::VectorXd>(rnd()) : std::nullopt;
+    auto total = [&](const std::vector<int>& pick) {
+      double c = 0;
+      Eigen::VectorXd x = start;
+      for (std::size_t s = 0; s < stages.size(); ++s) {
+        const Eigen::VectorXd& y = stages[s][static_cast<std::size_t>(pick[s])];
+        c += cost(x, y);
+        x = y;
+      }
+      return c + (end ? cost(x, *end) : 0.0);
+    };
+    // Brute force: every index combination (odometer).
+    double best = std::numeric_limits<double>::infinity();
+    std::vector<int> idx(stages.size(), 0);
+    for (;;) {
+      best = std::min(best, total(idx));
+      std::size_t s = 0;
+      while (s < stages.size() && ++idx[s] == static_cast<int>(stages[s].size()))
+        idx[s++] = 0;
+      if (s == stages.size()) break;
+    }
+    const std::vector<int> pick = cheapestChain(start, stages, end, cost);
+    ASSERT_EQ(pick.size(), stages.size());
+    for (std::size_t s = 0; s < stages.size(); ++s) {
+      ASSERT_GE(pick[s], 0);
+      ASSERT_LT(pick[s], static_cast<int>(stages[s].size()));
+    }
+    EXPECT_NEAR(total(pick), best, 1e-9) << "trial " << trial;
+  }
+}
+
+TEST(CheapestChain, EmptyStagesGiveNothing) {
+  const MoveCost cost = [](const Eigen::VectorXd& a, const Eigen::VectorXd& b) {
+    return (a - b).norm();
+  };
+  const Eigen::VectorXd q = Eigen::VectorXd::Zero(2);
+  EXPECT_TRUE(cheapestChain(q, {}, std::nullopt, cost).empty());
+  EXPECT_TRUE(cheapestChain(q, {{q}, {}}, q, cost).empty());
+  // An end far on one side picks the candidate on that side although the other is nearer.
+  Eigen::VectorXd a(2), b(2), e(2);
+  a << 1, 0;
+  b << -0.5, 0;
+  e << 10, 0;
+  EXPECT_EQ(cheapestChain(q, {{a, b}}, std::nullopt, cost), std::vector<int>{1});
+  EXPECT_EQ(cheapestChain(q, {{a, b}}, e, cost), std::vector<int>{0});
+  // Infinite costs everywhere still give a valid choice.
+  const MoveCost inf = [](const Eigen::VectorXd&, const Eigen::VectorXd&) {
+    return std::numeric_limits<double>::infinity();
+  };
+  const std::vector<int> p = cheapestChain(q, {{a, b}, {a}}, e, inf);
+  ASSERT_EQ(p.size(), 2u);
+  EXPECT_GE(p[0], 0);
+  EXPECT_EQ(p[1], 0);
 }
 
 }  // namespace

@@ -3,11 +3,14 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <limits>
 #include <memory>
+#include <string>
 
 #include "coordinator/harvest/harvester.hpp"
 #include "core/error.hpp"
@@ -432,6 +435,92 @@ TEST(HarvestScenario, SurveyFromTheStopFindsThePlantsFlowers) {
   EXPECT_GE(o.surveyRecall * 3, o.ripe * 2);  // recall of the ripe flowers facing the stop
 }
 
+// survey(..., endAtHome = false) leaves the arm at its last view; the next survey starts there
+// (the mission's second plant of a pair stop), and the default ends at the SRDF home. The
+// candidates are checked against the twin's ripe flowers facing the stop.
+TEST(HarvestScenario, ChainedSurveysEndAtTheLastViewOrHome) {
+  const auto& R = description();
+  const worlds::LoadedWorld& world = smallWorld(11);
+  const worlds::LoadedWorld known = robotView(world);
+  twin::TwinOptions to;
+  to.seed = 11;
+  twin::Twin tw(R, world, to);
+  twin::TwinRobot robot(tw);
+  planner::VoronoiRoadmap roadmap(world.data.floorMap);
+  planner::StopPointOptions so;
+  so.armOffsetX = R.X_Base_ArmBase.translation().x();
+  const auto stops = planner::plantStopPoints(roadmap, world.data, so);
+  const planner::PlantStop* stop = nullptr;
+  int bestRipe = -1;
+  for (const auto& s : stops) {
+    int ripe = 0;
+    for (const auto& f : world.data.truth.flowers)
+      if (f.plantId == s.plantId && f.ripe && f.aisle == s.aisle) ++ripe;
+    if (ripe > bestRipe) {
+      bestRipe = ripe;
+      stop = &s;
+    }
+  }
+  ASSERT_NE(stop, nullptr);
+  ASSERT_GT(bestRipe, 0);
+  tw.setBasePose({stop->X_MapBase.x, stop->X_MapBase.y, stop->X_MapBase.theta});
+  tw.advance(0.1);
+  HarvestOptions options;
+  options.seed = plannerSeed();
+  Harvester h(robot, R, known, options, [&] { return tw.basePose(); });
+  const NamedState* home = R.srdf.findState("home", "arm");
+  ASSERT_NE(home, nullptr);
+  auto fromHome = [&] {
+    const JointState js = robot.arm().jointState();
+    double d = 0;
+    for (std::size_t i = 0; i < js.names.size(); ++i)
+      if (auto it = home->jointValues.find(js.names[i]); it != home->jointValues.end())
+        d = std::max(d, std::abs(js.positions[i] - it->second));
+    return d;
+  };
+  auto recall = [&](const PlantSurvey& sv) {
+    int n = 0;
+    for (const auto& f : world.data.truth.flowers) {
+      if (f.plantId != stop->plantId || !f.ripe || f.aisle != stop->aisle) continue;
+      for (const Vec3& c : sv.p_Map_Candidates)
+        if ((c - f.center).norm() < 0.06) {
+          ++n;
+          break;
+        }
+    }
+    return n;
+  };
+  const double t0 = tw.time();
+  const PlantSurvey a = h.survey(stop->plantId, stop->side, false);
+  const double t1 = tw.time();
+  EXPECT_GT(fromHome(), 0.1) << "the arm went home although asked to stay";
+  const PlantSurvey b = h.survey(stop->plantId, stop->side, false);
+  const double t2 = tw.time();
+  EXPECT_GT(fromHome(), 0.1);
+  const PlantSurvey c = h.survey(stop->plantId, stop->side);
+  const double t3 = tw.time();
+  EXPECT_LT(fromHome(), 0.01) << "the default survey ends at home";
+  for (const PlantSurvey* sv : {&a, &b, &c}) {
+    EXPECT_GE(sv->views, 2);
+    EXPECT_TRUE(sv->failure.empty()) << sv->failure;
+    EXPECT_GE(recall(*sv) * 3, bestRipe * 2);
+  }
+  // Started at the last view of the same plant, the chained survey moves less than the first
+  // (from home, views in the cheapest order); every survey stays within the measured 5.3 s per
+  // plant of the default mission before session 7.
+  std::printf("  surveys: %.2f s (from home, stays), %.2f s (chained, stays), %.2f s (home)\n",
+              t1 - t0, t2 - t1, t3 - t2);
+  EXPECT_LT(t2 - t1, t1 - t0 + 0.5);
+  for (double dt : {t1 - t0, t2 - t1, t3 - t2})
+    EXPECT_LT(dt, 6.0);
+  const HarvestStats st = h.stats();
+  double phaseSum = 0;
+  for (const auto& [name, sec] : st.phaseSeconds)
+    phaseSum += sec;
+  EXPECT_NEAR(phaseSum, st.armSeconds, 1e-6);
+  EXPECT_NEAR(st.armSeconds, t3 - t0, 0.05);
+}
+
 TEST(HarvestScenario, SurvivesCameraFrameDrops) {
   RunConfig rc;
   rc.seed = 11;
@@ -564,6 +653,46 @@ TEST(HarvestScenario, RejectsBadGraspOptions) {
   ok.graspDepth = -0.01;
   ok.preGraspCandidates = 1;
   EXPECT_NO_THROW(Harvester(robot, R, known, ok, estimate));
+}
+
+// The measurement hooks (FIORE_HARVEST_* environment overrides): malformed values are errors
+// naming the variable, well-formed ones construct (restored afterwards).
+TEST(HarvestScenario, RejectsMalformedEnvironmentOverrides) {
+  const auto& R = description();
+  const worlds::LoadedWorld& world = smallWorld(11);
+  const worlds::LoadedWorld known = robotView(world);
+  twin::Twin tw(R, world, {});
+  twin::TwinRobot robot(tw);
+  auto estimate = [&]() { return tw.basePose(); };
+  struct Case {
+    const char* name;
+    const char* bad;
+    const char* good;
+  };
+  for (const Case& c :
+       {Case{"FIORE_HARVEST_PLANNING_CHECKS", "20k", "20000"},
+        Case{"FIORE_HARVEST_PLANNING_CHECKS", "-5", "0"},
+        Case{"FIORE_HARVEST_PLANNING_TIME", "0", "2.5"},
+        Case{"FIORE_HARVEST_PLANNING_TIME", "fast", "30"},
+        Case{"FIORE_HARVEST_FAST_HOME", "yes", "0"}, Case{"FIORE_HARVEST_FAST_PRE_GRASP", "2", "1"},
+        Case{"FIORE_HARVEST_LEAVE_STEM", "", "1"},
+        Case{"FIORE_HARVEST_SPHERE_CHECKER", "on", "0"}}) {
+    const char* before = std::getenv(c.name);
+    const std::string saved = before ? before : "";
+    setenv(c.name, c.bad, 1);
+    try {
+      Harvester h(robot, R, known, {}, estimate);
+      ADD_FAILURE() << c.name << "=" << c.bad << " accepted";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(c.name), std::string::npos) << e.what();
+    }
+    setenv(c.name, c.good, 1);
+    EXPECT_NO_THROW(Harvester(robot, R, known, {}, estimate)) << c.name << "=" << c.good;
+    if (before)
+      setenv(c.name, saved.c_str(), 1);
+    else
+      unsetenv(c.name);
+  }
 }
 
 }  // namespace
