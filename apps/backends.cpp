@@ -38,10 +38,14 @@ class TwinBackend final : public Backend {
     co.instanceIds = false;  // evaluation only; the mission does not need them
     twinRobot_ = std::make_unique<twin::TwinRobot>(*twin_, co);
     RobotInterface* robot = twinRobot_.get();
-    if (o.faults.frameDrop > 0 || o.faults.falsePositive > 0) {
-      camera_ = std::make_unique<coordinator::FaultyCamera>(
-          twinRobot_->camera(), o.faults.frameDrop, o.faults.falsePositive, o.seed + 101);
-      faulty_ = std::make_unique<coordinator::CameraOverrideRobot>(*twinRobot_, *camera_);
+    if (o.faults.frameDrop > 0 || o.faults.falsePositive > 0 || o.faults.armStuckAfter > 0) {
+      if (o.faults.frameDrop > 0 || o.faults.falsePositive > 0)
+        camera_ = std::make_unique<coordinator::FaultyCamera>(
+            twinRobot_->camera(), o.faults.frameDrop, o.faults.falsePositive, o.seed + 101);
+      if (o.faults.armStuckAfter > 0)
+        arm_ = std::make_unique<coordinator::StuckArm>(twinRobot_->arm(), o.faults.armStuckAfter);
+      faulty_ = std::make_unique<coordinator::DeviceOverrideRobot>(*twinRobot_, camera_.get(),
+                                                                   arm_.get());
       robot = faulty_.get();
     }
     robot_ = robot;
@@ -94,7 +98,8 @@ class TwinBackend final : public Backend {
   std::unique_ptr<twin::Twin> twin_;
   std::unique_ptr<twin::TwinRobot> twinRobot_;
   std::unique_ptr<coordinator::FaultyCamera> camera_;
-  std::unique_ptr<coordinator::CameraOverrideRobot> faulty_;
+  std::unique_ptr<coordinator::StuckArm> arm_;
+  std::unique_ptr<coordinator::DeviceOverrideRobot> faulty_;
   RobotInterface* robot_ = nullptr;
   std::unique_ptr<TwinReferee> referee_;
   bool dropped_ = false;

@@ -65,7 +65,7 @@ int main(int argc, char** argv) {
   runCmd->add_option("--fault", runOpt.faults,
                      "Inject a fault (repeatable): grasp-slip[:p] cut-failure[:p] "
                      "false-positive[:p] frame-drop[:p] odometry-drift[:slip] "
-                     "blocked-aisle[:x,y] planner-timeout[:n] none");
+                     "blocked-aisle[:x,y] planner-timeout[:n] arm-stuck[:n] none");
   runCmd->add_option("--config", runOpt.configPath, "Mission config JSON (faults, battery, ...)");
   runCmd->add_option("--max-plants", runOpt.maxPlants, "Visit only the first N plants (0 = all)")
       ->capture_default_str();

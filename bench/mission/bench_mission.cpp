@@ -88,9 +88,10 @@ struct SeedResult {
   bool ok = false;
   int ripe = 0, box = 0, wrong = 0, contacts = 0, harvestedCounted = 0;
   double sim = 0, distance = 0;
-  std::vector<double> arm, total;        // per harvested flower
-  std::map<std::string, double> phases;  // sim s per phase
-  std::map<std::string, double> groups;  // sim s per group
+  std::vector<double> arm, total;           // per harvested flower
+  std::map<std::string, double> phases;     // sim s per phase
+  std::map<std::string, double> groups;     // sim s per group
+  std::map<std::string, double> armPhases;  // the harvester's arm s per phase (arm_time_by_phase)
   std::string dir;
 };
 
@@ -126,6 +127,9 @@ SeedResult readResult(SeedResult r) {
   if (rep.contains("time_by_group"))
     for (const auto& [k, v] : rep["time_by_group"].items())
       r.groups[k] = num(v, "seconds");
+  if (rep.contains("arm_time_by_phase"))
+    for (const auto& [k, v] : rep["arm_time_by_phase"].items())
+      r.armPhases[k] = num(v, "seconds");
   r.ok = true;
   return r;
 }
@@ -272,7 +276,7 @@ int main(int argc, char** argv) {
               "box", "wrong", "success", "arm_mean", "arm_p95", "tot_mean", "tot_p95", "mission",
               "contacts", "sim_s", "wall_s", "x_rt", "m");
   std::vector<double> armAll, totAll;
-  std::map<std::string, double> phaseSum, groupSum;
+  std::map<std::string, double> phaseSum, groupSum, armPhaseSum;
   int ripeSum = 0, boxSum = 0, wrongSum = 0, contactSum = 0, countedSum = 0, failures = 0;
   double wallSum = 0, simSum = 0, distSum = 0;
   for (const auto& r : results) {
@@ -294,6 +298,8 @@ int main(int argc, char** argv) {
       phaseSum[k] += v;
     for (const auto& [k, v] : r.groups)
       groupSum[k] += v;
+    for (const auto& [k, v] : r.armPhases)
+      armPhaseSum[k] += v;
     ripeSum += r.ripe;
     boxSum += r.box;
     wrongSum += r.wrong;
@@ -344,6 +350,20 @@ int main(int argc, char** argv) {
     std::sort(ph.begin(), ph.end(),
               [](const auto& a, const auto& b) { return a.second > b.second; });
     std::printf("  phases:");
+    for (const auto& [k, v] : ph)
+      std::printf(" %s %.2f", k.c_str(), countedSum ? v / countedSum : 0.0);
+    std::printf("\n");
+  }
+  if (!armPhaseSum.empty()) {
+    // The harvester's own phases (survey, close_view, pre_grasp, to_box, home, ...).
+    std::vector<std::pair<std::string, double>> ph(armPhaseSum.begin(), armPhaseSum.end());
+    std::sort(ph.begin(), ph.end(),
+              [](const auto& a, const auto& b) { return a.second > b.second; });
+    double all = 0;
+    for (const auto& [k, v] : ph)
+      all += v;
+    std::printf("where the arm's time goes (pooled, s per harvested flower): %.2f\n ",
+                countedSum ? all / countedSum : 0.0);
     for (const auto& [k, v] : ph)
       std::printf(" %s %.2f", k.c_str(), countedSum ? v / countedSum : 0.0);
     std::printf("\n");

@@ -462,8 +462,17 @@ MissionReport buildReport(const Journal& journal, std::int64_t missionId, const 
       lastValue[x.name] = x.value;
     }
     constexpr const char* kTime = "time.";
+    constexpr const char* kArmTime = "arm_time.";
     double booked = 0;
     for (auto& [name, values] : byName) {
+      if (name.rfind(kArmTime, 0) == 0) {
+        PhaseTime p{name.substr(9), 0.0};
+        for (double v : values)
+          p.seconds += finiteOr(v, 0);
+        r.armTimeTotal += p.seconds;
+        r.armTimeByPhase.push_back(p);
+        continue;
+      }
       if (name.rfind(kTime, 0) == 0) {
         PhaseTime p{name.substr(5), 0.0};
         for (double v : values)
@@ -486,6 +495,8 @@ MissionReport buildReport(const Journal& journal, std::int64_t missionId, const 
                      [](const PhaseTime& a, const PhaseTime& b) { return a.seconds > b.seconds; });
     for (const auto& p : r.timeByPhase)
       r.timeByGroup[phaseGroup(p.phase)] += p.seconds;
+    std::stable_sort(r.armTimeByPhase.begin(), r.armTimeByPhase.end(),
+                     [](const PhaseTime& a, const PhaseTime& b) { return a.seconds > b.seconds; });
   }
   return r;
 }
@@ -588,6 +599,15 @@ std::string reportJson(const MissionReport& r) {
                    {"per_harvested", n > 0 ? Json(sec / n) : Json(nullptr)}};
     j["time_by_phase"] = phases;
     j["time_by_group"] = groups;
+    // Where the arm's time went (the harvester's phases), largest first.
+    Json arm = Json::object();
+    for (const auto& p : r.armTimeByPhase)
+      arm[p.phase] = {{"seconds", p.seconds},
+                      {"fraction", r.armTimeTotal > 0 ? p.seconds / r.armTimeTotal : 0.0},
+                      {"per_harvested", n > 0 ? Json(p.seconds / n) : Json(nullptr)}};
+    j["arm_time_by_phase"] = arm;
+    j["arm_time_total"] = {{"seconds", r.armTimeTotal},
+                           {"per_harvested", n > 0 ? Json(r.armTimeTotal / n) : Json(nullptr)}};
   }
   j["sim_seconds"] = r.simSeconds;
   j["wall_seconds"] = r.wallSeconds;
@@ -726,6 +746,17 @@ std::string reportText(const MissionReport& r) {
     o << "\n ";
     for (const auto& p : r.timeByPhase)
       o << " " << p.phase << " " << fmt("%.1f", p.seconds) << " s";
+    o << "\n";
+  }
+  if (!r.armTimeByPhase.empty()) {
+    const int n = r.armSecondsPerHarvest.count;
+    o << "Where the arm's time went: " << fmt("%.0f", r.armTimeTotal) << " s";
+    if (n > 0) o << " (" << fmt("%.1f", r.armTimeTotal / n) << " s per harvested flower)";
+    o << "\n ";
+    for (const auto& p : r.armTimeByPhase) {
+      o << " " << p.phase << " " << fmt("%.1f", p.seconds) << " s";
+      if (n > 0) o << " (" << fmt("%.2f", p.seconds / n) << ")";
+    }
     o << "\n";
   }
   o << "Distance driven: " << fmt("%.1f", r.distanceDriven) << " m\n";

@@ -171,8 +171,15 @@ struct MissionReport {
   double simSeconds = 0, wallSeconds = 0, realTimeFactor = 0;
   std::vector<PhaseTime> timeByPhase;         // largest first (see time by phase above)
   std::map<std::string, double> timeByGroup;  // arm, base, battery, localization, other
-  double distanceDriven = 0;                  // m
-  Stat localizationError, headingError;       // m, rad
+  // Where the arm's time went: the harvester's robot-clock seconds per phase of its work
+  // (HarvestStats::phaseSeconds: survey, sweep, close_view, pre_grasp, approach, grasp, cut,
+  // retreat, to_box, release, home, other), journaled by the mission as "arm_time.<phase>"
+  // metric deltas at every finished stop; summed over sessions, largest first. armTimeTotal is
+  // their sum; per harvested flower = seconds / armSecondsPerHarvest.count.
+  std::vector<PhaseTime> armTimeByPhase;
+  double armTimeTotal = 0;
+  double distanceDriven = 0;             // m
+  Stat localizationError, headingError;  // m, rad
   // Metrics: "planner.*", "perception.*", and the rest.
   std::vector<MetricSummary> planner, perception, otherMetrics;
   double perceptionMsTotal = 0, planningMsTotal = 0;  // from the flower records

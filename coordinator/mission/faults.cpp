@@ -14,7 +14,7 @@ namespace {
 
 const char* const kFaultNames =
     "grasp-slip, cut-failure, false-positive, frame-drop, odometry-drift, blocked-aisle, "
-    "planner-timeout, none (clears the faults, e.g. on a resume)";
+    "planner-timeout, arm-stuck, none (clears the faults, e.g. on a resume)";
 
 std::string trim(const std::string& s) {
   const auto b = s.find_first_not_of(" \t");
@@ -46,7 +46,7 @@ std::string fmt(double v) {
 
 bool FaultPlan::empty() const {
   return graspSlip == 0 && cutFailure == 0 && falsePositive == 0 && frameDrop == 0 &&
-         odometrySlip == 0 && !blockedAisle && plannerTimeouts == 0;
+         odometrySlip == 0 && !blockedAisle && plannerTimeouts == 0 && armStuckAfter == 0;
 }
 
 std::string FaultPlan::describe() const {
@@ -60,6 +60,7 @@ std::string FaultPlan::describe() const {
     parts.push_back(blockedAt ? "blocked-aisle:" + fmt(blockedAt->x()) + "," + fmt(blockedAt->y())
                               : std::string("blocked-aisle"));
   if (plannerTimeouts > 0) parts.push_back("planner-timeout:" + std::to_string(plannerTimeouts));
+  if (armStuckAfter > 0) parts.push_back("arm-stuck:" + std::to_string(armStuckAfter));
   if (parts.empty()) return "none";
   std::string s;
   for (const auto& p : parts)
@@ -122,6 +123,14 @@ void addFault(FaultPlan& plan, const std::string& text, const std::string& sourc
     if (n < 1 || n > 1000 || n != std::floor(n))
       fail("the number of timed-out plans must be an integer in [1, 1000], got " + fmt(n));
     plan.plannerTimeouts = static_cast<int>(n);
+  } else if (name == "arm-stuck") {
+    if (plan.armStuckAfter != 0) fail("'arm-stuck' is given twice");
+    double n = kDefaultArmStuckAfter;
+    if (hasValue && !parseNumber(value, n)) fail("'" + value + "' is not a number");
+    if (n < 1 || n > 100000 || n != std::floor(n))
+      fail("the number of trajectories the arm obeys must be an integer in [1, 100000], got " +
+           fmt(n));
+    plan.armStuckAfter = static_cast<int>(n);
   } else {
     fail("unknown fault '" + name + "' (known: " + kFaultNames + ")");
   }
@@ -286,6 +295,35 @@ bool paintFalseFlower(RgbdImage& img, std::mt19937_64& rng, Vec2* centerPx, doub
     return true;
   }
   return false;
+}
+
+}  // namespace fiore::coordinator
+
+namespace fiore::coordinator {
+
+void StuckArm::executeTrajectory(const JointTrajectory& trajectory) {
+  if (executed_ < obey_) {
+    ++executed_;
+    inner_.executeTrajectory(trajectory);
+    return;
+  }
+  ++ignored_;
+}
+
+void StuckArm::commandPositions(const std::vector<double>& positions) {
+  if (executed_ < obey_) {
+    inner_.commandPositions(positions);
+    return;
+  }
+  ++ignored_;
+}
+
+void StuckArm::commandVelocities(const std::vector<double>& velocities) {
+  if (executed_ < obey_) {
+    inner_.commandVelocities(velocities);
+    return;
+  }
+  ++ignored_;
 }
 
 }  // namespace fiore::coordinator

@@ -31,6 +31,9 @@ struct FaultPlan {
   bool blockedAisle = false;      // an obstacle dropped on a catwalk during the mission
   std::optional<Vec2> blockedAt;  // map x, y of the obstacle (default: chosen from the route)
   int plannerTimeouts = 0;        // the first N arm plans time out
+  // > 0: the arm obeys its first N trajectories, then ignores every motion command and stays
+  // where it is (out of home): the safety interlock must keep the base from moving (StuckArm).
+  int armStuckAfter = 0;
 
   bool empty() const;
   // e.g. "grasp-slip:0.5 frame-drop:0.2" ("none" when empty).
@@ -44,10 +47,12 @@ inline constexpr double kDefaultFalsePositive = 0.3;
 inline constexpr double kDefaultFrameDrop = 0.2;
 inline constexpr double kDefaultOdometrySlip = 0.05;
 inline constexpr int kDefaultPlannerTimeouts = 3;
+inline constexpr int kDefaultArmStuckAfter = 2;
 
 // Adds one fault "name[:value]" to plan. Names: grasp-slip[:p], cut-failure[:p],
 // false-positive[:p], frame-drop[:p] (p in [0, 1]), odometry-drift[:slip] (slip in [0, 0.5]),
-// blocked-aisle[:x,y] (map metres), planner-timeout[:n] (n in [0, 1000]); "none" adds
+// blocked-aisle[:x,y] (map metres), planner-timeout[:n] (n in [0, 1000]), arm-stuck[:n] (the
+// arm freezes after its first n trajectories, n in [1, 100000]); "none" adds
 // nothing (on `fiore run --resume` it replaces the journaled faults by none). Throws
 // fiore::Error(kInvalidArgument) naming the fault string and what is wrong (unknown name with
 // the known ones, a malformed or out-of-range value, a fault given twice).
@@ -106,6 +111,51 @@ class FaultyCamera final : public CameraInterface {
 // tested on its own). Returns false (image unchanged) when no green region large enough exists.
 bool paintFalseFlower(RgbdImage& img, std::mt19937_64& rng, Vec2* centerPx = nullptr,
                       double* radiusPx = nullptr);
+
+// An arm that stops obeying (fault injection, FaultPlan::armStuckAfter): the first
+// `obeyTrajectories` executeTrajectory calls (and any position / velocity commands before the
+// last of them) pass through; once they have, every motion command is ignored, so the arm holds
+// where that trajectory left it, and trajectoryActive() is false. Measurements and stop() pass
+// through (the joints show the arm out).
+class StuckArm final : public ArmInterface {
+ public:
+  StuckArm(ArmInterface& inner, int obeyTrajectories) : inner_(inner), obey_(obeyTrajectories) {}
+  std::vector<std::string> jointNames() const override { return inner_.jointNames(); }
+  JointState jointState() const override { return inner_.jointState(); }
+  void commandPositions(const std::vector<double>& positions) override;
+  void commandVelocities(const std::vector<double>& velocities) override;
+  void executeTrajectory(const JointTrajectory& trajectory) override;
+  bool trajectoryActive() const override { return !stuck() && inner_.trajectoryActive(); }
+  void stop() override { inner_.stop(); }
+
+  bool stuck() const { return executed_ >= obey_ && ignored_ > 0; }
+  int ignored() const { return ignored_; }  // motion commands dropped so far
+
+ private:
+  ArmInterface& inner_;
+  int obey_;
+  int executed_ = 0, ignored_ = 0;
+};
+
+// The same robot with another camera and/or arm (nullptr: the inner robot's).
+class DeviceOverrideRobot final : public RobotInterface {
+ public:
+  DeviceOverrideRobot(RobotInterface& inner, CameraInterface* camera, ArmInterface* arm)
+      : inner_(inner), camera_(camera), arm_(arm) {}
+  RobotClock& clock() override { return inner_.clock(); }
+  BaseInterface& base() override { return inner_.base(); }
+  ArmInterface& arm() override { return arm_ ? *arm_ : inner_.arm(); }
+  GripperInterface& gripper() override { return inner_.gripper(); }
+  CutterInterface& cutter() override { return inner_.cutter(); }
+  CameraInterface& camera() override { return camera_ ? *camera_ : inner_.camera(); }
+  LaserInterface& laser() override { return inner_.laser(); }
+  BatteryInterface& battery() override { return inner_.battery(); }
+
+ private:
+  RobotInterface& inner_;
+  CameraInterface* camera_;
+  ArmInterface* arm_;
+};
 
 // The same robot with another camera (a decorator of the whole RobotInterface).
 class CameraOverrideRobot final : public RobotInterface {

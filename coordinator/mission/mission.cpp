@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
+#include <limits>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <set>
@@ -106,6 +107,13 @@ struct Mission::Impl {
   // flushed to the journal as "time.<phase>" metric deltas at every finished stop, after a
   // recharge and at the end (a kill loses at most the unfinished stop's share).
   std::map<std::string, double> phaseTotal, phaseFlushed;
+  // The harvester's per-phase arm seconds already journaled ("arm_time.<phase>" deltas).
+  std::map<std::string, double> armPhaseFlushed;
+  // Safety interlock: the arm joints' SRDF home; trips (arm found out before a base motion),
+  // refusals (still out after the safe state), the largest deviation seen when stowed.
+  std::vector<std::pair<std::string, double>> homeJoints;
+  int interlockTrips = 0, interlockRefusals = 0;
+  double stowedDeviationMax = 0;
   std::string phase = "other";
   std::string legContext;  // "" or the phase all base motion is booked to (battery trip, dock)
   double phaseSince = 0;
@@ -126,13 +134,15 @@ struct Mission::Impl {
     map = known.data.floorMap;
     if (!(opt.controlPeriod > 0 && opt.laserPeriod > 0 && opt.posePeriod > 0 &&
           opt.approachSpeed > 0 && opt.positionTolerance > 0 && opt.approachTolerance > 0 &&
+          opt.stowedTolerance > 0 && std::isfinite(opt.stowedTolerance) &&
           opt.pairPlantsWithin >= 0 && opt.retryMinShift > 0 &&
           opt.retryMaxShift >= opt.retryMinShift && opt.retryRadius > 0 && opt.retryRadius <= 1 &&
           opt.maxLegAttempts >= 1 && opt.turnRateFraction > 0 && opt.turnRateFraction <= 1 &&
           opt.lowBattery >= 0 && opt.lowBattery < opt.resumeBattery && opt.resumeBattery <= 1 &&
           opt.batterySafety >= 1 && opt.maxPlants >= 0))
       throw Error(ErrorCode::kInvalidArgument, "mission", "options",
-                  "periods, speeds and tolerances must be > 0, pairPlantsWithin >= 0, "
+                  "periods, speeds and tolerances (stowedTolerance too) must be > 0, "
+                  "pairPlantsWithin >= 0, "
                   "0 < retryMinShift <= retryMaxShift, 0 < retryRadius <= 1, maxLegAttempts >= 1, "
                   "0 < turnRateFraction <= 1, "
                   "0 <= lowBattery < resumeBattery <= 1, batterySafety >= 1, maxPlants >= 0");
@@ -145,6 +155,17 @@ struct Mission::Impl {
     cruise = opt.cruiseSpeed > 0 ? opt.cruiseSpeed : desc.base.cruiseSpeed;
     fast = std::max(cruise, opt.fastSpeed > 0 ? opt.fastSpeed : 0.9 * desc.base.maxSpeed);
     armOffsetX = desc.X_Base_ArmBase.translation().x();
+    const NamedState* home = desc.srdf.findState("home", "arm");
+    if (!home)
+      throw Error(ErrorCode::kInvalidModel, "mission", "SRDF state 'home' of group 'arm'",
+                  "missing: the safety interlock needs the stowed arm pose");
+    for (const auto& name : desc.armJointNames) {
+      const auto it = home->jointValues.find(name);
+      if (it == home->jointValues.end())
+        throw Error(ErrorCode::kInvalidModel, "mission", "SRDF state 'home' joint '" + name + "'",
+                    "missing: the safety interlock needs every arm joint's stowed value");
+      homeJoints.emplace_back(name, it->second);
+    }
     harvester = std::make_unique<Harvester>(robot, desc, known, opt.harvest,
                                             [this] { return localizer->estimate(); });
     buildPlan();
@@ -308,6 +329,68 @@ struct Mission::Impl {
       journal.recordMetric(mission, "time." + name, d, now());
       phaseFlushed[name] = total;
     }
+    // Where the arm's time went (the harvester's phases), as deltas too.
+    for (const auto& [name, total] : harvester->stats().phaseSeconds) {
+      const double d = total - armPhaseFlushed[name];
+      if (!(d > 1e-9)) continue;
+      journal.recordMetric(mission, "arm_time." + name, d, now());
+      armPhaseFlushed[name] = total;
+    }
+  }
+
+  // ------------------------------------------------------------------ safety interlock
+  // Largest |measured - home| over the arm joints (rad) and its joint; infinite when a joint is
+  // not measured (unknown means not stowed).
+  double homeDeviation(std::string* worst) const {
+    const JointState js = robot.arm().jointState();
+    double dev = 0;
+    for (const auto& [name, q0] : homeJoints) {
+      const auto it = std::find(js.names.begin(), js.names.end(), name);
+      const auto k = static_cast<std::size_t>(it - js.names.begin());
+      if (it == js.names.end() || k >= js.positions.size() || !std::isfinite(js.positions[k])) {
+        *worst = name + " (not measured)";
+        return std::numeric_limits<double>::infinity();
+      }
+      const double d = std::abs(js.positions[k] - q0);
+      if (d > dev) {
+        dev = d;
+        *worst = name;
+      }
+    }
+    return dev;
+  }
+
+  // Before every base motion: the arm must be stowed (measured joints near home). If not, the
+  // harvester's safe state is called; if the arm is still out, the motion is refused (throws
+  // kUnsupported; the base is not commanded).
+  void requireArmStowed(const char* kind) {
+    std::string worst;
+    double dev = homeDeviation(&worst);
+    if (dev <= opt.stowedTolerance) {
+      stowedDeviationMax = std::max(stowedDeviationMax, dev);
+      return;
+    }
+    ++interlockTrips;
+    robot.base().stop();
+    note("arm_not_stowed", nullptr,
+         {{"before", kind},
+          {"joint", worst},
+          {"deviation_rad", std::isfinite(dev) ? json(dev) : json("unknown")},
+          {"tolerance_rad", opt.stowedTolerance}});
+    safeArm();
+    dev = homeDeviation(&worst);
+    if (dev <= opt.stowedTolerance) {
+      stowedDeviationMax = std::max(stowedDeviationMax, dev);
+      note("arm_stowed", nullptr, {{"before", kind}, {"by", "safe_state"}, {"deviation_rad", dev}});
+      return;
+    }
+    ++interlockRefusals;
+    const std::string why = worst + " is " + (std::isfinite(dev) ? fmt(dev, 3) : "unknown") +
+                            " rad from home (tolerance " + fmt(opt.stowedTolerance, 3) +
+                            ") after the safe state";
+    note("base_motion_refused", nullptr, {{"before", kind}, {"why", why}});
+    throw Error(ErrorCode::kUnsupported, "mission", std::string("base motion '") + kind + "'",
+                "the arm is not stowed: " + why + "; the base does not move with the arm out");
   }
 
   // ------------------------------------------------------------------ localization
@@ -401,6 +484,7 @@ struct Mission::Impl {
   template <class Ref>
   FollowResult track(const Ref& reference, double duration, const std::vector<Vec2>* corridor,
                      std::optional<CorridorBlock>* block, const char* kind, double tolerance) {
+    requireArmStowed(kind);  // every base motion goes through here
     PhaseScope ph(*this, motion(kind));
     const std::string settle = motion("settle");
     double t = 0;
@@ -864,7 +948,13 @@ struct Mission::Impl {
     std::vector<std::string> withFlowers;
     int surveyed = 0;
     std::string surveyFailure;
-    for (const auto& id : s.plantIds) {
+    // The plants of a pair stop: the arm goes from the last view of one plant straight to the
+    // first of the next (endAtHome = false; the base does not move in between), home after the
+    // last one. Whenever the loop ends with the arm out (an error, a cancel), safeArm below.
+    bool armOut = false;
+    for (std::size_t k = 0; k < s.plantIds.size(); ++k) {
+      const std::string& id = s.plantIds[k];
+      const bool endAtHome = k + 1 == s.plantIds.size();
       PlantRecord& rec = plants[id];
       transition("survey", 3, &s,
                  s.plantIds.size() > 1 ? json{{"stop", s.key}, {"plant", id}}.dump() : "");
@@ -872,7 +962,9 @@ struct Mission::Impl {
       PlantSurvey sv;
       try {
         PhaseScope ph(*this, "survey");
-        sv = harvester->survey(id, s.side);
+        armOut = true;
+        sv = harvester->survey(id, s.side, endAtHome);
+        armOut = !endAtHome;
       } catch (const Error& e) {
         sv.failure = e.what();
       }
@@ -893,6 +985,7 @@ struct Mission::Impl {
       if (sv.flowersSeen) withFlowers.push_back(id);
       if (cancelNow()) break;
     }
+    if (armOut) safeArm();
     if (surveyed == 0) {
       safeArm();
       const std::string why = "survey failed: " + surveyFailure;
@@ -917,6 +1010,7 @@ struct Mission::Impl {
     const planner::Pose2 start{e.x, e.y, s.X_MapStop.theta};
     bool approached = false;
     std::vector<Vec2> back;
+    const int refusalsBefore = interlockRefusals;
     try {
       const planner::LateralApproach la = planner::lateralApproach(map, footprint, start, s.side);
       std::vector<Vec2> pts{start.position(), la.X_MapApproach.position()};
@@ -930,6 +1024,9 @@ struct Mission::Impl {
       back = {Vec2(localizer->estimate().x, localizer->estimate().y), start.position()};
       if (!approached) note("approach_incomplete", &s, {{"why", toString(r)}});
     } catch (const Error& err) {
+      // The interlock refused the move (the arm is out and the safe state could not stow it):
+      // no harvest from the aisle line; the stop ends as an error (run's handler).
+      if (interlockRefusals > refusalsBefore) throw;
       note("approach_failed", &s, {{"why", err.reason()}});
     }
     bookDrive(robot.clock().now() - tApproach);
@@ -1148,11 +1245,11 @@ struct Mission::Impl {
       const StopTask& s = stops[i];
       if (stopDone.count(s.key)) continue;
       if (cancelNow()) break;
-      if (s.skipReason.empty()) checkBattery(s);
       const StopTask* next = nullptr;
       for (std::size_t k = i + 1; k < stops.size() && !next; ++k)
         if (!stopDone.count(stops[k].key)) next = &stops[k];
       try {
+        if (s.skipReason.empty()) checkBattery(s);
         visitStop(s, next);
       } catch (const Error& e) {
         // A step that failed beyond its own recovery: record, make safe, go on.
@@ -1169,7 +1266,12 @@ struct Mission::Impl {
     transition("return_to_dock", 21, nullptr);
     leftBedFor.clear();
     legContext = "return_to_dock";
-    LegResult home = driveLeg(dockPose(), nullptr);
+    LegResult home;
+    try {
+      home = driveLeg(dockPose(), nullptr);
+    } catch (const Error& e) {
+      home = {false, e.what()};
+    }
     legContext.clear();
     if (!home.ok) note("return_failed", nullptr, {{"why", home.reason}});
     safeArm();
@@ -1208,6 +1310,9 @@ struct Mission::Impl {
     metric("base.replans", replans);
     metric("base.obstacles_detected", static_cast<double>(addedObstacles.size()));
     metric("base.recharges", recharges);
+    metric("base.interlock_trips", interlockTrips);
+    metric("base.interlock_refusals", interlockRefusals);
+    metric("base.interlock_stowed_deviation_max_rad", stowedDeviationMax);
     metric("localization.corrections", laserCorrections);
     metric("localization.accepted_fraction",
            laserCorrections > 0 ? static_cast<double>(laserAccepted) / laserCorrections : 0.0);

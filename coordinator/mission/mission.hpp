@@ -83,6 +83,12 @@ struct MissionOptions {
   // m: arrival tolerance of the lateral approach, the retreat and the leg from the bed side
   // (where the base ends there only sets where the arm works from, read from the estimate).
   double approachTolerance = 0.05;
+  // ---- safety interlock
+  // rad: before any base motion (every roadmap leg, approach, retreat, turn, escape) each
+  // measured arm joint must be within this of the SRDF "home" state; else the mission calls
+  // Harvester::safeState() (journaled "arm_not_stowed") and, when the arm is still out, the
+  // motion is refused ("base_motion_refused"; fiore::Error kUnsupported for that step).
+  double stowedTolerance = 0.05;
   // ---- retries from a shifted base pose
   // Flowers whose attempt from the stop's bed-side pose ended with one of retryReasons are
   // retried once, per plant, from a pose moved along the bed (shiftAlongBed: the shoulder

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <map>
@@ -815,6 +816,94 @@ TEST(Report, TimeByPhaseSumsTheBookedDeltasAndNamesTheRest) {
   EXPECT_EQ(phaseGroup("battery_trip"), "battery");
   EXPECT_EQ(phaseGroup("survey"), "arm");
   EXPECT_EQ(phaseGroup("something new"), "other");
+}
+
+// The harvester's per-phase arm time ("arm_time.<phase>" metric deltas, flushed stop by stop,
+// over two sessions): summed, largest first, fractions of their total, per harvested flower
+// (robot-harvested records without a referee), kept apart from the other metrics and from the
+// mission's own phases.
+TEST(Report, ArmTimeByPhaseSumsDeltasPerHarvestedFlower) {
+  const std::string path = freshPath("arm_phases.db");
+  Journal j = Journal::open(path);
+  MissionInfo info;
+  info.worldName = "arm_phases";
+  const auto id = j.beginMission(info);
+  JournalEvent e;
+  e.state = "start";
+  e.simTime = 0;
+  j.recordEvent(id, e);
+  std::mt19937 rng(23);
+  std::uniform_real_distribution<double> u(0.05, 1.0);
+  std::map<std::string, double> totals;
+  const char* phases[] = {"survey", "sweep",   "close_view", "pre_grasp", "approach", "grasp",
+                          "cut",    "retreat", "to_box",     "release",   "home",     "other"};
+  for (const char* ph : phases)
+    totals[ph] = 40.0 * u(rng);
+  double sum = 0;
+  for (const auto& [phase, total] : totals) {
+    double left = total;
+    while (left > 1e-9) {
+      const double d = std::min(left, u(rng) * total / 2);
+      j.recordMetric(id, "arm_time." + phase, d, 10);
+      left -= d;
+    }
+    sum += total;
+  }
+  j.recordMetric(id, "time.harvest", 123.0, 10);
+  j.recordMetric(id, "harvest.arm_seconds", 77.0, 10);
+  // Three robot-harvested flowers and one failed: n = 3.
+  for (int k = 0; k < 4; ++k) {
+    FlowerRecord f;
+    f.label = "p0@a0/s1#" + std::to_string(k);
+    f.plantId = "p0";
+    f.result = k < 3 ? "harvested" : "failed";
+    f.attempts = 1;
+    f.armSeconds = 5.0 + k;
+    f.startSim = 10.0 * k;
+    f.endSim = f.startSim + f.armSeconds;
+    j.recordFlower(id, f);
+  }
+  e.state = "done";
+  e.simTime = 100;
+  j.recordEvent(id, e);
+  const MissionReport r = buildReport(j, id, ReportInputs{});
+  ASSERT_EQ(r.armSecondsPerHarvest.count, 3);
+  ASSERT_EQ(r.armTimeByPhase.size(), totals.size());
+  EXPECT_NEAR(r.armTimeTotal, sum, 1e-9);
+  for (const auto& p : r.armTimeByPhase)
+    EXPECT_NEAR(p.seconds, totals.at(p.phase), 1e-9) << p.phase;
+  for (std::size_t k = 1; k < r.armTimeByPhase.size(); ++k)
+    EXPECT_GE(r.armTimeByPhase[k - 1].seconds, r.armTimeByPhase[k].seconds) << "largest first";
+  for (const auto& p : r.timeByPhase)
+    EXPECT_NE(p.phase.rfind("arm_time", 0), 0u) << p.phase << " is not a mission phase";
+  for (const auto& m : r.otherMetrics)
+    EXPECT_NE(m.name.rfind("arm_time.", 0), 0u) << m.name << " belongs to the arm's phases";
+  const json d = json::parse(reportJson(r));
+  ASSERT_TRUE(d.contains("arm_time_by_phase"));
+  double fractions = 0;
+  for (const auto& [phase, total] : totals) {
+    const auto& o = d["arm_time_by_phase"][phase];
+    EXPECT_NEAR(o["seconds"].get<double>(), total, 1e-9) << phase;
+    EXPECT_NEAR(o["per_harvested"].get<double>(), total / 3, 1e-9) << phase;
+    fractions += o["fraction"].get<double>();
+  }
+  EXPECT_NEAR(fractions, 1.0, 1e-9);
+  EXPECT_NEAR(d["arm_time_total"]["per_harvested"].get<double>(), sum / 3, 1e-9);
+  EXPECT_NEAR(d["time_by_phase"]["harvest"]["seconds"].get<double>(), 123.0, 1e-9);
+  const std::string text = reportText(r);
+  char expect[96];
+  std::snprintf(expect, sizeof expect, "Where the arm's time went: %.0f s (%.1f s per harvested",
+                sum, sum / 3);
+  EXPECT_NE(text.find(expect), std::string::npos) << text;
+  const std::string top = r.armTimeByPhase.front().phase;
+  EXPECT_NE(text.find(" " + top + " "), std::string::npos) << text;
+  // A mission without the metrics (older journals) has no arm section at all.
+  Journal j2 = Journal::open(freshPath("arm_phases_none.db"));
+  const auto id2 = j2.beginMission(info);
+  const MissionReport r2 = buildReport(j2, id2, ReportInputs{});
+  EXPECT_TRUE(r2.armTimeByPhase.empty());
+  EXPECT_EQ(reportText(r2).find("arm's time"), std::string::npos);
+  EXPECT_TRUE(json::parse(reportJson(r2))["arm_time_by_phase"].empty());
 }
 
 // ------------------------------------------------------------------ stop visits, retries, knocked

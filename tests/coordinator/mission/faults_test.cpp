@@ -264,3 +264,103 @@ TEST(FaultyCamera, NoLeafNoBlob) {
   RgbdImage empty;
   EXPECT_FALSE(paintFalseFlower(empty, rng));
 }
+
+// ------------------------------------------------------------------ arm-stuck (interlock fault)
+
+TEST(Faults, ArmStuckParsesRoundTripsAndRejectsBadValues) {
+  EXPECT_EQ(parseFaults({"arm-stuck"}).armStuckAfter, kDefaultArmStuckAfter);
+  const FaultPlan p = parseFaults({"arm-stuck:17", "grasp-slip:0.25"});
+  EXPECT_EQ(p.armStuckAfter, 17);
+  EXPECT_FALSE(p.empty());
+  EXPECT_FALSE(parseFaults({"arm-stuck:1"}).empty());
+  const FaultPlan q = parseFaults(words(p.describe()));
+  EXPECT_EQ(q.armStuckAfter, 17);
+  EXPECT_DOUBLE_EQ(q.graspSlip, 0.25);
+  EXPECT_EQ(q.describe(), p.describe());
+  std::string what;
+  for (const char* bad : {"arm-stuck:0", "arm-stuck:-3", "arm-stuck:2.5", "arm-stuck:x",
+                          "arm-stuck:100001", "arm-stuck:"})
+    EXPECT_EQ(codeOf([&] { parseFaults({bad}); }), ErrorCode::kInvalidArgument) << bad;
+  EXPECT_EQ(codeOf(
+                [] {
+                  parseFaults({"arm-stuck", "arm-stuck:3"});
+                },
+                &what),
+            ErrorCode::kInvalidArgument);
+  EXPECT_NE(what.find("twice"), std::string::npos) << what;
+  EXPECT_EQ(codeOf([] { parseFaults({"arm-stick"}); }, &what), ErrorCode::kInvalidArgument);
+  EXPECT_NE(what.find("arm-stuck"), std::string::npos) << "the known names list it: " << what;
+}
+
+namespace {
+// An arm that records what reaches it.
+class RecordingArm final : public ArmInterface {
+ public:
+  std::vector<std::string> jointNames() const override { return {"a", "b"}; }
+  JointState jointState() const override {
+    JointState s;
+    s.names = jointNames();
+    s.positions = q;
+    return s;
+  }
+  void commandPositions(const std::vector<double>& p) override {
+    q = p;
+    ++positions;
+  }
+  void commandVelocities(const std::vector<double>&) override { ++velocities; }
+  void executeTrajectory(const JointTrajectory& t) override {
+    if (!t.points.empty()) q = t.points.back().positions;
+    ++trajectories;
+    active = true;
+  }
+  bool trajectoryActive() const override { return active; }
+  void stop() override {
+    active = false;
+    ++stops;
+  }
+  std::vector<double> q{0.0, 0.0};
+  int positions = 0, velocities = 0, trajectories = 0, stops = 0;
+  bool active = false;
+};
+JointTrajectory to(double a, double b) {
+  JointTrajectory t;
+  t.jointNames = {"a", "b"};
+  JointTrajectoryPoint p;
+  p.positions = {a, b};
+  t.points.push_back(p);
+  return t;
+}
+}  // namespace
+
+TEST(Faults, StuckArmObeysTheFirstTrajectoriesThenHoldsWhereItIs) {
+  std::mt19937 rng(5);
+  for (int n = 1; n <= 6; ++n) {
+    RecordingArm inner;
+    StuckArm arm(inner, n);
+    std::uniform_real_distribution<double> u(-1, 1);
+    std::vector<double> last;
+    for (int k = 0; k < n; ++k) {
+      const double a = u(rng), b = u(rng);
+      if (k == 0) arm.commandPositions({b, a});  // obeyed too before the n-th trajectory
+      arm.executeTrajectory(to(a, b));
+      last = {a, b};
+      EXPECT_TRUE(arm.trajectoryActive()) << "trajectory " << k << " of " << n << " passes";
+      arm.stop();
+    }
+    EXPECT_FALSE(arm.stuck());
+    EXPECT_EQ(inner.trajectories, n);
+    // From now on nothing moves it.
+    arm.executeTrajectory(to(2.0, 2.0));
+    arm.commandPositions({3.0, 3.0});
+    arm.commandVelocities({1.0, 1.0});
+    EXPECT_TRUE(arm.stuck());
+    EXPECT_FALSE(arm.trajectoryActive());
+    EXPECT_EQ(arm.ignored(), 3);
+    EXPECT_EQ(inner.trajectories, n);
+    EXPECT_EQ(inner.positions, 1);
+    EXPECT_EQ(inner.velocities, 0);
+    EXPECT_EQ(arm.jointState().positions, last) << "measurements show where it stays";
+    arm.stop();
+    EXPECT_EQ(inner.stops, n + 1) << "stop always passes";
+  }
+}

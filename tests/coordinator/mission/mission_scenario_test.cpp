@@ -18,6 +18,7 @@
 #include <fstream>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <thread>
@@ -194,6 +195,64 @@ TEST(MissionScenario, SmallGreenhouseEndToEnd) {
   for (const char* f : {"journal.sqlite", "report.json", "report.txt", "run.png"})
     EXPECT_TRUE(fs::exists(r.out / f)) << f;
   EXPECT_NE(readText(r.out / "fiore.out").find("harvest"), std::string::npos);
+  // The safety interlock never refused a base motion in a healthy run (the arm was stowed
+  // before every leg, approach, retreat and turn, by the harvester or by the interlock's own
+  // safe state).
+  EXPECT_EQ(eventsNamed(r, "base_motion_refused"), 0);
+  EXPECT_EQ(metric(r.report, "metrics", "base.interlock_refusals"), 0) << r.report["metrics"];
+  EXPECT_GE(metric(r.report, "metrics", "base.interlock_stowed_deviation_max_rad"), 0);
+  EXPECT_LT(metric(r.report, "metrics", "base.interlock_stowed_deviation_max_rad"), 0.05);
+  // Where the arm's time went is in the report.
+  EXPECT_GT(r.report["arm_time_total"]["seconds"].get<double>(), 0) << r.report.dump(2);
+  EXPECT_TRUE(r.report["arm_time_by_phase"].contains("survey")) << r.report["arm_time_by_phase"];
+}
+
+// Safety interlock: an arm that freezes at its first survey view (fault arm-stuck:1: it obeys one
+// trajectory, then ignores every command) stays out; the mission finds it out before the next
+// base motion, calls the safe state (which cannot move it), and then never moves the base: the
+// robot's true pose stays where it stood, every later stop is skipped and it ends away from the
+// dock (exit code 1).
+TEST(MissionScenario, ArmStuckOutKeepsTheBaseStill) {
+  const MissionRun& r = runMission("arm_stuck", {"--max-plants", "2", "--fault", "arm-stuck:1"});
+  ASSERT_EQ(r.exitCode, 1) << r.stderrText;
+  ASSERT_TRUE(r.report.is_object()) << r.stderrText;
+  // The stops from the trip on end with the interlock's reason.
+  EXPECT_GE(r.report["plants"]["skipped"].get<int>(), 1) << r.report["plants"];
+  EXPECT_NE(r.report["plants"].dump().find("not stowed"), std::string::npos) << r.report["plants"];
+  auto j = openJournal(r);
+  const auto id = j.missions().back().id;
+  const auto events = j.events(id);
+  double tripTime = -1;
+  int refused = 0;
+  for (const auto& e : events) {
+    if (e.state == "arm_not_stowed" && tripTime < 0) {
+      tripTime = e.simTime;
+      const json d = json::parse(e.detail);
+      ASSERT_TRUE(d["deviation_rad"].is_number()) << e.detail;
+      EXPECT_GT(d["deviation_rad"].get<double>(), d["tolerance_rad"].get<double>()) << e.detail;
+    }
+    refused += e.state == "base_motion_refused";
+  }
+  ASSERT_GE(tripTime, 0) << "the interlock never found the arm out";
+  EXPECT_GE(refused, 1);
+  EXPECT_GE(metric(r.report, "metrics", "base.interlock_refusals"), 1);
+  // From the first trip on the base stands still (the referee's true pose at every sample).
+  const auto poses = j.poses(id);
+  std::optional<coordinator::PoseSample> first;
+  int after = 0;
+  for (const auto& p : poses) {
+    if (!p.hasTruth || p.simTime < tripTime) continue;
+    if (!first) first = p;
+    ++after;
+    EXPECT_LT(std::hypot(p.truth.x - first->truth.x, p.truth.y - first->truth.y), 0.01)
+        << "t = " << p.simTime;
+    EXPECT_LT(std::abs(std::remainder(p.truth.yaw - first->truth.yaw, 2 * M_PI)), 0.01)
+        << "t = " << p.simTime;
+  }
+  EXPECT_GE(after, 2) << "pose samples after the trip";
+  ASSERT_TRUE(first.has_value());
+  EXPECT_GT(std::hypot(first->truth.x, first->truth.y), 0.3) << "it had left the dock";
+  EXPECT_EQ(events.back().state, "done");
 }
 
 // Several fault classes share one run (ctest runs every TEST in its own process, so a run per
