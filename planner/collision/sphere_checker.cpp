@@ -627,6 +627,16 @@ F34 toF34(const Pose& X) {
   o[2] = X.m[8] * p[0] + X.m[9] * p[1] + X.m[10] * p[2] + X.m[11];
 }
 
+// C = A * B.
+inline void compose(const F34& A, const F34& B, F34& C) {
+  for (int i = 0; i < 3; ++i) {
+    for (int k = 0; k < 4; ++k)
+      C.m[4 * i + k] =
+          A.m[4 * i] * B.m[k] + A.m[4 * i + 1] * B.m[4 + k] + A.m[4 * i + 2] * B.m[8 + k];
+    C.m[4 * i + 3] += A.m[4 * i + 3];
+  }
+}
+
 // out = X * local for points [b, e) of SoA arrays: the one sphere/cluster transform loop of
 // both query paths (vectorizes: no aliasing, unit stride).
 inline void transformPoints(const F34& X, const float* __restrict lx, const float* __restrict ly,
@@ -844,6 +854,42 @@ struct SparseField {
       return static_cast<float>(fine(e, ix, iy, iz)) * unit >= r;
     }
     return outside(p) >= r;
+  }
+  // clears() for a point already in grid coordinates g = (p - lo) * inv (the fast path maps
+  // sphere centres straight into them) and a radius given as its threshold byte t (the least
+  // v with v * unit >= r: threshold()), so v * unit >= r is the integer test v >= t. Outside
+  // the grid: false (the caller then asks clears() at the point in the map frame).
+  [[gnu::always_inline]] bool clearsGrid(float fx, float fy, float fz, std::uint32_t t,
+                                         bool& inside) const {
+    inside = fx >= 0 && fy >= 0 && fz >= 0 && fx < fdims[0] && fy < fdims[1] && fz < fdims[2];
+    if (!inside) return false;
+    const int ix = static_cast<int>(fx), iy = static_cast<int>(fy), iz = static_cast<int>(fz);
+    const std::uint32_t e = table[entry(ix, iy, iz)];
+    if ((e & 255u) >= t) return true;
+    if (e < 256u) return false;
+    return fine(e, ix, iy, iz) >= t;
+  }
+  // clearsGrid() for a point known to be inside the grid.
+  [[gnu::always_inline]] bool clearsGridInside(float fx, float fy, float fz,
+                                               std::uint32_t t) const {
+    const int ix = static_cast<int>(fx), iy = static_cast<int>(fy), iz = static_cast<int>(fz);
+    const std::uint32_t e = table[entry(ix, iy, iz)];
+    if ((e & 255u) >= t) return true;
+    if (e < 256u) return false;
+    return fine(e, ix, iy, iz) >= t;
+  }
+  // Does the ball of radius rg (grid units) about g lie inside the grid, one cell to spare on
+  // every face (far more than the float error of a centre computed another way)?
+  bool ballInside(const float* g, float rg) const {
+    return g[0] - rg >= 1 && g[1] - rg >= 1 && g[2] - rg >= 1 && g[0] + rg + 1 < fdims[0] &&
+           g[1] + rg + 1 < fdims[1] && g[2] + rg + 1 < fdims[2];
+  }
+  // The least integer v in [0, 256] with static_cast<float>(v) * unit >= r (256: none).
+  std::uint32_t threshold(float r) const {
+    std::uint32_t v = 0;
+    while (v < 256u && !(static_cast<float>(v) * unit >= r))
+      ++v;
+    return v;
   }
   // The brick minimum only (the coarse test: one entry, never a fine brick).
   [[gnu::always_inline]] bool clearsCoarse(const float* p, float r) const {
@@ -1254,7 +1300,13 @@ class SphereWorkspace final : public CollisionWorkspace {
   bool exactPosesValid_ = false;
   std::vector<std::pair<int, int>> exactFree_;  // (link, link) or (link, -1 - object)
   F34 X_MapBase_;
-  F34 updateBase_;  // X_MapBase of the last update()
+  // The fast path's world lookups: X_MapBase_ followed by the map -> grid coordinates of
+  // envSparse_ ((p - lo) * inv), and every radius as its threshold byte in envSparse_
+  // (SparseField::threshold): spheres, clusters, link bounding spheres.
+  F34 G_MapBase_;
+  std::vector<std::uint32_t> envThrSphere_, envThrCluster_, envThrBound_;
+  std::vector<float> gx_, gy_, gz_;  // sphere centres in grid coordinates (fastEnvLink)
+  F34 updateBase_;                   // X_MapBase of the last update()
   Eigen::Matrix4d baseKey_ = Eigen::Matrix4d::Zero();
   std::uint64_t baseAllowedId_ = 0;
   bool baseValid_ = false, baseEnvHit_ = false;
@@ -2516,6 +2568,16 @@ SphereWorkspace::SphereWorkspace(std::shared_ptr<const SphereChecker> keep)
   y_.resize(n);
   z_.resize(n);
   r_ = checker.lr_;
+  gx_.resize(n);
+  gy_.resize(n);
+  gz_.resize(n);
+  const SparseField& S = checker.envSparse_;
+  for (float r : checker.lr_)
+    envThrSphere_.push_back(S.threshold(r));
+  for (float r : checker.cr_)
+    envThrCluster_.push_back(S.threshold(r));
+  for (float r : checker.boundRadius_)
+    envThrBound_.push_back(S.threshold(r));
   const std::size_t nl = checker.boundRadius_.size();
   bx_.resize(nl);
   by_.resize(nl);
@@ -2682,6 +2744,14 @@ void SphereWorkspace::refreshBase(const RobotState& state, const QueryOptions& o
   baseAllowedId_ = aid;
   baseKey_ = state.X_MapBase.matrix();
   X_MapBase_ = toF34(state.X_MapBase);
+  {
+    const SparseField& S = ck_.envSparse_;
+    for (int i = 0; i < 3; ++i) {
+      for (int j = 0; j < 3; ++j)
+        G_MapBase_.m[4 * i + j] = X_MapBase_.m[4 * i + j] * S.inv;
+      G_MapBase_.m[4 * i + 3] = (X_MapBase_.m[4 * i + 3] - S.lo[i]) * S.inv;
+    }
+  }
   baseEnvHit_ = false;
   // The large boxes near the union of the fixed links' bounding spheres.
   activeLarge_.clear();
@@ -2922,22 +2992,49 @@ void SphereWorkspace::ensurePrims(int l) {
 }
 
 bool SphereWorkspace::fastEnvLink(int l, const QueryOptions& o) {
-  float m[3];
-  apply(X_MapBase_, bRoot_[l].c, m);
-  if (ck_.envSparse_.clears(m, ck_.boundRadius_[l])) return false;
-  ensureSpheres(l);
+  // Centres go straight from the link frame into envSparse_'s grid coordinates (one composed
+  // transform per link, the spheres of a cluster in one vectorized loop); the map-frame point
+  // is formed only for the spheres the field does not clear (exact tests) or outside its grid.
+  const SparseField& S = ck_.envSparse_;
+  float g[3], m[3];
+  bool inside = false;
+  apply(G_MapBase_, bRoot_[l].c, g);
+  if (S.clearsGrid(g[0], g[1], g[2], envThrBound_[l], inside)) return false;
+  if (!inside) {
+    apply(X_MapBase_, bRoot_[l].c, m);
+    if (S.clears(m, ck_.boundRadius_[l])) return false;
+  }
+  // Every sphere of the link inside the grid (its bounding sphere is, a cell to spare): the
+  // per-sphere lookups skip the bounds tests.
+  const bool allInside = inside && S.ballInside(g, ck_.boundRadius_[l] * S.inv);
+  F34 GL;
+  compose(G_MapBase_, F_[ck_.modelLink_[l]], GL);
   const bool many = ck_.numClusters(l) > 1;
-  if (many) ensureClusters(l);
   for (int k = ck_.clBegin_[l]; k < ck_.clBegin_[l + 1]; ++k) {
     if (many) {
-      const float c[3] = {qx_[k], qy_[k], qz_[k]};
-      apply(X_MapBase_, c, m);
-      if (ck_.envSparse_.clears(m, ck_.cr_[k])) continue;
+      const float c[3] = {ck_.cx_[k], ck_.cy_[k], ck_.cz_[k]};
+      apply(GL, c, g);
+      if (S.clearsGrid(g[0], g[1], g[2], envThrCluster_[k], inside)) continue;
+      if (!inside) {
+        ensureClusters(l);
+        const float q[3] = {qx_[k], qy_[k], qz_[k]};
+        apply(X_MapBase_, q, m);
+        if (S.clears(m, ck_.cr_[k])) continue;
+      }
     }
-    for (int i = ck_.cs_[k]; i < ck_.ce_[k]; ++i) {
+    const int b = ck_.cs_[k], e = ck_.ce_[k];
+    transformPoints(GL, ck_.lx_.data(), ck_.ly_.data(), ck_.lz_.data(), gx_.data(), gy_.data(),
+                    gz_.data(), b, e);
+    for (int i = b; i < e; ++i) {
+      if (allInside) {
+        if (S.clearsGridInside(gx_[i], gy_[i], gz_[i], envThrSphere_[i])) continue;
+        inside = true;
+      } else if (S.clearsGrid(gx_[i], gy_[i], gz_[i], envThrSphere_[i], inside))
+        continue;
+      ensureSpheres(l);
       const float p[3] = {x_[i], y_[i], z_[i]};
       apply(X_MapBase_, p, m);
-      if (ck_.envSparse_.clears(m, r_[i])) continue;
+      if (!inside && S.clears(m, r_[i])) continue;
       if (sphereHitsEnv(m, r_[i], l, o)) return true;
     }
   }
