@@ -147,6 +147,26 @@ struct RunConfig {
   bool onlyNearEmpty = false;  // an empty list: nothing attempted
 };
 
+// The stop with the most ripe flowers facing it (twin ground truth: the test chooses where to
+// stand; the harvester never sees it). *ripeFacing gets that count.
+const planner::PlantStop* stopWithMostRipe(const worlds::LoadedWorld& world,
+                                           const std::vector<planner::PlantStop>& stops,
+                                           int* ripeFacing) {
+  const planner::PlantStop* stop = nullptr;
+  int bestRipe = -1;
+  for (const auto& s : stops) {
+    int ripe = 0;
+    for (const auto& f : world.data.truth.flowers)
+      if (f.plantId == s.plantId && f.ripe && f.aisle == s.aisle) ++ripe;
+    if (ripe > bestRipe) {
+      bestRipe = ripe;
+      stop = &s;
+    }
+  }
+  *ripeFacing = bestRipe;
+  return stop;
+}
+
 Outcome run(const RunConfig& rc) {
   if (std::getenv("FIORE_HARVEST_DEBUG")) log::setLevel(log::Level::kDebug);
   const auto& R = description();
@@ -162,18 +182,8 @@ Outcome run(const RunConfig& rc) {
   planner::StopPointOptions so;
   so.armOffsetX = R.X_Base_ArmBase.translation().x();
   const auto stops = planner::plantStopPoints(roadmap, world.data, so);
-  // The stop with the most ripe flowers facing it.
-  const planner::PlantStop* stop = nullptr;
   int bestRipe = -1;
-  for (const auto& s : stops) {
-    int ripe = 0;
-    for (const auto& f : world.data.truth.flowers)
-      if (f.plantId == s.plantId && f.ripe && f.aisle == s.aisle) ++ripe;
-    if (ripe > bestRipe) {
-      bestRipe = ripe;
-      stop = &s;
-    }
-  }
+  const planner::PlantStop* stop = stopWithMostRipe(world, stops, &bestRipe);
   EXPECT_NE(stop, nullptr);
   Outcome o;
   if (!stop) return o;
@@ -450,17 +460,8 @@ TEST(HarvestScenario, ChainedSurveysEndAtTheLastViewOrHome) {
   planner::StopPointOptions so;
   so.armOffsetX = R.X_Base_ArmBase.translation().x();
   const auto stops = planner::plantStopPoints(roadmap, world.data, so);
-  const planner::PlantStop* stop = nullptr;
   int bestRipe = -1;
-  for (const auto& s : stops) {
-    int ripe = 0;
-    for (const auto& f : world.data.truth.flowers)
-      if (f.plantId == s.plantId && f.ripe && f.aisle == s.aisle) ++ripe;
-    if (ripe > bestRipe) {
-      bestRipe = ripe;
-      stop = &s;
-    }
-  }
+  const planner::PlantStop* stop = stopWithMostRipe(world, stops, &bestRipe);
   ASSERT_NE(stop, nullptr);
   ASSERT_GT(bestRipe, 0);
   tw.setBasePose({stop->X_MapBase.x, stop->X_MapBase.y, stop->X_MapBase.theta});

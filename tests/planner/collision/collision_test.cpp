@@ -918,6 +918,54 @@ TEST(SphereChecker, ReachRegionHoldsTheRobot) {
 // found by bisection there) and outside it (other base poses, a region far from everything),
 // and never miss an FCL collision; the clearances stay conservative; the field is much
 // smaller and cheaper to build.
+// Near-contact states: bisects between consecutive pairs of `states` (the first 2 * pairs)
+// that the exact checker answers differently, down to 1e-4 rad, and appends both ends.
+void addNearContactStates(std::vector<RobotState>& states, int pairs, CollisionWorkspace& exact,
+                          const QueryOptions& o) {
+  for (int k = 0; k < pairs; ++k) {
+    RobotState lo = states[static_cast<std::size_t>(2 * k)], hi = states[2 * k + 1];
+    if (exact.inCollision(lo, o) == exact.inCollision(hi, o)) continue;
+    if (exact.inCollision(lo, o)) std::swap(lo, hi);
+    while ((hi.q - lo.q).norm() > 1e-4) {
+      RobotState m = lo;
+      m.q = 0.5 * (lo.q + hi.q);
+      (exact.inCollision(m, o) ? hi : lo) = m;
+    }
+    states.push_back(lo);
+    states.push_back(hi);
+  }
+}
+
+// The clearances `checked` certifies for a free state s are a motion budget: moving the arm
+// joints by less than half of it (weighted L1) must stay free for `full` too. Returns whether
+// s was free with a usable budget (and so was moved and re-checked).
+bool moveWithinClearanceStaysFree(CollisionWorkspace& checked, CollisionWorkspace& full,
+                                  const CollisionScene& scene, const RobotState& s,
+                                  const std::vector<int>& armQ, std::vector<float>& linkClearance,
+                                  std::vector<float>& pairClearance, const QueryOptions& o,
+                                  std::mt19937_64& rng) {
+  if (checked.inCollisionWithClearance(s, linkClearance, pairClearance, o)) return false;
+  double budget = 1e9;
+  for (std::size_t l = 0; l < linkClearance.size(); ++l) {
+    if (scene.robotLinks()[l].name.rfind("wheel", 0) != 0)
+      budget = std::min<double>(budget, linkClearance[l]);
+  }
+  for (float v : pairClearance)
+    budget = std::min<double>(budget, 0.5 * v);
+  budget /= 2.0;
+  if (budget <= 1e-4) return false;
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  RobotState m = s;
+  double l1 = 0;
+  std::vector<double> d(armQ.size());
+  for (double& x : d)
+    l1 += std::abs(x = u(rng));
+  for (std::size_t i = 0; i < armQ.size(); ++i)
+    m.q[armQ[i]] += 0.999 * budget * d[i] / l1;
+  EXPECT_FALSE(full.inCollision(m, o));
+  return true;
+}
+
 TEST(SphereChecker, FieldRegionAnswersAsTheWholeField) {
   const auto& w = testWorld();
   const Model& M = w.scene->robot();
@@ -970,18 +1018,7 @@ TEST(SphereChecker, FieldRegionAnswersAsTheWholeField) {
         s.q[i] = r.q[i];
       states.push_back(s);
     }
-    for (int k = 0; k < 40; ++k) {  // near contact at this stop: bisection between two arms
-      RobotState a = states[static_cast<std::size_t>(2 * k)], b = states[2 * k + 1];
-      if (fcl->inCollision(a, o) == fcl->inCollision(b, o)) continue;
-      if (fcl->inCollision(a, o)) std::swap(a, b);
-      while ((b.q - a.q).norm() > 1e-4) {
-        RobotState m = a;
-        m.q = 0.5 * (a.q + b.q);
-        (fcl->inCollision(m, o) ? b : a) = m;
-      }
-      states.push_back(a);
-      states.push_back(b);
-    }
+    addNearContactStates(states, 40, *fcl, o);  // near contact at this stop
     for (int k = 0; k < 100; ++k)  // elsewhere in the greenhouse (mostly outside the region)
       states.push_back(testing::randomState(w, rng));
     for (const RobotState& s : states) {
@@ -997,25 +1034,7 @@ TEST(SphereChecker, FieldRegionAnswersAsTheWholeField) {
                    (p.array() <= ro.fieldRegionHi.array()).all());
       // Clearances: moving the arm within the certified budget stays free for the full
       // checker (which is conservative against FCL).
-      if (ws->inCollisionWithClearance(s, c, pc, o)) continue;
-      double budget = 1e9;
-      for (std::size_t l = 0; l < c.size(); ++l) {
-        if (w.scene->robotLinks()[l].name.rfind("wheel", 0) != 0)
-          budget = std::min<double>(budget, c[l]);
-      }
-      for (float v : pc)
-        budget = std::min<double>(budget, 0.5 * v);
-      budget /= 2.0;
-      if (budget <= 1e-4) continue;
-      ++moved;
-      RobotState m = s;
-      double l1 = 0;
-      std::vector<double> d(armQ.size());
-      for (double& x : d)
-        l1 += std::abs(x = u(rng));
-      for (std::size_t i = 0; i < armQ.size(); ++i)
-        m.q[armQ[i]] += 0.999 * budget * d[i] / l1;
-      EXPECT_FALSE(fullWs->inCollision(m, o));
+      moved += moveWithinClearanceStaysFree(*ws, *fullWs, *w.scene, s, armQ, c, pc, o, rng);
     }
   }
   std::printf(
@@ -1137,18 +1156,7 @@ TEST(SphereChecker, FieldReuseAnswersAsAFreshBuild) {
   std::vector<RobotState> states;
   for (int k = 0; k < 300; ++k)
     states.push_back(atStop());
-  for (int k = 0; k < 60; ++k) {  // near contact at the stop
-    RobotState lo = states[static_cast<std::size_t>(2 * k)], hi = states[2 * k + 1];
-    if (fcl->inCollision(lo, envOnly) == fcl->inCollision(hi, envOnly)) continue;
-    if (fcl->inCollision(lo, envOnly)) std::swap(lo, hi);
-    while ((hi.q - lo.q).norm() > 1e-4) {
-      RobotState m = lo;
-      m.q = 0.5 * (lo.q + hi.q);
-      (fcl->inCollision(m, envOnly) ? hi : lo) = m;
-    }
-    states.push_back(lo);
-    states.push_back(hi);
-  }
+  addNearContactStates(states, 60, *fcl, envOnly);  // near contact at the stop
   for (int k = 0; k < 100; ++k)
     states.push_back(testing::randomState(w, rng));
   states.insert(states.end(), atFlowers.begin(), atFlowers.end());
@@ -1174,24 +1182,7 @@ TEST(SphereChecker, FieldReuseAnswersAsAFreshBuild) {
         break;
       }
     }
-    if (rw->inCollisionWithClearance(s, cl, pc, o)) continue;
-    double budget = 1e9;
-    for (std::size_t l = 0; l < cl.size(); ++l) {
-      if (b->robotLinks()[l].name.rfind("wheel", 0) != 0) budget = std::min<double>(budget, cl[l]);
-    }
-    for (float v : pc)
-      budget = std::min<double>(budget, 0.5 * v);
-    budget /= 2.0;
-    if (budget <= 1e-4) continue;
-    ++moved;
-    RobotState m = s;
-    double l1 = 0;
-    std::vector<double> d(armQ.size());
-    for (double& x : d)
-      l1 += std::abs(x = u(rng));
-    for (std::size_t k = 0; k < armQ.size(); ++k)
-      m.q[armQ[k]] += 0.999 * budget * d[k] / l1;
-    EXPECT_FALSE(fw->inCollision(m, o));
+    moved += moveWithinClearanceStaysFree(*rw, *fw, *b, s, armQ, cl, pc, o, rng);
   }
   std::printf(
       "field reuse: %zu states, %d colliding, %d touching an added or moved flower, %d "
