@@ -91,8 +91,10 @@ struct HarvestOptions {
   // budget): planning 23 s wall instead of 441 s, 4.7x instead of 2.0x real time, 75 instead
   // of 79 of 102 ripe in the box (one run each, loaded machine); the lead's quiet runs of the
   // same tree: 76 and 76 of 102, 26.2x instead of 14.0x real time, planning 4 s instead of 73 s
-  // wall. On by default since then (FIORE_HARVEST_SPHERE_CHECKER=0 turns it off).
-  bool sphereChecker = true;
+  // wall; but generated world seed 5: 51 against 56 of 79 (sum of the four pairs measured: 202
+  // against 211). Off until several seeds show the harvest equal
+  // (FIORE_HARVEST_SPHERE_CHECKER=1 turns it on).
+  bool sphereChecker = false;
   // > 0: every arm plan's OMPL search also ends after this many collision queries
   // (MotionPlanRequest::max_state_checks; reported as a timeout, re-planned as one), with
   // planningTime kept as a wall-clock backstop. With a budget that binds before the clock,
