@@ -8,8 +8,10 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <functional>
 #include <limits>
 #include <memory>
+#include <optional>
 #include <string>
 
 #include "coordinator/harvest/harvester.hpp"
@@ -147,11 +149,15 @@ struct RunConfig {
   bool onlyNearEmpty = false;  // an empty list: nothing attempted
 };
 
-// The stop with the most ripe flowers facing it (twin ground truth: the test chooses where to
-// stand; the harvester never sees it). *ripeFacing gets that count.
-const planner::PlantStop* stopWithMostRipe(const worlds::LoadedWorld& world,
-                                           const std::vector<planner::PlantStop>& stops,
-                                           int* ripeFacing) {
+// Of the world's plant stop points, the one with the most ripe flowers facing it (twin ground
+// truth: the test chooses where to stand; the harvester never sees it). *ripeFacing gets that
+// count.
+std::optional<planner::PlantStop> stopWithMostRipe(const worlds::LoadedWorld& world,
+                                                   int* ripeFacing) {
+  const planner::VoronoiRoadmap roadmap(world.data.floorMap);
+  planner::StopPointOptions so;
+  so.armOffsetX = description().X_Base_ArmBase.translation().x();
+  const auto stops = planner::plantStopPoints(roadmap, world.data, so);
   const planner::PlantStop* stop = nullptr;
   int bestRipe = -1;
   for (const auto& s : stops) {
@@ -164,7 +170,8 @@ const planner::PlantStop* stopWithMostRipe(const worlds::LoadedWorld& world,
     }
   }
   *ripeFacing = bestRipe;
-  return stop;
+  if (!stop) return std::nullopt;
+  return *stop;
 }
 
 Outcome run(const RunConfig& rc) {
@@ -178,13 +185,9 @@ Outcome run(const RunConfig& rc) {
   twin::TwinRobot robot(tw);
   DroppingRobot dropping(robot, rc.dropPeriod > 0 ? rc.dropPeriod : 1 << 30);
 
-  planner::VoronoiRoadmap roadmap(world.data.floorMap);
-  planner::StopPointOptions so;
-  so.armOffsetX = R.X_Base_ArmBase.translation().x();
-  const auto stops = planner::plantStopPoints(roadmap, world.data, so);
   int bestRipe = -1;
-  const planner::PlantStop* stop = stopWithMostRipe(world, stops, &bestRipe);
-  EXPECT_NE(stop, nullptr);
+  const std::optional<planner::PlantStop> stop = stopWithMostRipe(world, &bestRipe);
+  EXPECT_TRUE(stop.has_value());
   Outcome o;
   if (!stop) return o;
   auto place = [&](const planner::Pose2& p) { tw.setBasePose({p.x, p.y, p.theta}); };
@@ -456,13 +459,9 @@ TEST(HarvestScenario, ChainedSurveysEndAtTheLastViewOrHome) {
   to.seed = 11;
   twin::Twin tw(R, world, to);
   twin::TwinRobot robot(tw);
-  planner::VoronoiRoadmap roadmap(world.data.floorMap);
-  planner::StopPointOptions so;
-  so.armOffsetX = R.X_Base_ArmBase.translation().x();
-  const auto stops = planner::plantStopPoints(roadmap, world.data, so);
   int bestRipe = -1;
-  const planner::PlantStop* stop = stopWithMostRipe(world, stops, &bestRipe);
-  ASSERT_NE(stop, nullptr);
+  const std::optional<planner::PlantStop> stop = stopWithMostRipe(world, &bestRipe);
+  ASSERT_TRUE(stop.has_value());
   ASSERT_GT(bestRipe, 0);
   tw.setBasePose({stop->X_MapBase.x, stop->X_MapBase.y, stop->X_MapBase.theta});
   tw.advance(0.1);
@@ -612,13 +611,20 @@ TEST(HarvestScenario, EmptyChoiceAttemptsNothing) {
   EXPECT_EQ(o.stats.attempted, 0);
 }
 
-TEST(HarvestScenario, RejectsBadChoiceArguments) {
-  const auto& R = description();
+// The robot in scenario world 11 with the twin's pose as its estimate: enough to construct
+// harvesters (the option and argument checks), nothing is run.
+struct IdleRig {
+  const robots::RobotDescription& R = description();
   const worlds::LoadedWorld& world = smallWorld(11);
   const worlds::LoadedWorld known = robotView(world);
-  twin::Twin tw(R, world, {});
-  twin::TwinRobot robot(tw);
-  auto estimate = [&]() { return tw.basePose(); };
+  twin::Twin tw{R, world, {}};
+  twin::TwinRobot robot{tw};
+  std::function<Pose2D()> estimate = [this] { return tw.basePose(); };
+};
+
+TEST(HarvestScenario, RejectsBadChoiceArguments) {
+  IdleRig rig;
+  auto& [R, world, known, tw, robot, estimate] = rig;
   Harvester h(robot, R, known, {}, estimate);
   const std::string plant = world.data.truth.plants.front().id;
   const std::vector<Vec3> one{Vec3(1, 1, 1)};
@@ -631,12 +637,8 @@ TEST(HarvestScenario, RejectsBadChoiceArguments) {
 }
 
 TEST(HarvestScenario, RejectsBadGraspOptions) {
-  const auto& R = description();
-  const worlds::LoadedWorld& world = smallWorld(11);
-  const worlds::LoadedWorld known = robotView(world);
-  twin::Twin tw(R, world, {});
-  twin::TwinRobot robot(tw);
-  auto estimate = [&]() { return tw.basePose(); };
+  IdleRig rig;
+  auto& [R, world, known, tw, robot, estimate] = rig;
   for (int k = 0; k < 9; ++k) {
     HarvestOptions o;
     if (k == 7) o.planningChecks = -1;
@@ -659,12 +661,8 @@ TEST(HarvestScenario, RejectsBadGraspOptions) {
 // The measurement hooks (FIORE_HARVEST_* environment overrides): malformed values are errors
 // naming the variable, well-formed ones construct (restored afterwards).
 TEST(HarvestScenario, RejectsMalformedEnvironmentOverrides) {
-  const auto& R = description();
-  const worlds::LoadedWorld& world = smallWorld(11);
-  const worlds::LoadedWorld known = robotView(world);
-  twin::Twin tw(R, world, {});
-  twin::TwinRobot robot(tw);
-  auto estimate = [&]() { return tw.basePose(); };
+  IdleRig rig;
+  auto& [R, world, known, tw, robot, estimate] = rig;
   struct Case {
     const char* name;
     const char* bad;
