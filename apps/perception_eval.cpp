@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <ctime>
 #include <filesystem>
 #include <functional>
@@ -370,6 +371,22 @@ EvalReport runEval(const EvalOptions& o) {
       rp.merge_union_axis = 0;
       rp.min_depth_coverage = 0;
     }
+    // FIORE_EVAL_ABLATE=chroma: the twin-only female chroma test (refine.hpp: why it is off)
+    // with the rules it was tuned with (fruit cue off, size verdict at 2.5 cm);
+    // FIORE_EVAL_ABLATE=fruit: the fruit cue off.
+    if (ablate && std::string(ablate) == "chroma") {
+      rp.female_chroma = true;
+      rp.fruit_cue = false;
+      rp.min_major_axis = 0.025;
+    }
+    if (ablate && std::string(ablate) == "fruit") rp.fruit_cue = false;
+    if (const char* ma = std::getenv("FIORE_EVAL_MIN_MAJOR")) {
+      char* end = nullptr;
+      rp.min_major_axis = std::strtod(ma, &end);
+      if (end == ma || *end != '\0')
+        throw Error(ErrorCode::kInvalidArgument, "fiore perception eval", "FIORE_EVAL_MIN_MAJOR",
+                    std::string("expected metres, got '") + ma + "'");
+    }
     return rp;
   }();
   const bool enabled[2] = {o.thesis, o.fiore};
@@ -496,7 +513,7 @@ EvalReport runEval(const EvalOptions& o) {
             for (auto& ld : refined) {
               dr.detections.push_back(std::move(ld.detection));
               locs.push_back(ld.location);
-              char buf[160] = "";
+              char buf[224] = "";
               int n = 0;
               if (ld.location)
                 n = std::snprintf(buf, sizeof buf, " major %.0f mm valid %d%s",
@@ -507,6 +524,12 @@ EvalReport runEval(const EvalOptions& o) {
                               " truncated fruit %d r %.1f mm gap %.0f mm px %d", ld.fruit->found,
                               1000 * ld.fruit->radius, 1000 * ld.fruit->depth_gap,
                               ld.fruit->pixels);
+              if (ld.chroma) {
+                const int m = static_cast<int>(std::strlen(buf));
+                std::snprintf(buf + m, sizeof buf - static_cast<std::size_t>(m),
+                              " chroma %d/%d %.2f", ld.chroma->blue, ld.chroma->petal,
+                              ld.chroma->share);
+              }
               fruitInfo.emplace_back(buf);
             }
           } else {

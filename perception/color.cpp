@@ -104,6 +104,31 @@ cv::Mat normalizeBrightness(const cv::Mat& bgr, int min_value) {
   return out;
 }
 
+cv::Mat normalizedRangeMask(const cv::Mat& bgr, int min_value, const RgbRange& range) {
+  validateColor(bgr, nullptr);
+  if (min_value < 1 || min_value > 255)
+    throw Error(ErrorCode::kInvalidArgument, "normalizedRangeMask", "min_value",
+                "must be in [1, 255], got " + std::to_string(min_value));
+  // The same fixed-point arithmetic as normalizeBrightness, tested in place: no image written.
+  std::uint32_t scale[256];
+  for (int m = 0; m < 256; ++m)
+    scale[m] = m >= min_value ? static_cast<std::uint32_t>((255u << 16) / m) : 0u;
+  cv::Mat out(bgr.size(), CV_8U);
+  for (int y = 0; y < bgr.rows; ++y) {
+    const auto* in = bgr.ptr<cv::Vec3b>(y);
+    auto* o = out.ptr<std::uint8_t>(y);
+    for (int x = 0; x < bgr.cols; ++x) {
+      const cv::Vec3b p = in[x];
+      const std::uint32_t k = scale[std::max({p[0], p[1], p[2]})];
+      auto n = [&](int c) {
+        return static_cast<int>(std::min<std::uint32_t>(255u, (p[c] * k + 32768u) >> 16));
+      };
+      o[x] = range.contains(n(2), n(1), n(0)) ? 255 : 0;
+    }
+  }
+  return out;
+}
+
 cv::Mat rangeMask(const cv::Mat& bgr, const RgbRange& range) {
   requireBgr(bgr, "rangeMask");
   cv::Mat out(bgr.size(), CV_8U);
@@ -132,6 +157,43 @@ double rangeFraction(const cv::Mat& bgr, const cv::Mat& mask, const RgbRange& ra
     }
   }
   return total ? static_cast<double>(in) / static_cast<double>(total) : 0.0;
+}
+
+void FemaleChromaParams::validate() const {
+  auto bad = [](const char* field, const char* why) {
+    throw Error(ErrorCode::kInvalidArgument, "FemaleChromaParams", field, why);
+  };
+  if (min_value < 1 || min_value > 255) bad("min_value", "must be in [1, 255]");
+  if (g_min < 0 || g_min > 255) bad("g_min", "must be in [0, 255]");
+  if (b_max < 0 || b_max > 255) bad("b_max", "must be in [0, 255]");
+  if (blue_min < 1 || blue_min > b_max) bad("blue_min", "must be in [1, b_max]");
+  if (!(female_share > 0 && female_share <= 1)) bad("female_share", "must be in (0, 1]");
+  if (min_pixels < 1) bad("min_pixels", "must be >= 1");
+}
+
+ChromaShare femaleChroma(const cv::Mat& bgr, const cv::Mat& mask, const FemaleChromaParams& p) {
+  requireBgr(bgr, "femaleChroma");
+  if (mask.size() != bgr.size() || mask.type() != CV_8U)
+    throw Error(ErrorCode::kInvalidArgument, "femaleChroma", "mask",
+                "mask must be CV_8U of the image's size");
+  p.validate();
+  ChromaShare out;
+  for (int y = 0; y < bgr.rows; ++y) {
+    const auto* px = bgr.ptr<cv::Vec3b>(y);
+    const auto* m = mask.ptr<std::uint8_t>(y);
+    for (int x = 0; x < bgr.cols; ++x) {
+      if (!m[x]) continue;
+      const int b = px[x][0], g = px[x][1], r = px[x][2];
+      if (r < p.min_value || r < g || r < b) continue;
+      // Normalized channels (red scaled to 255), compared without dividing: c * 255 / r.
+      if (g * 255 < p.g_min * r || b * 255 > p.b_max * r) continue;
+      ++out.petal;
+      if (b * 255 >= p.blue_min * r) ++out.blue;
+    }
+  }
+  out.share = out.petal > 0 ? static_cast<double>(out.blue) / out.petal : 0.0;
+  out.female = out.petal >= p.min_pixels && out.share >= p.female_share;
+  return out;
 }
 
 cv::Mat abPlane(const cv::Mat& bgr) {

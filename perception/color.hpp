@@ -34,11 +34,43 @@ struct RgbRange {
 // `min_value` (too dark for a reliable hue) become black. Returns a new CV_8UC3 image.
 cv::Mat normalizeBrightness(const cv::Mat& bgr, int min_value);
 
+// rangeMask(normalizeBrightness(bgr, min_value), range), bit for bit, in one pass without the
+// normalized image (the fiore colour stage). Throws as normalizeBrightness does.
+cv::Mat normalizedRangeMask(const cv::Mat& bgr, int min_value, const RgbRange& range);
 // CV_8U 0/255 mask of the pixels of `bgr` (CV_8UC3) inside `range`.
 cv::Mat rangeMask(const cv::Mat& bgr, const RgbRange& range);
 // Share of the non-zero pixels of `mask` (CV_8U, same size) whose colour is inside `range`;
 // 0 for an empty mask.
 double rangeFraction(const cv::Mat& bgr, const cv::Mat& mask, const RgbRange& range);
+
+// Female petal colour (fiore, session 8). The twin's female petals are a warmer, slightly
+// bluish yellow than a male's (materials: male RGB 1.0 / 0.863 / 0.0, female 1.0 / 0.80 / 0.05;
+// white light scales all three channels alike), so after brightness normalization a male
+// petal pixel has B = 0 and a female one B ~ 13 (more where R and G clip). Among the mask's
+// petal pixels (red the largest channel, raw value >= min_value, normalized G >= g_min, B <=
+// b_max) the share with normalized B >= blue_min marks a female when >= female_share. On a real
+// camera these numbers must be measured on its own images of both flowers.
+struct FemaleChromaParams {
+  int min_value = 20;  // raw largest channel: darker pixels have no reliable hue
+  int g_min = 150;     // normalized G: yellow, not orange / brown
+  int b_max = 80;      // normalized B: not white / grey
+  int blue_min = 6;    // normalized B of a female petal pixel (female ~13, male 0)
+  double female_share = 0.5;
+  int min_pixels = 8;  // petal pixels needed for a verdict
+  // Throws fiore::Error(kInvalidArgument) naming the field that is out of range.
+  void validate() const;
+};
+
+struct ChromaShare {
+  int petal = 0;        // petal pixels counted
+  int blue = 0;         // of them, with normalized B >= blue_min
+  double share = 0;     // blue / petal (0 without petal pixels)
+  bool female = false;  // petal >= min_pixels and share >= female_share
+};
+
+// Measures the female chroma over the non-zero pixels of `mask` (CV_8U) in the raw BGR8 image
+// `bgr` (same size). Throws fiore::Error(kInvalidArgument) for a wrong type or size.
+ChromaShare femaleChroma(const cv::Mat& bgr, const cv::Mat& mask, const FemaleChromaParams& p);
 
 // Rule of listing B.1 on a cluster's mean colour: meanR > 210, 160 < meanG < 240, meanB < 80.
 struct MeanRgbRule {

@@ -108,15 +108,22 @@ FlowerDetector::FlowerDetector(PipelineConfig config) : config_(std::move(config
 
 DetectionResult FlowerDetector::detect(const cv::Mat& raw, View view) {
   validateColor(raw, nullptr);
-  const cv::Mat bgr =
-      config_.normalize_min_value > 0 ? normalizeBrightness(raw, config_.normalize_min_value) : raw;
+  // The pixel-range stage tests normalized colours in place and normalizes only the
+  // detections' boxes afterwards (session 8: one pass less over the image, same result).
+  const bool fused = config_.colour_stage == ColourStage::kPixelRange &&
+                     config_.normalize_min_value > 0 && config_.binarize == Binarize::kClusterMask;
+  const cv::Mat bgr = config_.normalize_min_value > 0 && !fused
+                          ? normalizeBrightness(raw, config_.normalize_min_value)
+                          : raw;
   DetectionResult out;
   out.view = view;
   cv::Mat clusterMask;
   if (config_.colour_stage == ColourStage::kPixelRange) {
     // Brightness-normalized colours make the identification range a per-pixel test: no
     // clusters for small or dim flowers to be merged into.
-    clusterMask = rangeMask(bgr, config_.identification);
+    clusterMask =
+        fused ? normalizedRangeMask(raw, config_.normalize_min_value, config_.identification)
+              : rangeMask(bgr, config_.identification);
     out.flowers_present = cv::countNonZero(clusterMask) >= std::max(config_.min_area, 1);
   } else {
     const cv::Mat ab = abPlane(bgr);
@@ -172,7 +179,8 @@ DetectionResult FlowerDetector::detect(const cv::Mat& raw, View view) {
     d.bbox = r.bbox;
     d.centroid_color = r.centroid;
     d.area = r.area;
-    const cv::Mat roi = bgr(d.bbox);
+    const cv::Mat roi =
+        fused ? normalizeBrightness(raw(d.bbox), config_.normalize_min_value) : bgr(d.bbox);
     d.identified_fraction = rangeFraction(roi, d.mask, config_.identification);
     d.ripe_fraction = rangeFraction(roi, d.mask, config_.ripeness);
     if (view == View::kClose) {

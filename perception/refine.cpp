@@ -33,6 +33,7 @@ void RefineParams::validate() const {
     bad("min_depth_coverage", "must be in [0, 1]");
   if (split_depth) depth_split.validate();
   if (fruit_cue) fruit.validate();
+  if (female_chroma) chroma.validate();
 }
 
 namespace {
@@ -322,6 +323,14 @@ std::vector<LocatedDetection> refineDetections(std::vector<Detection> dets, cons
           ld.detection.type = FlowerType::kSmall;
           ld.detection.ripe = false;
         }
+      }
+    }
+    if (rp.female_chroma) {
+      const Detection& d = ld.detection;
+      ld.chroma = femaleChroma(f.color(d.bbox), d.mask, rp.chroma);
+      if (ld.chroma->female) {
+        ld.detection.type = FlowerType::kSmall;
+        ld.detection.ripe = false;
       }
     }
     out.push_back(std::move(ld));

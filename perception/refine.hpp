@@ -8,6 +8,7 @@
 #include <optional>
 #include <vector>
 
+#include "perception/color.hpp"
 #include "perception/depth_split.hpp"
 #include "perception/fruit.hpp"
 #include "perception/localization.hpp"
@@ -35,7 +36,7 @@ struct RefineParams {
   double min_depth_coverage = 0.5;
   // m; open male ~0.09 m across, female petals ~0.055 m. 0.055: on the tuning seeds (1-5)
   // 0.06 rejected partly hidden males (kSmall FN) that 0.055 keeps at no female FP; 0.045
-  // let females through (FP 15 -> 37).
+  // let females through (FP 15 -> 37). With female_chroma on, 0.025 was chosen (session 8).
   double min_major_axis = 0.055;
   double ripe_fraction = 0.5;  // ripeness rule re-applied to merged masks
   // A detection whose major axis exceeds max_major_axis is more than one bloom (an open male
@@ -54,6 +55,14 @@ struct RefineParams {
   // depth) is marked kSmall and not ripe.
   bool fruit_cue = true;
   FruitParams fruit;
+  // Session 8, off: every detection whose petal pixels show the female's chroma
+  // (color.hpp: femaleChroma) is marked kSmall and not ripe. It separates the twin's two petal
+  // materials perfectly, which is the problem: their colours are a modelling choice of
+  // worlds/generator.cpp, not a measured difference between real female and male petals, so a
+  // default that relies on it would be the "painted stems" of the thesis again. Kept for a
+  // real camera whose petal colours have been measured, and for the eval's A/B.
+  bool female_chroma = false;
+  FemaleChromaParams chroma;
   // Throws fiore::Error(kInvalidArgument) naming the field that is out of range.
   void validate() const;
 };
@@ -68,6 +77,8 @@ struct LocatedDetection {
   bool truncated = false;  // cut by the image border (2 px margin): no size verdict
   // Fruit cue (RefineParams::fruit_cue), looked for on truncated located detections only.
   std::optional<FruitResult> fruit;
+  // Female chroma (RefineParams::female_chroma), measured on every detection when enabled.
+  std::optional<ChromaShare> chroma;
 };
 
 // Splits by depth (when rp.split_depth), localizes, merges and size-checks one frame's

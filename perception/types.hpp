@@ -48,7 +48,7 @@ enum class FlowerType {
   kUnknown,
   kOpen,    // ripe colours (close-view ripeness range): an open male flower, ready to pick
   kClosed,  // flower colours but not ripe ones: closed, unripe or seen from afar
-  kSmall,   // flower colours on a bloom too small for an open male (refine.hpp): female
+  kSmall,   // not a male to pick (refine.hpp): the female's petal chroma, or too small
 };
 
 struct Detection {

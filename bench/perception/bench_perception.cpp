@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <ctime>
 #include <filesystem>
 #include <opencv2/imgproc.hpp>
@@ -99,9 +100,14 @@ Figures time(const std::vector<perception::RgbdFrame>& frames, const perception:
   const perception::PeduncleParams pp;
   const perception::RefineParams rp;
   std::vector<double> ms, cpu;
+  // Per frame (FIORE_BENCH_FRAMES=1): CPU ms of every repeat by stage, to find slow frames.
+  const std::size_t nf = frames.size();
+  std::vector<std::vector<double>> frameDetect(nf), frameRefine(nf), framePed(nf);
+  std::vector<int> frameDets(nf, 0);
   Figures fig;
   for (int r = 0; r < repeats; ++r)
-    for (const auto& f : frames) {
+    for (std::size_t fi = 0; fi < nf; ++fi) {
+      const auto& f = frames[fi];
       const auto t0 = Clock::now();
       const double c0 = cpuMs();
       auto res = det.detect(f.color, close ? perception::View::kClose : perception::View::kFar);
@@ -150,8 +156,31 @@ Figures time(const std::vector<perception::RgbdFrame>& frames, const perception:
       fig.detectCpu += c1 - excluded - c0;
       fig.refineCpu += c2 - c1;
       fig.peduncleCpu += c3 - c2;
+      frameDetect[fi].push_back(c1 - excluded - c0);
+      frameRefine[fi].push_back(c2 - c1);
+      framePed[fi].push_back(c3 - c2);
       if (r == 0) fig.detections += n;
+      if (r == 0) frameDets[fi] = n;
     }
+  if (const char* pf = std::getenv("FIORE_BENCH_FRAMES"); pf && fiorePath) {
+    auto med = [](std::vector<double> v) {
+      std::sort(v.begin(), v.end());
+      return v[v.size() / 2];
+    };
+    for (std::size_t fi = 0; fi < nf; ++fi)
+      std::printf(
+          "  frame %zu %dx%d %s: CPU ms median detect %.2f refine %.2f peduncle %.2f "
+          "(max total %.2f) dets+peds %d\n",
+          fi, frames[fi].color.cols, frames[fi].color.rows, close ? "close" : "far",
+          med(frameDetect[fi]), med(frameRefine[fi]), med(framePed[fi]),
+          [&] {
+            double m = 0;
+            for (std::size_t k = 0; k < frameDetect[fi].size(); ++k)
+              m = std::max(m, frameDetect[fi][k] + frameRefine[fi][k] + framePed[fi][k]);
+            return m;
+          }(),
+          frameDets[fi]);
+  }
   const double frames_ = static_cast<double>(ms.size());
   fig.detectCpu /= frames_;
   fig.refineCpu /= frames_;

@@ -12,6 +12,7 @@ fiore_add_gtest(fiore_tests_perception
     test_roi_determinism.cpp
     test_fruit.cpp
     test_merge.cpp
+    test_female_chroma.cpp
   LIBS fiore::perception)
 
 # The evaluation harness' scoring (apps/perception_eval): pure, no rendering.

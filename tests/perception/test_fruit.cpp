@@ -149,6 +149,7 @@ TEST(FruitCue, MalformedInputThrows) {
   expectError([&] { findFruit(outside, loc, f, map, index, {}); }, ErrorCode::kInvalidArgument,
               "detection");
   RefineParams rp;
+  rp.fruit_cue = true;  // (off by default since session 8: fruit parameters checked when on)
   rp.fruit.max_behind = std::nan("");
   expectError([&] { refineDetections({d}, f, det.config().localization, rp, true); },
               ErrorCode::kInvalidArgument, "max_behind");
