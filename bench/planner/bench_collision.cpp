@@ -6,6 +6,9 @@
 // the reference; must be 0) and the false-alarm rate (sphere "collision" where FCL says free).
 // checks/s is reported in wall time and in thread CPU time (the machine is shared: CPU time is
 // what the load does not distort); medians by outcome (colliding / free) show the cost spread.
+// "paired": FCL and ours timed interleaved over the same states (20 blocks of 5,000, thread CPU
+// per block, alternately first), so load that comes and goes hits both alike: the ratio of the
+// totals and the median / quartiles / range of the per-block ratios.
 // --ours-only [planning|random]: only the sphere checker, thread CPU per check of the full query
 // and of its parts, minimum of five passes (profiling); FIORE_BENCH_QUICK=n: n states, one pass
 // (under callgrind / cachegrind), FIORE_BENCH_REPEAT=k: k such passes (under perf).
@@ -84,11 +87,78 @@ Run measure(CollisionWorkspace& ws, const std::vector<RobotState>& states, const
   return r;
 }
 
+// Paired, interleaved timing of FCL and ours (robust to the shared machine's load): the states
+// in `blocks` consecutive blocks; per block FCL then ours (alternating which goes first), each
+// timed in thread CPU time over the block. Both answer the same queries; their hit counts per
+// block are compared (a difference is reported, never hidden). Load that comes and goes between
+// blocks hits both checkers of a block alike, so the per-block ratios' median is the robust
+// figure; the ratio of the totals is printed next to it.
+struct Paired {
+  double fclCpu = 0, oursCpu = 0;  // seconds, summed over the blocks
+  std::vector<double> ratios;      // per block: FCL CPU / ours CPU (= checks/s ours / FCL)
+  long hitMismatch = 0;            // blocks where ours found fewer hits than FCL
+};
+
+Paired measurePaired(CollisionWorkspace& fcl, CollisionWorkspace& ours,
+                     const std::vector<RobotState>& states, const QueryOptions& o, int blocks) {
+  Paired p;
+  const std::size_t n = states.size(), per = (n + blocks - 1) / blocks;
+  auto timeBlock = [&](CollisionWorkspace& ws, std::size_t b, std::size_t e, std::size_t& hits) {
+    const double c0 = threadCpuSeconds();
+    for (std::size_t i = b; i < e; ++i)
+      hits += ws.inCollision(states[i], o);
+    return threadCpuSeconds() - c0;
+  };
+  for (int k = 0; k < blocks; ++k) {
+    const std::size_t b = std::min(n, k * per), e = std::min(n, b + per);
+    if (b >= e) break;
+    std::size_t hf = 0, hs = 0;
+    double tf, ts;
+    if (k % 2 == 0) {
+      tf = timeBlock(fcl, b, e, hf);
+      ts = timeBlock(ours, b, e, hs);
+    } else {
+      ts = timeBlock(ours, b, e, hs);
+      tf = timeBlock(fcl, b, e, hf);
+    }
+    p.fclCpu += tf;
+    p.oursCpu += ts;
+    p.ratios.push_back(tf / std::max(ts, 1e-12));
+    p.hitMismatch += hs < hf;  // ours conservative: never fewer hits than FCL in a block
+  }
+  return p;
+}
+
+void reportPaired(const Paired& p, std::size_t n, int blocks) {
+  std::vector<double> r = p.ratios;
+  std::sort(r.begin(), r.end());
+  if (r.empty()) return;
+  auto at = [&](double f) {
+    return r[std::min(r.size() - 1, static_cast<std::size_t>(f * (r.size() - 1) + 0.5))];
+  };
+  std::printf(
+      "  paired (the same %zu states in %d interleaved blocks of %zu, FCL and ours alternately "
+      "first, thread CPU per block):\n",
+      n, blocks, (n + blocks - 1) / blocks);
+  std::printf(
+      "    FCL %.0f checks/s CPU, ours %.0f; ratio of totals %.1fx; per-block ratios median "
+      "%.1fx, min %.1fx, quartiles %.1fx-%.1fx, max %.1fx\n",
+      n / p.fclCpu, n / p.oursCpu, p.fclCpu / p.oursCpu, at(0.5), r.front(), at(0.25), at(0.75),
+      r.back());
+  std::printf(
+      "  goal (issue #4), paired: spheres >= 50x FCL checks/s: %s (median of blocks %.1fx, "
+      "totals %.1fx)%s\n",
+      at(0.5) >= 50 && p.fclCpu / p.oursCpu >= 50 ? "met" : "NOT met", at(0.5),
+      p.fclCpu / p.oursCpu, p.hitMismatch ? "  WARNING: blocks with fewer hits" : "");
+}
+
 void report(const char* set, const std::vector<RobotState>& states, const QueryOptions& o,
             CollisionWorkspace& fcl, CollisionWorkspace& bullet, CollisionWorkspace& ours) {
   const Run f = measure(fcl, states, o);
   const Run b = measure(bullet, states, o);
   const Run s = measure(ours, states, o);
+  constexpr int kBlocks = 20;
+  const Paired paired = measurePaired(fcl, ours, states, o, kBlocks);
   long colliding = 0, missed = 0, alarms = 0, bulletMissed = 0;
   for (std::size_t i = 0; i < states.size(); ++i) {
     colliding += f.hit[i];
@@ -114,6 +184,7 @@ void report(const char* set, const std::vector<RobotState>& states, const QueryO
   std::printf("  goal (issue #4): spheres >= 50x FCL checks/s with 0 missed: %s (%.1fx CPU)\n",
               (s.cpuPerSecond >= 50 * f.cpuPerSecond) ? "met" : "NOT met",
               s.cpuPerSecond / f.cpuPerSecond);
+  reportPaired(paired, states.size(), kBlocks);
   std::printf("  missed collisions (spheres vs FCL): %ld   false alarms: %ld = %.2f%% of free\n",
               missed, alarms,
               100.0 * alarms / std::max(1L, static_cast<long>(states.size()) - colliding));

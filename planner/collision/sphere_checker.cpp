@@ -627,13 +627,17 @@ F34 toF34(const Pose& X) {
   o[2] = X.m[8] * p[0] + X.m[9] * p[1] + X.m[10] * p[2] + X.m[11];
 }
 
-// C = A * B.
+// C = A * B, a row of C at a time: C_i = A_i0 B_0 + A_i1 B_1 + A_i2 B_2 + (0, 0, 0, A_i3), the
+// sums in the order of the scalar formula (so the same floats).
 inline void compose(const F34& A, const F34& B, F34& C) {
+  V4 b[3];
+  for (int k = 0; k < 3; ++k)
+    std::memcpy(&b[k], B.m + 4 * k, sizeof(V4));
   for (int i = 0; i < 3; ++i) {
-    for (int k = 0; k < 4; ++k)
-      C.m[4 * i + k] =
-          A.m[4 * i] * B.m[k] + A.m[4 * i + 1] * B.m[4 + k] + A.m[4 * i + 2] * B.m[8 + k];
-    C.m[4 * i + 3] += A.m[4 * i + 3];
+    const float* a = A.m + 4 * i;
+    const V4 t = {0, 0, 0, a[3]};
+    const V4 r = a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + t;
+    std::memcpy(C.m + 4 * i, &r, sizeof r);
   }
 }
 
@@ -730,7 +734,7 @@ struct DistanceField {
     }
     float d2 = 0;  // NaN ends up here and yields NaN: every "bound >= r" test then fails
     for (int i = 0; i < 3; ++i) {
-      const float e = std::max({gLo[i] - p[i], p[i] - gHi[i], 0.0f});
+      const float e = std::max(std::max(gLo[i] - p[i], p[i] - gHi[i]), 0.0f);
       d2 += e * e;
     }
     return std::sqrt(d2) * (1 - 1e-6f);
@@ -838,7 +842,7 @@ struct SparseField {
   [[gnu::always_inline]] float outside(const float* p) const {
     float d2 = 0;  // NaN ends up here and yields NaN: every "bound >= r" test then fails
     for (int i = 0; i < 3; ++i) {
-      const float e = std::max({gLo[i] - p[i], p[i] - gHi[i], 0.0f});
+      const float e = std::max(std::max(gLo[i] - p[i], p[i] - gHi[i]), 0.0f);
       d2 += e * e;
     }
     return std::sqrt(d2) * (1 - 1e-6f);
@@ -1260,6 +1264,10 @@ class SphereWorkspace final : public CollisionWorkspace {
   bool confirmEnv(int l, int object);
   bool confirmSelf(int a, int b);
   bool fastEnvLink(int l, const QueryOptions& o);
+  // fastEnvLink's first test: link l's bounding sphere cleared by the world field (inside its
+  // grid; outside, false: fastEnvLink decides). G_MapBase_ as four columns (one multiply-add
+  // per column, the same float operations in the same order as apply()).
+  inline bool envBoundClears(int l) const;
   bool fastFixedSelf(int l, const QueryOptions& o);
   bool fastMovingPair(int a, int b);
   // Lower bound of the distance field F (frame: X * base frame, X null = base frame) minus the
@@ -1291,8 +1299,14 @@ class SphereWorkspace final : public CollisionWorkspace {
   struct Hint {
     int kind = -1, link = -1, a = -1, b = -1;  // pairs: (a, b), link = the later of the two
     int pair = -1;                             // pairs: the movingPairs_ index
-    bool operator==(const Hint&) const = default;
+    int code = -1;  // the test as one integer (hintCode): what the chain compares
   };
+  // kind, link and pair as one integer: fixed-self link l -> l, env l -> L + l, pair k -> 2L + k
+  // (L = number of links), so the chain's "was this test run as a hint" is one compare.
+  int hintCode(int kind, int l, int pair) const {
+    const int L = static_cast<int>(bRoot_.size());
+    return kind == kHintPair ? 2 * L + pair : kind == kHintEnv ? L + l : l;
+  }
   Hint hints_[kHints];
   std::uint32_t queryTick_ = 0;
   const RobotState* state_ = nullptr;
@@ -1304,6 +1318,7 @@ class SphereWorkspace final : public CollisionWorkspace {
   // envSparse_ ((p - lo) * inv), and every radius as its threshold byte in envSparse_
   // (SparseField::threshold): spheres, clusters, link bounding spheres.
   F34 G_MapBase_;
+  V4 Gcol_[4] = {};  // G_MapBase_'s columns (lane 3: 0)
   std::vector<std::uint32_t> envThrSphere_, envThrCluster_, envThrBound_;
   std::vector<float> gx_, gy_, gz_;  // sphere centres in grid coordinates (fastEnvLink)
   F34 updateBase_;                   // X_MapBase of the last update()
@@ -1316,6 +1331,7 @@ class SphereWorkspace final : public CollisionWorkspace {
   std::vector<char> tableOk_;
   std::uint64_t tableAllowedId_ = ~std::uint64_t{0};
   std::vector<std::uint32_t> tableFree_;
+  std::vector<int> axisCell_;  // per SphereChecker::tableAxes_ entry: this query's cell
   bool tableSaysFree(int t) const { return t >= 0 && tableFree_[t] == queryTick_; }
 };
 
@@ -1411,6 +1427,30 @@ class SphereChecker final : public CollisionChecker,
     float rr2;
   };
   std::vector<std::vector<PairTest>> pairTests_;
+  // The joint tables' axes, deduplicated (tables over the same joint share its cells), so a
+  // query computes each joint's cell once; per table its axes (a1 = -1: one joint) and the
+  // second axis' cell count. Built with pairTests_.
+  struct TableAxis {
+    int q;
+    double lo, inv;
+    int n;
+  };
+  std::vector<TableAxis> tableAxes_;
+  struct TableRef {
+    int a0, a1, n1;
+  };
+  std::vector<TableRef> tableRefs_;
+  // inCollision's chain of tests, flat, in its order: after FK step k the tests of the links it
+  // places (linksAtStep_[k]), per link its fixed-self test (when it has partners), its world
+  // test, then its pairs (pairTests_). Per test: the step it needs placed, the link, the joint
+  // table (-1: none), its hint code (SphereWorkspace::hintCode); pairs: the two links, the
+  // movingPairs_ index and the squared sum of the bounding radii. Built with pairTests_.
+  enum { kTestFixed = 0, kTestEnv = 1, kTestPair = 2 };
+  struct ChainTest {
+    int kind, step, link, table, code, a, b, pair;
+    float rr2;
+  };
+  std::vector<ChainTest> chain_;
   void buildPairTests();
   // Step s: child = parent * (J0 + c Jc + sn Js) (see FkStep), into rows and F.
   void fkStep(const FkStep& s, float c, float sn, F34* F) const;
@@ -1436,7 +1476,8 @@ class SphereChecker final : public CollisionChecker,
   std::vector<std::vector<int>> partners_;         // moving link -> fixed links it may hit
   std::vector<int> partnerField_;                  // moving link -> partnerFields_ index or -1
   std::vector<DistanceField> partnerFields_;       // base frame (clearances)
-  std::vector<SparseField> partnerSparse_;         // the same, brick map (inCollision)
+  std::vector<Sphere4> partnerBall_;  // per partnerFields_ entry: a ball holding its primitives
+  std::vector<SparseField> partnerSparse_;  // the same, brick map (inCollision)
   std::vector<std::pair<int, int>> fixedSelfHits_, movingPairs_;
   std::vector<int> movingPairSlot_;  // movingPairs_[k] is scene().selfPairs()[slot]
   DistanceField envField_;           // map frame (clearances, general path)
@@ -2056,6 +2097,21 @@ void SphereChecker::compileFast() {
       for (int f : set)
         prims.insert(prims.end(), fixedRootPrims_[f].begin(), fixedRootPrims_[f].end());
       partnerFields_.push_back(buildLocalField(prims, opt_.selfFieldCell, 0.3));
+      // A ball holding every primitive of the set (their boxes, padded 0.1 mm for the float
+      // shapes): a moving link's bounding sphere apart from it cannot meet any of them.
+      Vec3 lo = Vec3::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
+      for (const Prim& p : prims) {
+        const Aabb b = primAabb(p);
+        lo = lo.cwiseMin(b.lo);
+        hi = hi.cwiseMax(b.hi);
+      }
+      Sphere4 ball;
+      const Vec3 c = 0.5 * (lo + hi);
+      for (int i = 0; i < 3; ++i)
+        ball.c[i] = static_cast<float>(c[i]);
+      ball.r = static_cast<float>(0.5 * (hi - lo).norm() * (1 + 1e-6) + 1e-4);
+      if (prims.empty()) ball = Sphere4{{0, 0, 0}, 1e30f};  // never skips: the field decides
+      partnerBall_.push_back(ball);
       sets.push_back(set);
       it = sets.end() - 1;
     }
@@ -2137,6 +2193,21 @@ void SphereChecker::compileFast() {
 }
 
 void SphereChecker::buildPairTests() {
+  tableAxes_.clear();
+  tableRefs_.clear();
+  for (const JointTable& T : jointTables_) {
+    int ax[2] = {-1, -1};
+    for (int d = 0; d < T.dims; ++d) {
+      const TableAxis A{T.q[d], T.lo[d], T.inv[d], T.n[d]};
+      auto same = [&](const TableAxis& B) {
+        return B.q == A.q && B.lo == A.lo && B.inv == A.inv && B.n == A.n;
+      };
+      const auto it = std::find_if(tableAxes_.begin(), tableAxes_.end(), same);
+      ax[d] = static_cast<int>(it - tableAxes_.begin());
+      if (it == tableAxes_.end()) tableAxes_.push_back(A);
+    }
+    tableRefs_.push_back({ax[0], ax[1], T.dims > 1 ? T.n[1] : 1});
+  }
   pairTests_.assign(pairsAt_.size(), {});
   for (std::size_t l = 0; l < pairsAt_.size(); ++l) {
     for (std::size_t m = 0; m < pairsAt_[l].size(); ++m) {
@@ -2144,6 +2215,17 @@ void SphereChecker::buildPairTests() {
       const int pk = pairsAtIdx_[l][m];
       const float rr = boundRadius_[a] + boundRadius_[b];
       pairTests_[l].push_back({a, b, pk, pairTable_[pk], rr * rr});
+    }
+  }
+  chain_.clear();
+  const int L = static_cast<int>(boundRadius_.size());
+  for (int k = 0; k < static_cast<int>(fk_.size()); ++k) {
+    for (int l : linksAtStep_[k]) {
+      if (partnerField_[l] >= 0)
+        chain_.push_back({kTestFixed, k, l, fixedTable_[l], l, -1, -1, -1, 0.0f});
+      chain_.push_back({kTestEnv, k, l, -1, L + l, -1, -1, -1, 0.0f});
+      for (const PairTest& pt : pairTests_[l])
+        chain_.push_back({kTestPair, k, l, pt.table, 2 * L + pt.pair, pt.a, pt.b, pt.pair, pt.rr2});
     }
   }
 }
@@ -2594,6 +2676,7 @@ SphereWorkspace::SphereWorkspace(std::shared_ptr<const SphereChecker> keep)
   qy_.resize(checker.cx_.size());
   qz_.resize(checker.cx_.size());
   exactPoses_.resize(checker.scene().kinematics().numLinks());
+  axisCell_.assign(checker.tableAxes_.size(), -1);
 }
 
 void SphereWorkspace::update(const RobotState& state) {
@@ -2732,13 +2815,18 @@ void SphereWorkspace::refreshBase(const RobotState& state, const QueryOptions& o
   const std::uint64_t aid = o.allowed ? o.allowed->id() : 0;
   // Bitwise: the same bits, the same cached answers (-0.0 against 0.0 only recomputes).
   if (baseValid_ && aid == baseAllowedId_) {
-    // Branch-free over the 16 words (inlined; memcmp was a library call per query).
-    std::uint64_t w[16], k[16], diff = 0;
-    std::memcpy(w, state.X_MapBase.matrix().data(), sizeof w);
-    std::memcpy(k, baseKey_.data(), sizeof k);
-    for (int i = 0; i < 16; ++i)
-      diff |= w[i] ^ k[i];
-    if (diff == 0) return;
+    // Branch-free over the 16 words, two at a time (inlined; memcmp was a library call).
+    typedef std::uint64_t U2 __attribute__((vector_size(16)));
+    const double* w = state.X_MapBase.matrix().data();
+    const double* k = baseKey_.data();
+    U2 diff = {0, 0};
+    for (int i = 0; i < 16; i += 2) {
+      U2 a, b;
+      std::memcpy(&a, w + i, sizeof a);
+      std::memcpy(&b, k + i, sizeof b);
+      diff |= a ^ b;
+    }
+    if ((diff[0] | diff[1]) == 0) return;
   }
   baseValid_ = true;
   baseAllowedId_ = aid;
@@ -2751,6 +2839,8 @@ void SphereWorkspace::refreshBase(const RobotState& state, const QueryOptions& o
         G_MapBase_.m[4 * i + j] = X_MapBase_.m[4 * i + j] * S.inv;
       G_MapBase_.m[4 * i + 3] = (X_MapBase_.m[4 * i + 3] - S.lo[i]) * S.inv;
     }
+    for (int j = 0; j < 4; ++j)
+      Gcol_[j] = V4{G_MapBase_.m[j], G_MapBase_.m[4 + j], G_MapBase_.m[8 + j], 0.0f};
   }
   baseEnvHit_ = false;
   // The large boxes near the union of the fixed links' bounding spheres.
@@ -2991,6 +3081,13 @@ void SphereWorkspace::ensurePrims(int l) {
     transformPrim(X, src[k], rootPrims_[l][k]);
 }
 
+inline bool SphereWorkspace::envBoundClears(int l) const {
+  const float* c = bRoot_[l].c;
+  const V4 g = Gcol_[0] * c[0] + Gcol_[1] * c[1] + Gcol_[2] * c[2] + Gcol_[3];
+  bool inside = false;
+  return ck_.envSparse_.clearsGrid(g[0], g[1], g[2], envThrBound_[l], inside);
+}
+
 bool SphereWorkspace::fastEnvLink(int l, const QueryOptions& o) {
   // Centres go straight from the link frame into envSparse_'s grid coordinates (one composed
   // transform per link, the spheres of a cluster in one vectorized loop); the map-frame point
@@ -3150,9 +3247,25 @@ bool SphereWorkspace::inCollision(const RobotState& state, const QueryOptions& o
       }
     }
     const bool hitOk = !ck_.opt_.exactConfirm;
+    // JointTable::lookup, each axis' cell once (-1: outside the limits or NaN: unsure).
+    const std::size_t na = ck_.tableAxes_.size();
+    for (std::size_t x = 0; x < na; ++x) {
+      const SphereChecker::TableAxis& A = ck_.tableAxes_[x];
+      const double f = (state.q[A.q] - A.lo) * A.inv;
+      axisCell_[x] = (f >= 0 && f <= A.n) ? std::min(static_cast<int>(f), A.n - 1) : -1;
+    }
     for (std::size_t t = 0; t < ck_.jointTables_.size(); ++t) {
       if (!tableOk_[t]) continue;
-      const std::uint8_t v = ck_.jointTables_[t].lookup(state.q);
+      const SphereChecker::TableRef& R = ck_.tableRefs_[t];
+      int c = axisCell_[R.a0];
+      if (c < 0) continue;
+      if (R.a1 >= 0) {
+        const int c1 = axisCell_[R.a1];
+        if (c1 < 0) continue;
+        c = c * R.n1 + c1;
+      }
+      const std::size_t idx = static_cast<std::size_t>(c);
+      const std::uint8_t v = (ck_.jointTables_[t].bits[idx >> 2] >> ((idx & 3) * 2)) & 3u;
       if (v == SphereChecker::kCellHit && hitOk) return true;
       if (v == SphereChecker::kCellFree) tableFree_[t] = queryTick_;
     }
@@ -3204,40 +3317,56 @@ bool SphereWorkspace::inCollision(const RobotState& state, const QueryOptions& o
       return true;
     }
   }
-  auto skip = [&](int kind, int l, int a = -1, int b = -1, int pair = -1) {
-    const Hint t{kind, l, a, b, pair};
+  auto skip = [&](int code) {
     for (int i = 0; i < ran; ++i) {
-      if (hints_[i] == t) return true;
+      if (hints_[i].code == code) return true;
     }
     return false;
   };
   auto found = [&](int kind, int l, int a = -1, int b = -1, int pair = -1) {
     std::copy_backward(hints_, hints_ + kHints - 1, hints_ + kHints);
-    hints_[0] = Hint{kind, l, a, b, pair};
+    hints_[0] = Hint{kind, l, a, b, pair, hintCode(kind, l, pair)};
     return true;
   };
-  for (int k = 0; k < nSteps; ++k) {
-    placeUpTo(k);
-    for (int l : ck_.linksAtStep_[k]) {
-      if (o.checkSelf && ck_.partnerField_[l] >= 0 && !skip(kHintFixed, l) &&
-          !tableSaysFree(ck_.fixedTable_[l]) && fastFixedSelf(l, o))
-        return found(kHintFixed, l);
-      if (env && !skip(kHintEnv, l) && fastEnvLink(l, o)) return found(kHintEnv, l);
-      if (!o.checkSelf) continue;
-      for (const SphereChecker::PairTest& pt : ck_.pairTests_[l]) {
-        const int a = pt.a, b = pt.b, pk = pt.pair;
-        if (tableSaysFree(pt.table)) continue;
-        // Bounding spheres apart (most pairs): decided here, before the allowed-matrix lookup
-        // and the call (fastMovingPair starts with the same test).
-        const float dx = bRoot_[a].c[0] - bRoot_[b].c[0], dy = bRoot_[a].c[1] - bRoot_[b].c[1],
-                    dz = bRoot_[a].c[2] - bRoot_[b].c[2];
-        if (dx * dx + dy * dy + dz * dz > pt.rr2) continue;
-        if (o.allowed && o.allowed->robotRobot(a, b)) continue;
-        if (!skip(kHintPair, l, a, b, pk) && fastMovingPair(a, b))
-          return found(kHintPair, l, a, b, pk);
-      }
+  // The chain (SphereChecker::chain_): the tests in FK order, the steps placed as they are
+  // needed. The bounding-sphere rejections of the fixed-self and world tests inline (most calls
+  // end there); the calls repeat them, which costs only the calls that go on.
+  static_assert(SphereChecker::kTestFixed == kHintFixed && SphereChecker::kTestEnv == kHintEnv &&
+                SphereChecker::kTestPair == kHintPair);
+  for (const SphereChecker::ChainTest& t : ck_.chain_) {
+    if (t.step >= placed) placeUpTo(t.step);
+    const int l = t.link;
+    if (t.kind == kHintPair) {
+      if (!o.checkSelf || tableSaysFree(t.table)) continue;
+      // Bounding spheres apart (most pairs): decided here, before the allowed-matrix lookup
+      // and the call (fastMovingPair starts with the same test, in the same float order).
+      V4 ca, cb;
+      std::memcpy(&ca, &bRoot_[t.a], sizeof ca);
+      std::memcpy(&cb, &bRoot_[t.b], sizeof cb);
+      V4 d = ca - cb;
+      d *= d;
+      if (d[0] + d[1] + d[2] > t.rr2) continue;
+      if (o.allowed && o.allowed->robotRobot(t.a, t.b)) continue;
+      if (!skip(t.code) && fastMovingPair(t.a, t.b)) return found(kHintPair, l, t.a, t.b, t.pair);
+    } else if (t.kind == kHintFixed) {
+      if (!o.checkSelf || skip(t.code) || tableSaysFree(t.table)) continue;
+      // The partners' ball first (a sphere test), then their field.
+      const int pf = ck_.partnerField_[l];
+      V4 cl, cp;
+      std::memcpy(&cl, &bRoot_[l], sizeof cl);
+      std::memcpy(&cp, &ck_.partnerBall_[pf], sizeof cp);
+      V4 d = cl - cp;
+      d *= d;
+      const float rr = ck_.boundRadius_[l] + ck_.partnerBall_[pf].r;
+      if (d[0] + d[1] + d[2] > rr * rr) continue;
+      if (ck_.partnerSparse_[pf].clears(bRoot_[l].c, ck_.boundRadius_[l])) continue;
+      if (fastFixedSelf(l, o)) return found(kHintFixed, l);
+    } else {
+      if (!env || skip(t.code) || envBoundClears(l)) continue;
+      if (fastEnvLink(l, o)) return found(kHintEnv, l);
     }
   }
+  placeUpTo(nSteps - 1);  // a free query has placed every moving link (the clearance queries)
   return false;
 }
 
