@@ -18,6 +18,10 @@ void addMbmOptions(CLI::App& c, MbmOptions& o) {
   c.add_option("--time-limit", o.timeLimit, "Seconds per problem and planner")
       ->capture_default_str()
       ->check(CLI::Range(0.001, 600.0));
+  c.add_option("--cpu-time-limit", o.cpuTimeLimit,
+               "Ours: also stop at this planning thread CPU time (s; 0 = off; A/B under load)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 600.0));
   c.add_option("--seed", o.seed, "Random seed of both planners")->capture_default_str();
   c.add_flag("!--no-baseline", o.baseline, "Skip OMPL RRTConnect + FCL");
   c.add_flag("--per-problem,--verbose", o.verbose, "One line per problem and planner");
@@ -57,6 +61,18 @@ void addMbmOptions(CLI::App& c, MbmOptions& o) {
                "default, 0 = off)")
       ->capture_default_str()
       ->check(CLI::Range(-1.0, 1.0));
+  c.add_option("--pocket-min-scale", o.pocketMinScale,
+               "Pocket escape: smallest per-node step scale (-1 = default, 0 = off)")
+      ->capture_default_str()
+      ->check(CLI::Range(-1.0, 1.0));
+  c.add_option("--pocket-failures", o.pocketFailures,
+               "Pocket escape: blocked extensions before a node's step halves (-1 = default)")
+      ->capture_default_str()
+      ->check(CLI::Range(-1, 1000));
+  c.add_option("--pocket-connect", o.pocketConnect,
+               "Pocket escape: blocked connection steps count too (-1 = default, 0 / 1)")
+      ->capture_default_str()
+      ->check(CLI::Range(-1, 1));
   c.add_option("--exact-cache-slots", o.exactCacheSlots,
                "Remembered FCL distances per pair (-1 = default)")
       ->capture_default_str()
@@ -66,6 +82,10 @@ void addMbmOptions(CLI::App& c, MbmOptions& o) {
       ->check(CLI::Range(-1.0, 1.0));
   c.add_flag("!--no-table-exact", o.tableExact, "Self-pair tables without exact FCL bounds");
   c.add_flag("!--no-hull", o.hullBounds, "Ours without the convex-hull GJK tier");
+  c.add_option("--hull-pieces", o.hullPieces,
+               "Convex pieces of non-convex link meshes (-1 = default, 0 = off)")
+      ->capture_default_str()
+      ->check(CLI::Range(-1, 4096));
 
   // Sessions 1-3's OMPL planner over planner/collision-style tight sphere checkers.
   c.add_flag("--with-tight", o.withTight,

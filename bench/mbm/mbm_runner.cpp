@@ -354,6 +354,7 @@ int runMbm(const MbmOptions& o) {
   if (o.fineCell >= 0) co.fineCell = o.fineCell;
   co.tableExact = o.tableExact;
   co.hullBounds = o.hullBounds;
+  if (o.hullPieces >= 0) co.hullMaxPieces = o.hullPieces;
   const auto tr0 = Clock::now();
   const auto sphereRobot = moveit::SphereRobot::build(robot.model, robot.srdf, "panda_arm", co);
   const double robotBuild = std::chrono::duration<double>(Clock::now() - tr0).count();
@@ -367,14 +368,31 @@ int runMbm(const MbmOptions& o) {
                   sphereRobot->lipschitz(static_cast<int>(l)));
   }
   std::printf("\n");
+  std::printf("hull points per link:");
+  for (std::size_t l = 0; l < robot.model->links.size(); ++l) {
+    const int n = sphereRobot->hullPointCount(static_cast<int>(l));
+    if (n > 0) std::printf(" %s %d", robot.model->links[l].name.c_str(), n);
+  }
+  std::printf("\n");
+  for (std::size_t l = 0; l < robot.model->links.size(); ++l) {
+    const auto pieces = sphereRobot->hullPieces(static_cast<int>(l));
+    if (pieces.empty()) continue;
+    std::printf("  %s: mesh concavity %.1f mm, %zu convex pieces\n",
+                robot.model->links[l].name.c_str(),
+                1e3 * sphereRobot->hullConcavity(static_cast<int>(l)), pieces.size());
+  }
   moveit::SphereRrtOptions fo;
   fo.resolution = o.edgeResolution;
   fo.range = o.range;
   fo.time_limit = o.timeLimit;
+  fo.cpu_time_limit = o.cpuTimeLimit;
   fo.direct_connect = o.directConnect;
   fo.seed = o.seed;
   if (o.retryFraction >= 0) fo.retry_fraction = o.retryFraction;
   if (o.rootRetryFraction >= 0) fo.root_retry_fraction = o.rootRetryFraction;
+  if (o.pocketMinScale >= 0) fo.pocket_min_scale = o.pocketMinScale;
+  if (o.pocketFailures >= 1) fo.pocket_failures = o.pocketFailures;
+  if (o.pocketConnect >= 0) fo.pocket_connect = o.pocketConnect != 0;
 
   std::vector<PlannerSetup> planners;
   planners.push_back({"fiore_SphereRRTConnect",
@@ -506,16 +524,18 @@ int runMbm(const MbmOptions& o) {
             if (o.verbose) {
               std::printf(
                   "%s %03d %-26s valid=%d %-26s plan %s simp %s cpu %s pcpu %s len %.2f -> %.2f "
-                  "states "
+                  "wp %d -> %d scaled %d states "
                   "%ld edges %ld exact %ld/%ld nodes %d direct %d fcl %s cached %ld hull %ld/%ld "
-                  "%s\n",
+                  "pieces %ld/%ld %s\n",
                   scene.c_str(), i, p.name.c_str(), r.valid, toString(r.code),
                   fmtUs(r.planTime).c_str(), fmtUs(r.simplifyTime).c_str(),
                   fmtUs(r.cpuTime).c_str(), fmtUs(r.planCpu).c_str(), r.initialLength,
-                  r.simplifiedLength, res.state_checks, res.edge_checks, res.exact_rescues,
-                  res.exact_queries, res.tree_nodes, res.solved_direct,
-                  fmtUs(res.exact_time).c_str(), res.exact_cache_hits, res.hull_free,
-                  res.hull_tests, res.message.c_str());
+                  r.simplifiedLength, static_cast<int>(res.raw_path.size()),
+                  static_cast<int>(res.path.size()), res.scaled_nodes, res.state_checks,
+                  res.edge_checks, res.exact_rescues, res.exact_queries, res.tree_nodes,
+                  res.solved_direct, fmtUs(res.exact_time).c_str(), res.exact_cache_hits,
+                  res.hull_free, res.hull_tests, res.piece_free, res.piece_tests,
+                  res.message.c_str());
             }
             p.runs.push_back(r);
             continue;

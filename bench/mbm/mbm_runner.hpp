@@ -19,6 +19,7 @@ struct MbmOptions {
   std::vector<std::string> scenes;  // empty = all seven; names with or without "_panda"
   int limit = 0;                    // problems per scene, 0 = all
   double timeLimit = 1.0;           // s per problem and planner
+  double cpuTimeLimit = 0.0;        // ours: s of planning thread CPU (0: off; A/B under load)
   bool baseline = true;             // also run OMPL RRTConnect + FCL
   // Shared by both planners (the comparison is about collision checking, not tuning).
   double edgeResolution = 0.01;       // rad, L2 joint step between checked edge states
@@ -48,8 +49,12 @@ struct MbmOptions {
   double fineCell = -1;      // ChainSphereOptions::fineCell (m), -1: default, 0: off
   double retryFraction = -1;
   double rootRetryFraction = -1;  // SphereRrtOptions::root_retry_fraction, -1: default
+  double pocketMinScale = -1;     // SphereRrtOptions::pocket_min_scale, -1: default, 0: off
+  int pocketFailures = -1;        // SphereRrtOptions::pocket_failures, -1: default
+  int pocketConnect = -1;         // SphereRrtOptions::pocket_connect, -1: default, 0 / 1
   bool tableExact = true;
   bool hullBounds = true;  // ChainSphereOptions::hullBounds
+  int hullPieces = -1;     // ChainSphereOptions::hullMaxPieces, -1: default, 0: off
   std::uint64_t seed = 1;
   bool verbose = false;  // one line per problem
 };

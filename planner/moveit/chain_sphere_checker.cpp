@@ -176,10 +176,12 @@ std::shared_ptr<const SphereRobot> SphereRobot::build(std::shared_ptr<const Mode
   if (!model) throw Error(ErrorCode::kInvalidArgument, kSource, "model", "null");
   if (!(options.cell > 0) || !(options.primitiveCell > 0) || !(options.clusterCell > 0) ||
       !(options.padding >= 0) || options.exactCacheSlots < 0 || options.exactCacheSlots > 1024 ||
-      options.edgeBlock < 1 || options.edgeBlock > 1024) {
+      options.edgeBlock < 1 || options.edgeBlock > 1024 || !(options.hullPieceTolerance > 0) ||
+      options.hullMaxPieces < 0 || options.hullMaxPieces > 4096) {
     throw Error(ErrorCode::kInvalidArgument, kSource, "options",
-                "cells must be positive, padding non-negative, exactCacheSlots in [0, 1024] and "
-                "edgeBlock in [1, 1024]");
+                "cells must be positive, padding non-negative, exactCacheSlots in [0, 1024], "
+                "edgeBlock in [1, 1024], hullPieceTolerance positive and hullMaxPieces in "
+                "[0, 4096]");
   }
   std::shared_ptr<SphereRobot> out(new SphereRobot());
   SphereRobot& R = *out;
@@ -318,26 +320,67 @@ std::shared_ptr<const SphereRobot> SphereRobot::build(std::shared_ptr<const Mode
   for (std::size_t c = 0; options.hullBounds && c < R.covers_.size(); ++c) {
     const Link& link = m.links[R.covers_[c].modelLink];
     std::vector<std::array<double, 3>> pts;
+    std::vector<Vec3> verts;  // link frame, all meshes
+    std::vector<std::array<std::uint32_t, 3>> tris;
     bool meshes = true;
     for (const Geometry& g : link.collisions) {
       if (g.shape.type != ShapeType::kMesh || !g.shape.mesh) {
         meshes = false;
         break;
       }
+      const auto offset = static_cast<std::uint32_t>(verts.size());
       for (const Vec3& v : g.shape.mesh->vertices) {
         const Vec3 w = g.X_LinkGeom * v;
         pts.push_back({w.x(), w.y(), w.z()});
+        verts.push_back(w);
+      }
+      // A mirroring geometry pose flips the winding; keep the normals outward.
+      const bool flip = g.X_LinkGeom.linear().determinant() < 0;
+      for (const auto& t : g.shape.mesh->triangles) {
+        tris.push_back(
+            {t[0] + offset, (flip ? t[2] : t[1]) + offset, (flip ? t[1] : t[2]) + offset});
       }
     }
     if (!meshes || pts.empty()) continue;
     std::sort(pts.begin(), pts.end());
     pts.erase(std::unique(pts.begin(), pts.end()), pts.end());
     HullPoints& H = R.hulls_[c];
-    for (const auto& p : pts) {
-      H.x.push_back(p[0]);
-      H.y.push_back(p[1]);
-      H.z.push_back(p[2]);
+    {
+      // Only the hull's vertices: the same hull, a shorter support scan (link6: 965 points).
+      std::vector<double> ax, ay, az;
+      for (const auto& p : pts) {
+        ax.push_back(p[0]);
+        ay.push_back(p[1]);
+        az.push_back(p[2]);
+      }
+      for (int i : hullVertexSubset(ax.data(), ay.data(), az.data(), static_cast<int>(ax.size()))) {
+        H.x.push_back(ax[i]);
+        H.y.push_back(ay[i]);
+        H.z.push_back(az[i]);
+      }
     }
+    if (options.hullMaxPieces < 2 || tris.empty()) continue;
+    std::vector<int> all(tris.size());
+    for (std::size_t t = 0; t < tris.size(); ++t)
+      all[t] = static_cast<int>(t);
+    H.concavity = triangleSetConcavity(verts, tris, all);
+    if (!(H.concavity > options.hullPieceTolerance)) continue;
+    const auto groups =
+        splitIntoConvexPieces(verts, tris, options.hullPieceTolerance, options.hullMaxPieces);
+    for (const std::vector<int>& grp : groups) {
+      std::vector<std::uint32_t> used;
+      for (int t : grp)
+        used.insert(used.end(), tris[t].begin(), tris[t].end());
+      std::sort(used.begin(), used.end());
+      used.erase(std::unique(used.begin(), used.end()), used.end());
+      H.begin.push_back(static_cast<int>(H.px.size()));
+      for (std::uint32_t v : used) {
+        H.px.push_back(verts[v].x());
+        H.py.push_back(verts[v].y());
+        H.pz.push_back(verts[v].z());
+      }
+    }
+    H.begin.push_back(static_cast<int>(H.px.size()));
   }
   if (options.exactFallback) {
     auto ex = std::make_shared<ChainSphereExact>();
@@ -654,6 +697,34 @@ long SphereRobot::PairTable::cellOf(double v0, double v1) const {
   const int i0 = std::min(n0 - 1, static_cast<int>((v0 - lo0) / step));
   const int i1 = d1 < 0 ? 0 : std::min(n1 - 1, static_cast<int>((v1 - lo1) / step));
   return static_cast<long>(i0) * n1 + i1;
+}
+
+std::vector<std::vector<Vec3>> SphereRobot::hullPieces(int modelLink) const {
+  std::vector<std::vector<Vec3>> out;
+  if (modelLink < 0 || modelLink >= static_cast<int>(coverOfLink_.size())) return out;
+  const int c = coverOfLink_[modelLink];
+  if (c < 0 || c >= static_cast<int>(hulls_.size())) return out;
+  const HullPoints& H = hulls_[c];
+  for (std::size_t k = 0; k + 1 < H.begin.size(); ++k) {
+    out.emplace_back();
+    for (int i = H.begin[k]; i < H.begin[k + 1]; ++i)
+      out.back().emplace_back(H.px[i], H.py[i], H.pz[i]);
+  }
+  return out;
+}
+
+double SphereRobot::hullConcavity(int modelLink) const {
+  if (modelLink < 0 || modelLink >= static_cast<int>(coverOfLink_.size())) return 0.0;
+  const int c = coverOfLink_[modelLink];
+  if (c < 0 || c >= static_cast<int>(hulls_.size())) return 0.0;
+  return hulls_[c].concavity;
+}
+
+int SphereRobot::hullPointCount(int modelLink) const {
+  if (modelLink < 0 || modelLink >= static_cast<int>(coverOfLink_.size())) return 0;
+  const int c = coverOfLink_[modelLink];
+  if (c < 0 || c >= static_cast<int>(hulls_.size())) return 0;
+  return static_cast<int>(hulls_[c].x.size());
 }
 
 std::pair<int, int> SphereRobot::pairTableLinks(int t) const {
@@ -1281,27 +1352,101 @@ ConvexShape SphereProblem::hullOf(int c) const {
   return s;
 }
 
+ConvexShape SphereProblem::pieceOf(int c, int k) const {
+  const SphereRobot::HullPoints& H = robot_->hulls_[c];
+  ConvexShape s = hullOf(c);
+  const int b = H.begin[k];
+  s.px = H.px.data() + b;
+  s.py = H.py.data() + b;
+  s.pz = H.pz.data() + b;
+  s.count = H.begin[k + 1] - b;
+  return s;
+}
+
+bool SphereProblem::piecesFree(int c, const ConvexShape& other, const Vec3& inside, double h,
+                               Vec3 warm) {
+  const SphereRobot::HullPoints& H = robot_->hulls_[c];
+  if (H.begin.size() < 2) {
+    return convexDistance(hullOf(c), other, h, h, 64, &warm).lower > h;
+  }
+  // `inside` outside the whole hull (so outside the link's solid): the other side, a convex set
+  // that meets no piece (so not the surface), lies outside the solid altogether.
+  ConvexShape pt;
+  pt.type = ConvexShape::Type::kPoints;
+  pt.t = inside;
+  const double zero = 0.0;
+  pt.px = pt.py = pt.pz = &zero;
+  pt.count = 1;
+  if (!(convexDistance(hullOf(c), pt, 0.0, -1.0, 64).lower > 0.0)) return false;
+  const int pieces = static_cast<int>(H.begin.size()) - 1;
+  for (int k = 0; k < pieces; ++k) {
+    Vec3 w = warm;
+    if (!(convexDistance(pieceOf(c, k), other, h, h, 64, &w).lower > h)) return false;
+  }
+  return true;
+}
+
 bool SphereProblem::hullPrimFree(int c, int p, float h) {
-  if (robot_->hulls_[c].x.empty()) return false;
+  const SphereRobot::HullPoints& H = robot_->hulls_[c];
+  if (H.x.empty()) return false;
   ++stats_.hullTests;
   // Stop as soon as the hull is proven beyond h, or found within h (the mesh may still be
   // free: the finer tiers decide).
   const double hh = static_cast<double>(h);
   Vec3& warm = primWarm_[static_cast<std::size_t>(c) * prims_.size() + p];
   const ConvexBounds b = convexDistance(hullOf(c), primShapes_[p], hh, hh, 64, &warm);
-  const bool free = b.lower > hh;
+  bool free = b.lower > hh;
   stats_.hullFree += free;
+  if (!free && !H.begin.empty()) {
+    ++stats_.pieceTests;
+    const Prim& pr = prims_[p];
+    free = piecesFree(c, primShapes_[p], Vec3(pr.cx, pr.cy, pr.cz), hh, warm);
+    stats_.pieceFree += free;
+  }
   return free;
 }
 
 bool SphereProblem::hullPairFree(int pair, float h) {
   const SelfPair& sp = selfPairs_[pair];
-  if (robot_->hulls_[sp.a].x.empty() || robot_->hulls_[sp.b].x.empty()) return false;
+  const SphereRobot::HullPoints &A = robot_->hulls_[sp.a], &B = robot_->hulls_[sp.b];
+  if (A.x.empty() || B.x.empty()) return false;
   ++stats_.hullTests;
   const double hh = static_cast<double>(h);
   const ConvexBounds b = convexDistance(hullOf(sp.a), hullOf(sp.b), hh, hh, 64, &pairWarm_[pair]);
-  const bool free = b.lower > hh;
+  bool free = b.lower > hh;
   stats_.hullFree += free;
+  if (free || (A.begin.empty() && B.begin.empty())) return free;
+  // Pieces of one side against the other's whole hull: a vertex of each side outside the
+  // other's hull keeps either solid from enclosing the other.
+  ++stats_.pieceTests;
+  const ConvexShape ha = hullOf(sp.a), hb = hullOf(sp.b);
+  const Vec3 va = ha.R * Vec3(A.x[0], A.y[0], A.z[0]) + ha.t;
+  const Vec3 vb = hb.R * Vec3(B.x[0], B.y[0], B.z[0]) + hb.t;
+  if (!A.begin.empty() && !B.begin.empty()) {
+    // Both have pieces: every piece pair, and the two containment points.
+    ConvexShape pt;
+    pt.type = ConvexShape::Type::kPoints;
+    const double zero = 0.0;
+    pt.px = pt.py = pt.pz = &zero;
+    pt.count = 1;
+    pt.t = vb;
+    if (!(convexDistance(ha, pt, 0.0, -1.0, 64).lower > 0.0)) return false;
+    pt.t = va;
+    if (!(convexDistance(hb, pt, 0.0, -1.0, 64).lower > 0.0)) return false;
+    const int na = static_cast<int>(A.begin.size()) - 1, nb = static_cast<int>(B.begin.size()) - 1;
+    for (int i = 0; i < na; ++i)
+      for (int j = 0; j < nb; ++j) {
+        Vec3 w = pairWarm_[pair];
+        if (!(convexDistance(pieceOf(sp.a, i), pieceOf(sp.b, j), hh, hh, 64, &w).lower > hh))
+          return false;
+      }
+    free = true;
+  } else if (!A.begin.empty()) {
+    free = piecesFree(sp.a, hb, vb, hh, pairWarm_[pair]);
+  } else {
+    free = piecesFree(sp.b, ha, va, hh, -pairWarm_[pair]);
+  }
+  stats_.pieceFree += free;
   return free;
 }
 

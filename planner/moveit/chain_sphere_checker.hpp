@@ -107,6 +107,16 @@ struct ChainSphereOptions {
   // hull distance above the inflation proves the pair free without the fine cover or FCL. The
   // MBM Panda's collision meshes are convex within 1 mm except link6's.
   bool hullBounds = true;
+  // Links whose mesh is not convex within hullPieceTolerance (the Panda's link6) also get an
+  // approximate convex decomposition (convex_distance.hpp: splitIntoConvexPieces, at most
+  // hullMaxPieces pieces, each the hull of its triangles' vertices): where the whole hull is
+  // within the inflation, every piece tested beyond it proves the pair free (with one point of
+  // the other side outside the whole hull, so it is not inside the link's solid). 0 pieces: off.
+  // Off by default: on MBM cage --limit 20 (session 8), 16 pieces of link6 proved 733 of 17,640
+  // piece tests free and FCL queries fell by 1 % (39,174 -> 38,726; 98 % of them confirm a
+  // collision, which a piece cannot), same 20/20 solved, paired planning CPU ratio 1.01.
+  double hullPieceTolerance = 0.001;  // m
+  int hullMaxPieces = 0;
 };
 
 struct ChainSphereExact;  // FCL geometry of links / primitives (chain_sphere_checker.cpp)
@@ -143,6 +153,13 @@ class SphereRobot {
   // q lies outside the table's joint ranges or t is out of range.
   int pairTableCount() const { return static_cast<int>(tables_.size()); }
   std::pair<int, int> pairTableLinks(int t) const;
+  // Convex pieces of Model link `modelLink` (hullMaxPieces; empty when the link is convex within
+  // the tolerance, has non-mesh geometry or hulls are off): each piece's points, link frame;
+  // and the concavity of its whole mesh (m).
+  std::vector<std::vector<Vec3>> hullPieces(int modelLink) const;
+  double hullConcavity(int modelLink) const;
+  // Points of the link's whole hull (its hull vertices among the mesh vertices; 0: no hull).
+  int hullPointCount(int modelLink) const;
   bool pairTableBounds(int t, const double* q, double& lower, double& upper) const;
 
  private:
@@ -237,6 +254,11 @@ class SphereRobot {
   // link has non-mesh geometry or the option is off).
   struct HullPoints {
     std::vector<double> x, y, z;
+    // Convex pieces (hullMaxPieces): piece k is the hull of points [begin[k], begin[k + 1])
+    // of px / py / pz. Empty: the link is convex within the tolerance (or pieces are off).
+    std::vector<int> begin;
+    std::vector<double> px, py, pz;
+    double concavity = 0.0;  // of the whole mesh (triangleSetConcavity)
   };
   std::vector<HullPoints> hulls_;
 };
@@ -257,6 +279,8 @@ struct SphereQueryStats {
   long groupPasses = 0;        // ... that certified their whole group
   long hullTests = 0;          // hullBounds GJK tests (link hull vs primitive or hull)
   long hullFree = 0;           // ... that proved the pair free
+  long pieceTests = 0;         // convex-piece tests after the whole hull did not decide
+  long pieceFree = 0;          // ... that proved the pair free
 };
 
 // One problem: robot + scene primitives + frozen state + allowed pairs. Not thread-safe (scratch
@@ -318,6 +342,10 @@ class SphereProblem {
   // hullBounds: the link hull of cover c (or of both covers of a self pair) provably more than
   // h from primitive p (from the other hull).
   ConvexShape hullOf(int c) const;
+  ConvexShape pieceOf(int c, int k) const;  // convex piece k of cover c (HullPoints::begin)
+  // Every piece of cover c (the whole hull if it has none) provably more than h from `other`,
+  // and, for pieces, the point `inside` of `other` outside c's whole hull.
+  bool piecesFree(int c, const ConvexShape& other, const Vec3& inside, double h, Vec3 warm);
   bool hullPrimFree(int c, int p, float h);
   bool hullPairFree(int pair, float h);
   std::vector<ConvexShape> primShapes_;  // per primitive (hullBounds)

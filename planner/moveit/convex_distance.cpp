@@ -250,4 +250,127 @@ ConvexBounds convexDistance(const ConvexShape& A, const ConvexShape& B, double d
   return out;
 }
 
+std::vector<int> hullVertexSubset(const double* px, const double* py, const double* pz, int count) {
+  std::vector<char> keep(static_cast<std::size_t>(std::max(count, 0)), 0);
+  if (count <= 4) {
+    std::vector<int> all(static_cast<std::size_t>(std::max(count, 0)));
+    for (int i = 0; i < count; ++i)
+      all[i] = i;
+    return all;
+  }
+  // Supports over a Fibonacci sphere of directions: hull vertices for sure.
+  const int dirs = 512;
+  const double golden = M_PI * (3.0 - std::sqrt(5.0));
+  for (int k = 0; k < dirs; ++k) {
+    const double z = 1.0 - 2.0 * (k + 0.5) / dirs;
+    const double r = std::sqrt(std::max(0.0, 1.0 - z * z));
+    const double a = golden * k;
+    const Vec3 d(r * std::cos(a), r * std::sin(a), z);
+    int best = 0;
+    double bd = px[0] * d.x() + py[0] * d.y() + pz[0] * d.z();
+    for (int i = 1; i < count; ++i) {
+      const double v = px[i] * d.x() + py[i] * d.y() + pz[i] * d.z();
+      if (v > bd) {
+        bd = v;
+        best = i;
+      }
+    }
+    keep[best] = 1;
+  }
+  // Every other point: dropped only when proven inside the kept hull (adding points later only
+  // grows that hull, so the proofs stay valid).
+  std::vector<double> kx, ky, kz;
+  for (int i = 0; i < count; ++i) {
+    if (!keep[i]) continue;
+    kx.push_back(px[i]);
+    ky.push_back(py[i]);
+    kz.push_back(pz[i]);
+  }
+  const double zero = 0.0;
+  for (int i = 0; i < count; ++i) {
+    if (keep[i]) continue;
+    ConvexShape hull;
+    hull.px = kx.data();
+    hull.py = ky.data();
+    hull.pz = kz.data();
+    hull.count = static_cast<int>(kx.size());
+    ConvexShape pt;
+    pt.t = Vec3(px[i], py[i], pz[i]);
+    pt.px = pt.py = pt.pz = &zero;
+    pt.count = 1;
+    if (convexDistance(hull, pt, 1e300, -1.0, 128).upper <= 0.0) continue;
+    keep[i] = 1;
+    kx.push_back(px[i]);
+    ky.push_back(py[i]);
+    kz.push_back(pz[i]);
+  }
+  std::vector<int> out;
+  for (int i = 0; i < count; ++i)
+    if (keep[i]) out.push_back(i);
+  return out;
+}
+
+double triangleSetConcavity(const std::vector<Vec3>& V,
+                            const std::vector<std::array<std::uint32_t, 3>>& T,
+                            const std::vector<int>& subset) {
+  std::vector<std::uint32_t> used;
+  used.reserve(subset.size() * 3);
+  for (int t : subset)
+    used.insert(used.end(), T[t].begin(), T[t].end());
+  std::sort(used.begin(), used.end());
+  used.erase(std::unique(used.begin(), used.end()), used.end());
+  double worst = 0.0;
+  for (int t : subset) {
+    const Vec3 &a = V[T[t][0]], &b = V[T[t][1]], &c = V[T[t][2]];
+    Vec3 n = (b - a).cross(c - a);
+    const double len = n.norm();
+    if (!(len > 1e-15)) continue;
+    n /= len;
+    const double plane = n.dot(a + b + c) / 3.0;
+    double top = plane;
+    for (std::uint32_t v : used)
+      top = std::max(top, n.dot(V[v]));
+    worst = std::max(worst, top - plane);
+  }
+  return worst;
+}
+
+std::vector<std::vector<int>> splitIntoConvexPieces(
+    const std::vector<Vec3>& V, const std::vector<std::array<std::uint32_t, 3>>& T,
+    double tolerance, int maxPieces) {
+  std::vector<int> all(T.size());
+  for (std::size_t i = 0; i < T.size(); ++i)
+    all[i] = static_cast<int>(i);
+  std::vector<std::vector<int>> groups{all};
+  std::vector<double> conc{triangleSetConcavity(V, T, all)};
+  auto centroid = [&](int t) { return (V[T[t][0]] + V[T[t][1]] + V[T[t][2]]) / 3.0; };
+  while (static_cast<int>(groups.size()) < maxPieces) {
+    int g = -1;
+    for (std::size_t i = 0; i < groups.size(); ++i) {
+      if (conc[i] > tolerance && groups[i].size() >= 2 && (g < 0 || conc[i] > conc[g]))
+        g = static_cast<int>(i);
+    }
+    if (g < 0) break;
+    // Axis of largest centroid spread; split at the median.
+    Vec3 lo = Vec3::Constant(1e300), hi = Vec3::Constant(-1e300);
+    for (int t : groups[g]) {
+      lo = lo.cwiseMin(centroid(t));
+      hi = hi.cwiseMax(centroid(t));
+    }
+    int axis = 0;
+    (hi - lo).maxCoeff(&axis);
+    std::vector<int> sorted = groups[g];
+    std::sort(sorted.begin(), sorted.end(),
+              [&](int a, int b) { return centroid(a)[axis] < centroid(b)[axis]; });
+    const std::size_t half = sorted.size() / 2;
+    std::vector<int> left(sorted.begin(), sorted.begin() + static_cast<long>(half));
+    std::vector<int> right(sorted.begin() + static_cast<long>(half), sorted.end());
+    conc[g] = triangleSetConcavity(V, T, left);
+    groups[g] = std::move(left);
+    conc.push_back(triangleSetConcavity(V, T, right));
+    groups.push_back(std::move(right));
+  }
+  return groups;
+}
+
 }  // namespace fiore::planner::moveit

@@ -11,6 +11,10 @@
 // is the best such bound seen (minus 1 nm for rounding); `upper` is |v| for the closest point v
 // of the current simplex (points of D), an upper bound of the distance.
 
+#include <array>
+#include <cstdint>
+#include <vector>
+
 #include "core/geometry.hpp"
 
 namespace fiore::planner::moveit {
@@ -49,5 +53,31 @@ struct ConvexBounds {
 ConvexBounds convexDistance(const ConvexShape& a, const ConvexShape& b, double decideAbove = 1e300,
                             double decideBelow = -1.0, int maxIterations = 64,
                             Vec3* warm = nullptr);
+
+// Indices of a subset of the points (px, py, pz: count of them) with the same convex hull: the
+// supports over 512 spread directions, then every other point kept unless GJK proves it inside
+// (within 1e-12 m of) the kept points' hull. Support scans over the subset are cheaper and give
+// the same answers (ties aside). Increasing order.
+std::vector<int> hullVertexSubset(const double* px, const double* py, const double* pz, int count);
+
+// Concavity of a triangle set (outward winding: counter-clockwise seen from outside): the largest
+// gap, over its triangles t, between t's plane and the support plane of the set's vertices in
+// t's outward normal n_t: max_t (max_v v . n_t - c_t . n_t). Zero for a convex surface (every
+// face plane supports it); at least the depth below the hull of any face's centroid, so a set
+// of concavity h lies within h of its hull's boundary there. Degenerate triangles are skipped.
+double triangleSetConcavity(const std::vector<Vec3>& vertices,
+                            const std::vector<std::array<std::uint32_t, 3>>& triangles,
+                            const std::vector<int>& subset);
+
+// An approximate convex decomposition of a closed triangle mesh: the triangles are split
+// recursively at the median of their centroids along the axis of largest spread, the most
+// concave group first, until every group's concavity is at most `tolerance` or `maxPieces`
+// groups exist (a single triangle is convex). Returns the groups (indices
+// into `triangles`; together every triangle exactly once). The convex hull of a group's
+// vertices contains the group's triangles, so the union of the pieces' hulls contains the
+// whole surface.
+std::vector<std::vector<int>> splitIntoConvexPieces(
+    const std::vector<Vec3>& vertices, const std::vector<std::array<std::uint32_t, 3>>& triangles,
+    double tolerance, int maxPieces);
 
 }  // namespace fiore::planner::moveit

@@ -23,12 +23,22 @@ struct Tree {
   int n = 0;              // dof
   std::vector<double> q;  // nodes, flat
   std::vector<int> parent;
+  std::vector<float> scale;  // pocket escape: step scale per node (1 = range)
+  std::vector<int> fails;    // ... and blocked extensions since its last halving
   int size() const { return static_cast<int>(parent.size()); }
   const double* at(int i) const { return q.data() + static_cast<std::size_t>(i) * n; }
   int add(const double* x, int p) {
     q.insert(q.end(), x, x + n);
     parent.push_back(p);
+    scale.push_back(p < 0 ? 1.0f : std::min(1.0f, 2.0f * scale[p]));
+    fails.push_back(0);
     return size() - 1;
+  }
+  // A blocked extension from node i: after `limit` of them its scale halves (floor lo).
+  void fail(int i, int limit, float lo) {
+    if (++fails[i] < limit) return;
+    fails[i] = 0;
+    scale[i] = std::max(lo, 0.5f * scale[i]);
   }
   int nearest(const double* x) const {
     int best = 0;
@@ -63,7 +73,8 @@ double pathLength(const std::vector<Eigen::VectorXd>& p) {
 }
 
 // Greedy vertex reduction: from each kept waypoint jump to the farthest one the straight edge
-// reaches.
+// reaches. (Galloping from i + 2 outward instead measured no cheaper: it tests more free edges,
+// which cost their whole length, where a blocked one usually stops at its first samples.)
 std::vector<Eigen::VectorXd> reduceVertices(SphereProblem& P, const std::vector<Eigen::VectorXd>& p,
                                             double res) {
   if (p.size() <= 2) return p;
@@ -101,6 +112,8 @@ SphereRrtResult planSphereRrt(SphereProblem& P, const Eigen::VectorXd& start,
     res.exact_time = P.stats().exactSeconds;
     res.hull_tests = P.stats().hullTests;
     res.hull_free = P.stats().hullFree;
+    res.piece_tests = P.stats().pieceTests;
+    res.piece_free = P.stats().pieceFree;
     if (res.plan_time == 0)
       res.plan_time = std::chrono::duration<double>(Clock::now() - t0).count();
     if (res.plan_cpu_time == 0) res.plan_cpu_time = threadCpu() - cpu0;
@@ -118,12 +131,15 @@ SphereRrtResult planSphereRrt(SphereProblem& P, const Eigen::VectorXd& start,
     }
     return {};
   };
-  if (!(o.resolution > 0) || !(o.range >= 0) || !(o.time_limit > 0) ||
+  if (!(o.resolution > 0) || !(o.range >= 0) || !(o.time_limit > 0) || !(o.cpu_time_limit >= 0) ||
       !(o.retry_fraction >= 0 && o.retry_fraction < 1) ||
-      !(o.root_retry_fraction >= 0 && o.root_retry_fraction < 1))
-    return finish(PlanErrorCode::kInvalidMotionPlan,
-                  "resolution and time limit must be positive, range non-negative, "
-                  "retry_fraction and root_retry_fraction in [0, 1)");
+      !(o.root_retry_fraction >= 0 && o.root_retry_fraction < 1) ||
+      !(o.pocket_min_scale >= 0 && o.pocket_min_scale <= 1) || o.pocket_failures < 1)
+    return finish(
+        PlanErrorCode::kInvalidMotionPlan,
+        "resolution and time limit must be positive, range and CPU time limit non-negative, "
+        "retry_fraction and root_retry_fraction in [0, 1), pocket_min_scale in "
+        "[0, 1], pocket_failures at least 1");
   if (std::string m = badState(start, "start"); !m.empty())
     return finish(PlanErrorCode::kInvalidRobotState, m);
   if (std::string m = badState(goal, "goal"); !m.empty())
@@ -141,8 +157,14 @@ SphereRrtResult planSphereRrt(SphereProblem& P, const Eigen::VectorXd& start,
   const double range = o.range > 0 ? o.range : 0.2 * std::sqrt(diag);
   const double shortRange = o.retry_fraction * range;
   const double rootRange = o.root_retry_fraction * range;
+  const bool pocket = o.pocket_min_scale > 0 && o.pocket_min_scale < 1;
+  const float pocketLo = static_cast<float>(o.pocket_min_scale);
   const double deadline = o.time_limit;
   auto elapsed = [&] { return std::chrono::duration<double>(Clock::now() - t0).count(); };
+  // Past the wall-clock limit or the CPU-time one.
+  auto overdue = [&] {
+    return elapsed() > deadline || (o.cpu_time_limit > 0 && threadCpu() - cpu0 > o.cpu_time_limit);
+  };
 
   std::vector<Eigen::VectorXd> raw;
   if (o.direct_connect && P.edgeFree(start.data(), goal.data(), o.resolution)) {
@@ -162,7 +184,7 @@ SphereRrtResult planSphereRrt(SphereProblem& P, const Eigen::VectorXd& start,
     bool found = false;
     int connectA = -1, connectB = -1;  // node in T[0] and in T[1] joined by a free edge
     while (!found) {
-      if (elapsed() > deadline) break;
+      if (overdue()) break;
       if (o.cancel && o.cancel->load(std::memory_order_relaxed)) {
         res.tree_nodes = T[0].size() + T[1].size();
         return finish(PlanErrorCode::kPreempted, "cancelled while growing the trees");
@@ -175,10 +197,12 @@ SphereRrtResult planSphereRrt(SphereProblem& P, const Eigen::VectorXd& start,
       const int na = A.nearest(sample.data());
       const double* qa = A.at(na);
       const double d = dist(qa, sample.data(), n);
-      const double f = d > range ? range / d : 1.0;
+      const double reach = pocket ? range * A.scale[na] : range;
+      const double f = d > reach ? reach / d : 1.0;
       for (int k = 0; k < n; ++k)
         qnew[k] = qa[k] + (sample[k] - qa[k]) * f;
       bool extended = P.edgeFree(qa, qnew.data(), o.resolution);
+      if (!extended && pocket) A.fail(na, o.pocket_failures, pocketLo);
       // Blocked: once more with a short step toward the sample.
       const double retry = shortRange > 0 ? shortRange : (A.size() == 1 ? rootRange : 0.0);
       if (!extended && retry > 0 && d * f > retry) {
@@ -189,16 +213,20 @@ SphereRrtResult planSphereRrt(SphereProblem& P, const Eigen::VectorXd& start,
       }
       if (extended) {
         const int added = A.add(qnew.data(), na);
+        res.scaled_nodes += A.scale[added] < 1.0f;
         // Connect B toward the new node, range at a time.
         int nb = B.nearest(qnew.data());
+        bool first = true;
         while (true) {
           const double* qb = B.at(nb);
           const double db = dist(qb, qnew.data(), n);
-          const bool last = db <= range;
-          const double g = last ? 1.0 : range / db;
+          const double creach = pocket && o.pocket_connect ? range * B.scale[nb] : range;
+          const bool last = db <= creach;
+          const double g = last ? 1.0 : creach / db;
           for (int k = 0; k < n; ++k)
             step[k] = qb[k] + (qnew[k] - qb[k]) * g;
           if (!P.edgeFree(qb, step.data(), o.resolution)) {
+            if (pocket && o.pocket_connect && first) B.fail(nb, o.pocket_failures, pocketLo);
             // Blocked: a short step toward the new node still grows B into the passage.
             if (shortRange > 0 && std::min(db, range) > shortRange) {
               for (int k = 0; k < n; ++k)
@@ -217,6 +245,8 @@ SphereRrtResult planSphereRrt(SphereProblem& P, const Eigen::VectorXd& start,
             break;
           }
           nb = B.add(step.data(), nb);
+          res.scaled_nodes += B.scale[nb] < 1.0f;
+          first = false;
         }
       }
       cur = 1 - cur;
@@ -225,16 +255,19 @@ SphereRrtResult planSphereRrt(SphereProblem& P, const Eigen::VectorXd& start,
     if (!found) {
       res.plan_time = elapsed();
       res.plan_cpu_time = threadCpu() - cpu0;
-      return finish(PlanErrorCode::kTimedOut,
-                    "no path within " + std::to_string(o.time_limit) + " s (" +
-                        std::to_string(res.tree_nodes) + " tree nodes" +
-                        (T[0].size() == 1 ? "; no edge leaves the start: " +
-                                                P.firstContact(start.data(), o.resolution / 2)
-                                          : std::string()) +
-                        (T[1].size() == 1 ? "; no edge leaves the goal: " +
-                                                P.firstContact(goal.data(), o.resolution / 2)
-                                          : std::string()) +
-                        ")");
+      return finish(
+          PlanErrorCode::kTimedOut,
+          "no path within " + std::to_string(o.time_limit) + " s" +
+              (o.cpu_time_limit > 0 ? " or " + std::to_string(o.cpu_time_limit) + " s of CPU time"
+                                    : std::string()) +
+              " (" + std::to_string(res.tree_nodes) + " tree nodes" +
+              (T[0].size() == 1
+                   ? "; no edge leaves the start: " + P.firstContact(start.data(), o.resolution / 2)
+                   : std::string()) +
+              (T[1].size() == 1
+                   ? "; no edge leaves the goal: " + P.firstContact(goal.data(), o.resolution / 2)
+                   : std::string()) +
+              ")");
     }
     std::vector<Eigen::VectorXd> half;
     for (int i = connectA; i >= 0; i = T[0].parent[i])
@@ -260,7 +293,7 @@ SphereRrtResult planSphereRrt(SphereProblem& P, const Eigen::VectorXd& start,
                                                  : std::max(8, 2 * static_cast<int>(path.size()));
     std::uniform_real_distribution<double> u(0.0, 1.0);
     for (int a = 0; a < attempts && path.size() > 2; ++a) {
-      if (elapsed() > deadline) break;
+      if (overdue()) break;
       // Two points on the path (segment index + fraction), at least one segment apart.
       const int segs = static_cast<int>(path.size()) - 1;
       int i = std::min(segs - 1, static_cast<int>(u(rng) * segs));
@@ -301,6 +334,8 @@ SphereRrtResult planSphereRrt(SphereProblem& P, const Eigen::VectorXd& start,
   res.exact_time = P.stats().exactSeconds;
   res.hull_tests = P.stats().hullTests;
   res.hull_free = P.stats().hullFree;
+  res.piece_tests = P.stats().pieceTests;
+  res.piece_free = P.stats().pieceFree;
   return res;
 }
 

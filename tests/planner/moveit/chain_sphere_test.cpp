@@ -2,7 +2,10 @@
 // exact FCL on states and whole edges) and the RRT-Connect over it, on the MBM Panda.
 #include <gtest/gtest.h>
 
+#include <unistd.h>
+
 #include <algorithm>
+#include <cstdlib>
 #include <filesystem>
 #include <random>
 #include <string>
@@ -41,6 +44,7 @@ ChainSphereOptions testOptions() {
   o.fieldCell = 0.008;
   o.fineFieldCell = 0.006;
   o.tableStep = 0.05;
+  o.hullMaxPieces = 16;  // off by default; on here so the agreement tests exercise the pieces
   return o;
 }
 
@@ -184,6 +188,76 @@ TEST(ChainSpheres, CoversEncloseSampledMeshSurfaces) {
 }
 
 // |c(q + dq) - c(q)| <= L |dq| for sphere centres, with the model's own FK (not the checker's).
+// The Panda's non-convex link (link6) gets convex pieces; together they contain every vertex and
+// sampled surface point of its mesh (each within 1e-9 m of some piece's hull, GJK), and the
+// convex links get none.
+TEST(ChainSpheres, ConvexPiecesEncloseTheNonConvexLink) {
+  if (!havePanda()) GTEST_SKIP() << "no Panda at " << kPanda;
+  const SphereRobot& R = *pandaSpheres();
+  const Model& m = *panda().model;
+  std::mt19937_64 rng(6);
+  std::uniform_real_distribution<double> u(0, 1);
+  int withPieces = 0;
+  for (std::size_t li = 0; li < m.links.size(); ++li) {
+    const auto pieces = R.hullPieces(static_cast<int>(li));
+    if (pieces.empty()) {
+      if (!m.links[li].collisions.empty()) {
+        EXPECT_LE(R.hullConcavity(static_cast<int>(li)), 1e-3) << m.links[li].name;
+      }
+      continue;
+    }
+    ++withPieces;
+    EXPECT_EQ(m.links[li].name, "panda_link6");
+    EXPECT_GT(R.hullConcavity(static_cast<int>(li)), 1e-3);
+    EXPECT_LE(static_cast<int>(pieces.size()), R.options().hullMaxPieces);
+    std::vector<std::vector<double>> px(pieces.size()), py(pieces.size()), pz(pieces.size());
+    for (std::size_t k = 0; k < pieces.size(); ++k) {
+      ASSERT_FALSE(pieces[k].empty());
+      for (const Vec3& p : pieces[k]) {
+        px[k].push_back(p.x());
+        py[k].push_back(p.y());
+        pz[k].push_back(p.z());
+      }
+    }
+    auto distToPieces = [&](const Vec3& p) {
+      ConvexShape pt;
+      pt.t = p;
+      const double zero = 0;
+      pt.px = pt.py = pt.pz = &zero;
+      pt.count = 1;
+      double best = 1e300;
+      for (std::size_t k = 0; k < pieces.size(); ++k) {
+        ConvexShape h;
+        h.px = px[k].data();
+        h.py = py[k].data();
+        h.pz = pz[k].data();
+        h.count = static_cast<int>(px[k].size());
+        best = std::min(best, convexDistance(h, pt).lower);
+      }
+      return best;
+    };
+    for (const Geometry& g : m.links[li].collisions) {
+      ASSERT_TRUE(g.shape.mesh);
+      const TriangleMesh& mesh = *g.shape.mesh;
+      for (const Vec3& v : mesh.vertices)
+        ASSERT_LE(distToPieces(g.X_LinkGeom * v), 1e-9) << "vertex " << v.transpose();
+      for (int s = 0; s < 2000; ++s) {
+        const auto& t = mesh.triangles[rng() % mesh.triangles.size()];
+        double a = u(rng), b = u(rng);
+        if (a + b > 1) {
+          a = 1 - a;
+          b = 1 - b;
+        }
+        const Vec3 p =
+            g.X_LinkGeom * (mesh.vertices[t[0]] + a * (mesh.vertices[t[1]] - mesh.vertices[t[0]]) +
+                            b * (mesh.vertices[t[2]] - mesh.vertices[t[0]]));
+        ASSERT_LE(distToPieces(p), 1e-9) << "surface point " << p.transpose();
+      }
+    }
+  }
+  EXPECT_EQ(withPieces, 1);
+}
+
 TEST(ChainSpheres, LipschitzBoundsHoldOnRandomMotions) {
   if (!havePanda()) GTEST_SKIP() << "no Panda at " << kPanda;
   const SphereRobot& R = *pandaSpheres();
@@ -365,6 +439,98 @@ TEST(SphereRrt, PlansTheFixtureAndThePathRechecksWithFcl) {
   }
 }
 
+// MBM bookshelf_small problem 89 (read from the shared archive into a per-process directory): a
+// goal with the hand inside a shelf. Its goal is a pocket: almost no full-range edge leaves it
+// (checked here), which left the goal tree at its root for a whole second in the session 7
+// full run. The pocket escape (per-node step scales, on by default) crawls out and solves it;
+// the path is re-checked densely with FCL.
+TEST(SphereRrt, PocketGoalIsEscaped) {
+  if (!havePanda() || !fs::exists(kPanda + "/problems.tar.bz2")) GTEST_SKIP();
+  const fs::path tmp =
+      fs::temp_directory_path() / ("fiore_pocket_test_" + std::to_string(::getpid()));
+  fs::create_directories(tmp);
+  const std::string dir = "problems/bookshelf_small_panda/";
+  const std::string cmd = "tar -xjf " + kPanda + "/problems.tar.bz2 -C " + tmp.string() + " " +
+                          dir + "scene0089.yaml " + dir + "request0089.yaml";
+  ASSERT_EQ(std::system(cmd.c_str()), 0);
+  Fixture f;
+  f.ps = loadPlanningSceneFile((tmp / dir / "scene0089.yaml").string());
+  f.rq = loadMotionPlanRequestFile((tmp / dir / "request0089.yaml").string());
+  fs::remove_all(tmp);
+  RequestConversionOptions conv;
+  conv.planner_id = "RRTConnect";
+  f.scene = makeCollisionScene(panda(), f.ps);
+  f.req = toPlanRequest(f.rq, *f.scene, &f.ps, conv);
+  const SphereRobot& R = *pandaSpheres();
+  f.start.resize(R.dof());
+  f.goal.resize(R.dof());
+  for (int k = 0; k < R.dof(); ++k) {
+    f.start[k] = f.req.start_state.q[R.qIndices()[k]];
+    f.goal[k] = f.req.goal.joints.at(panda().model->joints[R.jointIndices()[k]].name);
+  }
+  Exact exact(f);
+  ASSERT_FALSE(exact.collides(f.start));
+  ASSERT_FALSE(exact.collides(f.goal));
+  SphereProblem P(pandaSpheres(), *f.scene, f.req.start_state, &exact.acm);
+
+  // The pocket: full-range (0.2 x diagonal) edges from the goal toward random samples.
+  double diag = 0;
+  for (int k = 0; k < R.dof(); ++k)
+    diag += (R.upper()[k] - R.lower()[k]) * (R.upper()[k] - R.lower()[k]);
+  const double range = 0.2 * std::sqrt(diag);
+  std::mt19937_64 rng(89);
+  int leave = 0;
+  const int tries = 100;
+  for (int i = 0; i < tries; ++i) {
+    const Eigen::VectorXd s = randomState(rng);
+    const Eigen::VectorXd q = f.goal + (s - f.goal) * std::min(1.0, range / (s - f.goal).norm());
+    leave += P.edgeFree(f.goal.data(), q.data(), 0.01);
+  }
+  EXPECT_LE(leave, 3) << "the fixture's goal is no pocket";
+
+  SphereRrtOptions o;
+  o.time_limit = 60;
+  o.cpu_time_limit = 5;  // the machine may be loaded: CPU, not wall
+  ASSERT_GT(o.pocket_min_scale, 0) << "the pocket escape is the default";
+  int solved = 0;
+  for (std::uint64_t seed : {1ull, 2ull}) {
+    o.seed = seed;
+    const SphereRrtResult r = planSphereRrt(P, f.start, f.goal, o);
+    ASSERT_EQ(r.code, PlanErrorCode::kSuccess) << "seed " << seed << ": " << r.message;
+    ++solved;
+    EXPECT_GT(r.scaled_nodes, 0) << "solved without the pocket escape";
+    EXPECT_LE((r.path.back() - f.goal).norm(), 1e-12);
+    for (std::size_t i = 0; i + 1 < r.path.size(); ++i) {
+      const Eigen::VectorXd &a = r.path[i], &b = r.path[i + 1];
+      const int steps = std::max(1, static_cast<int>(std::ceil((b - a).norm() / 2e-3)));
+      for (int s = 0; s <= steps; ++s)
+        ASSERT_FALSE(exact.collides(a + (b - a) * (static_cast<double>(s) / steps)))
+            << "seed " << seed << " segment " << i;
+    }
+  }
+  EXPECT_EQ(solved, 2);
+}
+
+// The CPU-time limit stops the planner, by this thread's CPU clock.
+TEST(SphereRrt, CpuTimeLimitStops) {
+  if (!havePanda()) GTEST_SKIP() << "no Panda at " << kPanda;
+  const Fixture f = fixture();
+  Exact exact(f);
+  SphereProblem P(pandaSpheres(), *f.scene, f.req.start_state, &exact.acm);
+  SphereRrtOptions o;
+  o.direct_connect = false;
+  o.cpu_time_limit = 1e-9;  // already spent on the start and goal checks
+  o.time_limit = 60;
+  const SphereRrtResult r = planSphereRrt(P, f.start, f.goal, o);
+  EXPECT_EQ(r.code, PlanErrorCode::kTimedOut) << r.message;
+  EXPECT_NE(r.message.find("CPU time"), std::string::npos) << r.message;
+  EXPECT_LT(r.plan_cpu_time, 0.05);
+  EXPECT_EQ(r.tree_nodes, 2);  // the roots only: no iteration ran
+  SphereRrtOptions bad;
+  bad.cpu_time_limit = -1;
+  EXPECT_EQ(planSphereRrt(P, f.start, f.goal, bad).code, PlanErrorCode::kInvalidMotionPlan);
+}
+
 TEST(SphereRrt, BadRequestsGetCodes) {
   if (!havePanda()) GTEST_SKIP() << "no Panda at " << kPanda;
   const Fixture f = fixture();
@@ -407,6 +573,16 @@ TEST(SphereRrt, BadRequestsGetCodes) {
     EXPECT_EQ(rt.code, PlanErrorCode::kInvalidMotionPlan) << fraction;
     EXPECT_NE(rt.message.find("root_retry_fraction"), std::string::npos) << rt.message;
   }
+  for (double scale : {-0.1, 1.5, static_cast<double>(NAN)}) {
+    SphereRrtOptions pocket;
+    pocket.pocket_min_scale = scale;
+    const SphereRrtResult rp = planSphereRrt(P, f.start, f.goal, pocket);
+    EXPECT_EQ(rp.code, PlanErrorCode::kInvalidMotionPlan) << scale;
+    EXPECT_NE(rp.message.find("pocket_min_scale"), std::string::npos) << rp.message;
+  }
+  SphereRrtOptions fails;
+  fails.pocket_failures = 0;
+  EXPECT_EQ(planSphereRrt(P, f.start, f.goal, fails).code, PlanErrorCode::kInvalidMotionPlan);
   // Cancelled before it starts growing trees.
   std::atomic<bool> cancel{true};
   SphereRrtOptions c;

@@ -4,7 +4,9 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <cstdint>
 #include <random>
 #include <vector>
 
@@ -234,4 +236,195 @@ TEST(ConvexDistance, DegenerateInputs) {
   EXPECT_LE(convexDistance(sq, box).lower, 1e-9);
   box.t.z() = 0.25;
   EXPECT_NEAR(convexDistance(sq, box).lower, 0.05, 1e-7);
+}
+
+namespace {
+
+// The boundary of a set of unit voxels (integer corners), two triangles per exposed face,
+// wound counter-clockwise seen from outside.
+struct VoxelMesh {
+  std::vector<Vec3> v;
+  std::vector<std::array<std::uint32_t, 3>> t;
+};
+VoxelMesh voxelSurface(const std::vector<std::array<int, 3>>& cells) {
+  VoxelMesh m;
+  auto has = [&](int x, int y, int z) {
+    return std::find(cells.begin(), cells.end(), std::array<int, 3>{x, y, z}) != cells.end();
+  };
+  for (const auto& c : cells) {
+    for (int axis = 0; axis < 3; ++axis) {
+      for (int side : {0, 1}) {
+        std::array<int, 3> nb = c;
+        nb[axis] += side ? 1 : -1;
+        if (has(nb[0], nb[1], nb[2])) continue;
+        const int u = (axis + 1) % 3, w = (axis + 2) % 3;
+        Vec3 corner[4];
+        for (int k = 0; k < 4; ++k) {
+          Vec3 p(c[0], c[1], c[2]);
+          p[axis] += side;
+          p[u] += (k == 1 || k == 2) ? 1 : 0;
+          p[w] += (k >= 2) ? 1 : 0;
+          corner[k] = p;
+        }
+        Vec3 n = Vec3::Zero();
+        n[axis] = side ? 1 : -1;
+        const auto base = static_cast<std::uint32_t>(m.v.size());
+        for (const Vec3& p : corner)
+          m.v.push_back(p);
+        for (const auto& tri : {std::array<std::uint32_t, 3>{0, 1, 2}, {0, 2, 3}}) {
+          std::array<std::uint32_t, 3> x{base + tri[0], base + tri[1], base + tri[2]};
+          if ((m.v[x[1]] - m.v[x[0]]).cross(m.v[x[2]] - m.v[x[0]]).dot(n) < 0)
+            std::swap(x[1], x[2]);
+          m.t.push_back(x);
+        }
+      }
+    }
+  }
+  return m;
+}
+
+std::vector<int> allOf(const VoxelMesh& m) {
+  std::vector<int> a(m.t.size());
+  for (std::size_t i = 0; i < a.size(); ++i)
+    a[i] = static_cast<int>(i);
+  return a;
+}
+
+}  // namespace
+
+// Concavity against shapes with known values: a cube and a box are convex (0); an L of three
+// unit voxels has its inner faces 1 below the support planes (1); a U of five voxels (3 wide, a
+// notch of one voxel), 2: the notch's side faces lie 2 below the far side's support plane; a
+// staircase of three steps, 2.
+TEST(ConvexPieces, ConcavityOfVoxelShapes) {
+  const VoxelMesh cube = voxelSurface({{0, 0, 0}});
+  EXPECT_EQ(cube.t.size(), 12u);
+  EXPECT_NEAR(triangleSetConcavity(cube.v, cube.t, allOf(cube)), 0.0, 1e-12);
+  const VoxelMesh box =
+      voxelSurface({{0, 0, 0}, {1, 0, 0}, {2, 0, 0}, {2, 1, 0}, {1, 1, 0}, {0, 1, 0}});
+  EXPECT_NEAR(triangleSetConcavity(box.v, box.t, allOf(box)), 0.0, 1e-12);
+  const VoxelMesh L = voxelSurface({{0, 0, 0}, {1, 0, 0}, {0, 0, 1}});
+  EXPECT_NEAR(triangleSetConcavity(L.v, L.t, allOf(L)), 1.0, 1e-12);
+  const VoxelMesh U = voxelSurface({{0, 0, 0}, {1, 0, 0}, {2, 0, 0}, {0, 0, 1}, {2, 0, 1}});
+  EXPECT_NEAR(triangleSetConcavity(U.v, U.t, allOf(U)), 2.0, 1e-12);
+  const VoxelMesh stairs =
+      voxelSurface({{0, 0, 0}, {1, 0, 0}, {2, 0, 0}, {0, 0, 1}, {1, 0, 1}, {0, 0, 2}});
+  EXPECT_NEAR(triangleSetConcavity(stairs.v, stairs.t, allOf(stairs)), 2.0, 1e-12);
+  EXPECT_EQ(triangleSetConcavity(cube.v, cube.t, {}), 0.0);  // no triangles
+  // One face of the L alone (two triangles) is flat: convex.
+  EXPECT_NEAR(triangleSetConcavity(L.v, L.t, {0, 1}), 0.0, 1e-12);
+}
+
+// The decomposition partitions the triangles, each piece within the tolerance once it may split
+// freely, every surface point inside some piece's hull (GJK from a random point to the pieces),
+// and a convex shape stays one piece.
+TEST(ConvexPieces, PiecesPartitionAndEncloseTheSurface) {
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> u(0, 1);
+  const VoxelMesh cube = voxelSurface({{0, 0, 0}});
+  EXPECT_EQ(splitIntoConvexPieces(cube.v, cube.t, 1e-6, 16).size(), 1u);
+  for (const auto& cells : std::vector<std::vector<std::array<int, 3>>>{
+           {{0, 0, 0}, {1, 0, 0}, {0, 0, 1}},
+           {{0, 0, 0}, {1, 0, 0}, {2, 0, 0}, {0, 0, 1}, {2, 0, 1}},
+           {{0, 0, 0}, {1, 0, 0}, {2, 0, 0}, {0, 0, 1}, {1, 0, 1}, {0, 0, 2}, {0, 1, 0}}}) {
+    const VoxelMesh m = voxelSurface(cells);
+    const auto pieces = splitIntoConvexPieces(m.v, m.t, 1e-6, 256);
+    EXPECT_GT(pieces.size(), 1u);
+    std::vector<int> seen(m.t.size(), 0);
+    std::vector<std::vector<double>> px(pieces.size()), py(pieces.size()), pz(pieces.size());
+    for (std::size_t k = 0; k < pieces.size(); ++k) {
+      EXPECT_LE(triangleSetConcavity(m.v, m.t, pieces[k]), 1e-6) << "piece " << k;
+      for (int t : pieces[k]) {
+        ++seen[t];
+        for (std::uint32_t v : m.t[t]) {
+          px[k].push_back(m.v[v].x());
+          py[k].push_back(m.v[v].y());
+          pz[k].push_back(m.v[v].z());
+        }
+      }
+    }
+    for (int c : seen)
+      ASSERT_EQ(c, 1);
+    // Random surface points: in (within 1e-9 of) some piece's hull.
+    for (int s = 0; s < 500; ++s) {
+      const auto& t = m.t[rng() % m.t.size()];
+      double a = u(rng), b = u(rng);
+      if (a + b > 1) {
+        a = 1 - a;
+        b = 1 - b;
+      }
+      const Vec3 p = m.v[t[0]] + a * (m.v[t[1]] - m.v[t[0]]) + b * (m.v[t[2]] - m.v[t[0]]);
+      ConvexShape pt;
+      pt.t = p;
+      const double zero = 0;
+      pt.px = pt.py = pt.pz = &zero;
+      pt.count = 1;
+      double best = 1e300;
+      for (std::size_t k = 0; k < pieces.size(); ++k) {
+        ConvexShape h;
+        h.px = px[k].data();
+        h.py = py[k].data();
+        h.pz = pz[k].data();
+        h.count = static_cast<int>(px[k].size());
+        best = std::min(best, convexDistance(h, pt).lower);
+      }
+      ASSERT_LE(best, 1e-9) << p.transpose();
+    }
+  }
+  // maxPieces caps the split.
+  const VoxelMesh U = voxelSurface({{0, 0, 0}, {1, 0, 0}, {2, 0, 0}, {0, 0, 1}, {2, 0, 1}});
+  EXPECT_EQ(splitIntoConvexPieces(U.v, U.t, 1e-6, 3).size(), 3u);
+  EXPECT_EQ(splitIntoConvexPieces(U.v, U.t, 1e-6, 1).size(), 1u);
+}
+
+// The hull vertex subset keeps the hull: a cube's corners among random interior points are
+// exactly what remains, and over random clouds (interior and surface points) the support value
+// in 2,000 random directions is the same over the subset as over all points.
+TEST(ConvexPieces, HullVertexSubsetKeepsTheHull) {
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(-1, 1);
+  std::vector<double> x, y, z;
+  for (int i = 0; i < 300; ++i) {
+    x.push_back(0.99 * u(rng));
+    y.push_back(0.99 * u(rng));
+    z.push_back(0.99 * u(rng));
+  }
+  for (int c = 0; c < 8; ++c) {
+    x.push_back(c & 1 ? 1 : -1);
+    y.push_back(c & 2 ? 1 : -1);
+    z.push_back(c & 4 ? 1 : -1);
+  }
+  const std::vector<int> cube = hullVertexSubset(x.data(), y.data(), z.data(), 308);
+  ASSERT_EQ(cube.size(), 8u);
+  for (int i : cube)
+    EXPECT_GE(i, 300);
+  for (int trial = 0; trial < 5; ++trial) {
+    x.clear();
+    y.clear();
+    z.clear();
+    const Mat3 R = randomRotation(rng);
+    for (int i = 0; i < 400; ++i) {
+      Vec3 p(u(rng), u(rng), u(rng));
+      if (i % 2) p = p.normalized() * (0.5 + 0.1 * trial);  // on an ellipsoid-ish surface
+      p = R * Vec3(p.x(), 0.4 * p.y(), 0.2 * p.z());
+      x.push_back(p.x());
+      y.push_back(p.y());
+      z.push_back(p.z());
+    }
+    const std::vector<int> sub = hullVertexSubset(x.data(), y.data(), z.data(), 400);
+    EXPECT_LT(sub.size(), 400u);
+    EXPECT_TRUE(std::is_sorted(sub.begin(), sub.end()));
+    for (int d = 0; d < 2000; ++d) {
+      const Vec3 dir(u(rng), u(rng), u(rng));
+      double all = -1e300, kept = -1e300;
+      for (int i = 0; i < 400; ++i)
+        all = std::max(all, dir.dot(Vec3(x[i], y[i], z[i])));
+      for (int i : sub)
+        kept = std::max(kept, dir.dot(Vec3(x[i], y[i], z[i])));
+      ASSERT_NEAR(kept, all, 1e-11) << "trial " << trial << " direction " << dir.transpose();
+    }
+  }
+  // Few points: all kept.
+  EXPECT_EQ(hullVertexSubset(x.data(), y.data(), z.data(), 3).size(), 3u);
+  EXPECT_TRUE(hullVertexSubset(x.data(), y.data(), z.data(), 0).empty());
 }
