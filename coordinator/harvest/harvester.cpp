@@ -160,7 +160,90 @@ struct Harvester::Impl {
       if (f.done) continue;
       objs.push_back(flowerObject(f));
     }
+    if (opt.bloomMemory)
+      for (std::size_t i = 0; i < blooms.size(); ++i) {
+        const Bloom& m = blooms[i];
+        if (m.gone || (m.p.head<2>() - b).norm() > 1.6) continue;  // cut, or out of reach
+        bool target = false;  // already in the scene as a perceived target
+        for (const auto& f : flowers)
+          target = target || (!f.done && (f.p_Map - m.p).norm() < kBloomMerge);
+        if (!target) objs.push_back(bloomObject(i));
+      }
+    if (opt.bloomMemory)
+      log::debug("harvest: scene with " + std::to_string(objs.size()) + " objects, " +
+                 std::to_string(blooms.size()) + " blooms remembered");
     setScene(planner::CollisionScene::create(model, R.srdf, std::move(objs)));
+  }
+
+  // Session 8: every bloom perceived so far (map frame), an obstacle until it is cut.
+  struct Bloom {
+    Vec3 p = Vec3::Zero();  // mean of the views' positions
+    int views = 0;
+    bool gone = false;  // cut (held by the jaws since): no longer on its plant
+  };
+  static constexpr double kBloomMerge = 0.06;  // m, views of one bloom (as matchAcrossViews)
+  std::vector<Bloom> blooms;
+  static std::string bloomName(std::size_t i) { return "bloom/" + std::to_string(i); }
+  planner::SceneObject bloomObject(std::size_t i) const {
+    planner::SceneObject o;
+    o.name = bloomName(i);
+    Geometry g;
+    g.shape.type = ShapeType::kSphere;
+    g.shape.radius = opt.bloomRadius;
+    o.geometries.push_back(g);
+    o.X_MapObject = Pose::Identity();
+    o.X_MapObject.translation() = blooms[i].p;
+    return o;
+  }
+  // Adds a view's detections to the memory (new blooms also to the current scene).
+  void rememberBlooms(const View& v) {
+    if (!opt.bloomMemory) return;
+    for (std::size_t k = 0; k < v.detections.size(); ++k) {
+      const Vec3& p = v.p_Map[k];
+      if (!v.detections[k].location || !p.allFinite()) continue;
+      std::size_t best = blooms.size();
+      double bestD = kBloomMerge;
+      for (std::size_t i = 0; i < blooms.size(); ++i) {
+        const double d = (blooms[i].p - p).norm();
+        if (!blooms[i].gone && d < bestD) {
+          bestD = d;
+          best = i;
+        }
+      }
+      if (best < blooms.size()) {
+        Bloom& m = blooms[best];
+        m.p = (m.p * m.views + p) / (m.views + 1);
+        ++m.views;
+        continue;  // (its sphere stays where it was put for this scene)
+      }
+      blooms.push_back({p, 1, false});
+      if (scene) setScene(scene->withObject(bloomObject(blooms.size() - 1)));
+    }
+  }
+  // The remembered blooms passable for every robot link but the jaws and the blade: the arm may
+  // brush one, the jaws must never close on it (measured, generated world seed 1: with the
+  // blooms passable for every link, a grasp on the last pass closed on a neighbouring unripe
+  // bud with the target's peduncle and carried both into the box).
+  void allowBloomsBesideTheJaws(planner::AllowedCollisions& a) const {
+    for (const auto& l : scene->robotLinks())
+      if (l.name.find("finger") == std::string::npos && l.name.find("blade") == std::string::npos)
+        a.allowPrefix(l.name, "bloom/");
+  }
+  // The remembered blooms within r of p that are in the current scene (the target's own).
+  std::vector<std::string> bloomsNear(const Vec3& p, double r) const {
+    std::vector<std::string> out;
+    for (std::size_t i = 0; i < blooms.size(); ++i)
+      if (!blooms[i].gone && (blooms[i].p - p).norm() < r && scene->findObject(bloomName(i)))
+        out.push_back(bloomName(i));
+    return out;
+  }
+  // The flower near p was cut: out of the memory and the scene.
+  void forgetBloomsNear(const Vec3& p, double r) {
+    for (std::size_t i = 0; i < blooms.size(); ++i)
+      if (!blooms[i].gone && (blooms[i].p - p).norm() < r) {
+        blooms[i].gone = true;
+        removeObject(bloomName(i));
+      }
   }
   static planner::SceneObject flowerObject(const Target& f) {
     planner::SceneObject o;
@@ -193,12 +276,12 @@ struct Harvester::Impl {
         opt.preGraspCandidates < 1 || !(std::abs(opt.graspDepth) <= 0.05) ||
         !(opt.graspForce > 0 && opt.graspForce <= 40) ||
         !(opt.holdForce > 0 && opt.holdForce <= 40) || opt.planningChecks < 0 ||
-        opt.forcedSafeStatePlanFailures < 0)
+        opt.forcedSafeStatePlanFailures < 0 || !(opt.bloomRadius > 0 && opt.bloomRadius <= 0.1))
       throw Error(
           ErrorCode::kInvalidArgument, kSrc, "options",
           "viewpoints >= 1, retries >= 0, timeouts > 0, scalings in (0, 1], "
           "preGraspCandidates >= 1, |graspDepth| <= 0.05 m, grasp/hold forces in (0, 40] N, "
-          "planningChecks >= 0, forcedSafeStatePlanFailures >= 0");
+          "planningChecks >= 0, forcedSafeStatePlanFailures >= 0, bloomRadius in (0, 0.1] m");
     applyEnvironmentOverrides(opt);
     forcedLeft = opt.forcedPlannerTimeouts;
     forcedSafeLeft = opt.forcedSafeStatePlanFailures;
@@ -268,6 +351,7 @@ struct Harvester::Impl {
     flag("FIORE_HARVEST_LEAVE_STEM", o.leaveStemContact);
     flag("FIORE_HARVEST_FAST_HOME", o.fastHome);
     flag("FIORE_HARVEST_FAST_PRE_GRASP", o.fastPreGrasp);
+    flag("FIORE_HARVEST_BLOOM_MEMORY", o.bloomMemory);
   }
 
   Eigen::VectorXd named(const std::string& state) const {
@@ -384,8 +468,8 @@ struct Harvester::Impl {
     for (const auto& p : pairs) {
       if (p.object < 0) continue;
       const std::string& obj = scene->objects()[static_cast<std::size_t>(p.object)].name;
-      if (obj.rfind("perceived/", 0) == 0 || obj.ends_with("_leaves") ||
-          (stems && obj.ends_with("_stem")))
+      if (obj.rfind("perceived/", 0) == 0 || obj.rfind("bloom/", 0) == 0 ||
+          obj.ends_with("_leaves") || (stems && obj.ends_with("_stem")))
         a.allow(scene->robotLinks()[static_cast<std::size_t>(p.link)].name, obj);
     }
   }
@@ -483,7 +567,13 @@ struct Harvester::Impl {
     return true;
   }
 
+  // What the next executed trajectory is (the debug log's kind=): "edge" (the planner's straight
+  // joint edge), "plan" (a sampled path), "via" (a leg through a via), "line" (a straight tool
+  // line), "retrace"; reset by every execute().
+  std::string moveKind;
   bool execute(const planner::JointTrajectory& t) {
+    const std::string kind = moveKind.empty() ? std::string("?") : moveKind;
+    moveKind.clear();
     if (t.points.empty()) return true;
     const double t0 = robot.clock().now();
     robot.arm().executeTrajectory(toCoreTrajectory(t));
@@ -520,7 +610,7 @@ struct Harvester::Impl {
       log::debug("harvest: [" + phase + "] trajectory of " + std::to_string(dur) + " s (" +
                  std::to_string(t.points.size()) + " points, joint deltas" + d + ") took " +
                  std::to_string(robot.clock().now() - t0) + " s, t=" + std::to_string(t0) + ".." +
-                 std::to_string(robot.clock().now()));
+                 std::to_string(robot.clock().now()) + " kind=" + kind);
     }
     return ok;
   }
@@ -550,6 +640,8 @@ struct Harvester::Impl {
         for (const auto& e : lv.entries())
           req.allowed.allow(e.first, e.second);
         ++st.replans;
+        // The last re-plan: the remembered blooms passable too (as the approach's last pass).
+        if (attempt == opt.maxReplan) allowBloomsBesideTheJaws(req.allowed);
       }
       allowStartContacts(req.start_state, req.allowed);
       bool forced = false;
@@ -565,6 +657,7 @@ struct Harvester::Impl {
       if (planningMs) *planningMs += ms;
       ++st.plans;
       if (res.error_code == planner::PlanErrorCode::kSuccess) {
+        if (moveKind.empty()) moveKind = res.path.size() <= 2 ? "edge" : "plan";
         if (!execute(res.trajectory)) return "timeout";
         return "";
       }
@@ -604,7 +697,9 @@ struct Harvester::Impl {
     const planner::RobotState s0 = state();
     if (opt.viaMoves && !straightEdgeFree(s0, q, allowed)) {
       if (auto v = viaMove(s0, {{moveTime(armOf(s0), q), q}}, allowed, 63)) {
+        moveKind = "via";
         const std::string r = moveToJoints(v->first, allowed, planningMs);
+        moveKind.clear();  // (when that plan failed, nothing was executed)
         if (!r.empty()) return r;
       }
     }
@@ -633,6 +728,7 @@ struct Harvester::Impl {
       const planner::JointTrajectory back = planner::reversed(sinceHome.back());
       sinceHome.pop_back();
       retracing = true;
+      moveKind = "retrace";
       const bool ok = execute(back);
       retracing = false;
       if (!ok) {
@@ -706,7 +802,10 @@ struct Harvester::Impl {
         for (const auto& e : lv.entries())
           req.allowed.allow(e.first, e.second);
       }
-      if (pass == 2) req.allowed.allowPrefix("*", "perceived/");
+      if (pass == 2) {
+        req.allowed.allowPrefix("*", "perceived/");
+        allowBloomsBesideTheJaws(req.allowed);
+      }
       allowStartContacts(req.start_state, req.allowed, opt.leaveStemContact);
       const auto t0 = WallClock::now();
       const planner::CartesianApproachResponse r = approach->plan(req, *ws);
@@ -717,6 +816,7 @@ struct Harvester::Impl {
           (r.error_code == planner::PlanErrorCode::kTimedOut && r.final_position_error < 0.004)) {
         if (passUsed) *passUsed = pass;
         if (from) return "";
+        moveKind = "line";
         if (!execute(r.trajectory)) return "timeout";
         return "";
       }
@@ -767,6 +867,7 @@ struct Harvester::Impl {
     const double ms = msSince(t0);
     st.perceptionMs += ms;
     if (perceptionMs) *perceptionMs += ms;
+    rememberBlooms(v);
     return v;
   }
 
@@ -1324,6 +1425,24 @@ struct Harvester::Impl {
       setPhase("close_view");
       if (view > 0) ++st.reobservations;
       cv = closeView(p, side, view, a, &why);
+      if (!cv && why == "no_ik" && opt.bloomMemory) {
+        // Every close view collides with remembered blooms (or the way there): once more with
+        // them out of the scene (measured: 3 ripe flowers of the default world lost as no_ik).
+        const planner::ScenePtr withBlooms = scene;
+        planner::ScenePtr without = scene;
+        for (std::size_t i = 0; i < blooms.size(); ++i)
+          if (without->findObject(bloomName(i))) without = without->withoutObject(bloomName(i));
+        if (without != withBlooms) {
+          log::debug("harvest: " + a.label + " close view: no pose clear of the remembered blooms");
+          const std::size_t known = blooms.size();
+          setScene(without);
+          cv = closeView(p, side, view, a, &why);
+          planner::ScenePtr back = withBlooms;  // plus the blooms this view saw first
+          for (std::size_t i = known; i < blooms.size(); ++i)
+            back = back->withObject(bloomObject(i));
+          setScene(back);
+        }
+      }
       if (!cv) continue;
       // New flowers of this plant seen on the way are queued.
       for (std::size_t i = 0; i < cv->view.detections.size(); ++i) {
@@ -1458,8 +1577,11 @@ struct Harvester::Impl {
     bool anyIk = false;
     const Eigen::VectorXd qNow = armOf(s0);
     const Vec3 u = (cut - shoulder).normalized();
+    // The target: its perceived sphere and the remembered bloom(s) where the close view saw it.
+    std::vector<std::string> targetObjects = bloomsNear(a.p_Map_Flower, kBloomMerge);
+    if (scene->findObject(object)) targetObjects.push_back(object);
     planner::AllowedCollisions targetOnly;
-    if (scene->findObject(object)) targetOnly = planner::graspAllowedCollisions(*scene, {object});
+    if (!targetObjects.empty()) targetOnly = planner::graspAllowedCollisions(*scene, targetObjects);
     planner::AllowedCollisions targetLeaves = targetOnly;
     for (const auto& e : leaves.entries())
       targetLeaves.allow(e.first, e.second);
@@ -1467,8 +1589,10 @@ struct Harvester::Impl {
     // surface, larger than the blooms; a brushed bloom yields like a leaf).
     planner::AllowedCollisions targetLeavesFlowers = targetLeaves;
     targetLeavesFlowers.allowPrefix("*", "perceived/");
+    allowBloomsBesideTheJaws(targetLeavesFlowers);
     planner::AllowedCollisions leavesFlowers = leaves;
     leavesFlowers.allowPrefix("*", "perceived/");
+    allowBloomsBesideTheJaws(leavesFlowers);
     const planner::AllowedCollisions* passAllowed[] = {&targetOnly, &targetLeaves,
                                                        &targetLeavesFlowers};
     const planner::AllowedCollisions* moveAllowed[] = {&none, &leaves, &leavesFlowers};
@@ -1536,8 +1660,7 @@ struct Harvester::Impl {
     }
     if (pres.empty()) return anyIk ? "plan_failed" : "no_ik";
     robot.gripper().open();
-    planner::AllowedCollisions target;
-    if (scene->findObject(object)) target = planner::graspAllowedCollisions(*scene, {object});
+    const planner::AllowedCollisions& target = targetOnly;
     // Candidates whose straight approach is blocked (stem, tub, other flowers) are dropped
     // before the arm moves: checked from the candidate's pre-grasp.
     // Among the clear ones, those whose line touches nothing come first, then those brushing
@@ -1614,6 +1737,7 @@ struct Harvester::Impl {
       return "grasp_missed";
     }
     removeObject(object);  // in the jaws now: no longer an obstacle
+    forgetBloomsNear(a.p_Map_Flower, kBloomMerge);
     // 5. Cut (retried once).
     setPhase("cut");
     bool cutOk = false;
@@ -1810,12 +1934,14 @@ struct Harvester::Impl {
       // Two straight moves through a via when that is faster than a sampled path would be.
       if (auto v = viaMove(s0, cands, none, 250)) {
         const double t0 = robot.clock().now();
+        moveKind = "via";
         if (moveToJoints(v->first, {}, planningMs).empty() &&
-            moveToJoints(cands[v->second].second, {}, planningMs).empty()) {
+            (moveKind = "via", moveToJoints(cands[v->second].second, {}, planningMs).empty())) {
           log::debug("harvest: box reached through a via in " +
                      std::to_string(robot.clock().now() - t0) + " s");
           return "";
         }
+        moveKind.clear();  // (a leg's plan failed: nothing executed with that tag)
       }
     }
     if (!best && !cands.empty()) best = cands.front().second;
@@ -1884,6 +2010,12 @@ void Harvester::safeState() {
 }
 HarvestStats Harvester::stats() const {
   return impl_->st;
+}
+std::vector<Vec3> Harvester::rememberedBlooms() const {
+  std::vector<Vec3> out;
+  for (const auto& b : impl_->blooms)
+    if (!b.gone) out.push_back(b.p);
+  return out;
 }
 
 }  // namespace fiore::coordinator

@@ -113,6 +113,15 @@ struct HarvestOptions {
   // the arm is already in (a blade left on the stem after a failed cut: before, every later
   // plan of that flower failed with the start state in collision).
   bool leaveStemContact = true;
+  // Session 8: every bloom the camera has seen (survey, sweep and close views; any plant, any
+  // type, ripe or not), merged across views in map frame, is a bloomRadius sphere
+  // ("bloom/<n>") in the planner's scene while within reach, until it is cut. Before, only the
+  // current plant's ripe candidates were ("perceived/<n>"): the moves to close views, pre-grasps,
+  // the box and home swept through the neighbours' and the unripe blooms and tore them off.
+  // Like the perceived targets they are passable only on the last pass of an approach search
+  // and on the last re-plan of a joint move (FIORE_HARVEST_BLOOM_MEMORY=0|1 overrides).
+  bool bloomMemory = false;
+  double bloomRadius = 0.04;  // m, about the visible surface's centre (in (0, 0.1])
 };
 
 struct FlowerAttempt {
@@ -194,6 +203,10 @@ class Harvester {
   void safeState();
 
   HarvestStats stats() const;
+
+  // Session 8 (HarvestOptions::bloomMemory): the blooms perceived so far and still on their
+  // plants as far as the harvester knows (map frame; empty with the option off).
+  std::vector<Vec3> rememberedBlooms() const;
 
  private:
   struct Impl;

@@ -129,6 +129,12 @@ struct Outcome {
   double armMovedRad = 0;  // largest joint change over the harvest call
   int torn = 0;            // flowers torn off their plants (twin ground truth)
   int tornUntargeted = 0;  // of those, flowers no attempt was aimed at
+  // HarvestOptions::bloomMemory: the blooms remembered after the survey and after the harvest,
+  // and the flowers torn off whose true (hanging) centre is within 0.06 m of one of them and
+  // that no attempt aimed at: blooms the harvester knew and knocked off anyway.
+  std::vector<Vec3> remembered, rememberedEnd;
+  int tornRemembered = 0;
+  std::vector<std::string> tornIds;
 };
 
 struct RunConfig {
@@ -206,6 +212,7 @@ Outcome run(const RunConfig& rc) {
   tw.advance(0.1);
   if (rc.survey) {
     o.survey = h.survey(stop->plantId, stop->side);
+    o.remembered = h.rememberedBlooms();
     for (const auto& f : world.data.truth.flowers) {
       if (f.plantId != stop->plantId || !f.ripe || f.aisle != stop->aisle) continue;
       for (const Vec3& c : o.survey.p_Map_Candidates)
@@ -253,6 +260,7 @@ Outcome run(const RunConfig& rc) {
       o.armMovedRad = std::max(o.armMovedRad, std::abs(js.positions[i] - jsBefore.positions[i]));
   }
   o.armSeconds = tw.time() - t0;
+  o.rememberedEnd = h.rememberedBlooms();
   for (const auto& a : o.attemptsList) {
     const worlds::FlowerTruth* best = nullptr;
     for (const auto& f : world.data.truth.flowers)
@@ -289,6 +297,12 @@ Outcome run(const RunConfig& rc) {
       for (const auto& a : o.attemptsList)
         targeted = targeted || (a.p_Map_Flower - f.center).norm() < 0.06;
       o.tornUntargeted += !targeted;
+      bool remembered = false;
+      for (const auto* list : {&o.remembered, &o.rememberedEnd})
+        for (const Vec3& b : *list)
+          remembered = remembered || (b - f.center).norm() < 0.06;
+      o.tornRemembered += remembered && !targeted;
+      o.tornIds.push_back(f.id);
       std::printf("  torn %s %s at t=%.2f (%s, peak %.1f N %.2f N m)\n", f.id.c_str(),
                   f.plantId.c_str(), s.tornAt, targeted ? "targeted" : "not targeted",
                   s.maxPeduncleForce, s.maxPeduncleTorque);
@@ -435,6 +449,49 @@ TEST(HarvestScenario, SameSeedRepeatsTheHarvest) {
   std::printf("seed 5: arm %.3f s, %d in box; seed 6: arm %.3f s, %d in box\n", a.armSeconds,
               a.ripeInBox, c.armSeconds, c.ripeInBox);
   EXPECT_EQ(c.wrongInBox, 0);
+}
+
+// Session 8 (HarvestOptions::bloomMemory): every bloom the camera saw, of any plant and ripe or
+// not, is an obstacle of the arm's moves until it is cut. Judged by the twin's ground truth:
+// the survey's ripe candidates are among the remembered blooms, which are more than those (the
+// unripe blooms too), no bloom remembered within 6 cm of its true centre is knocked off unless
+// an attempt aimed at it, and at most one bloom no attempt aimed at tears off (OMPL seed 7:
+// without the memory, FIORE_HARVEST_BLOOM_MEMORY=0, two tore, the unripe f2 and f3, and this test
+// fails; with it f3 only, which the survey put 82 mm from its centre). Zero wrongly picked and
+// the ripe harvest (2 of 3 either way) stay.
+TEST(HarvestScenario, RememberedBloomsAreNotKnockedOff) {
+  RunConfig rc;
+  rc.seed = 23;
+  rc.options.bloomMemory = true;
+  const Outcome o = run(rc);
+  expectWellFormed(o);
+  const worlds::LoadedWorld& world = smallWorld(rc.seed);
+  ASSERT_GT(o.remembered.size(), o.survey.p_Map_Candidates.size());
+  ASSERT_GE(o.rememberedEnd.size(), o.remembered.size() - static_cast<std::size_t>(o.harvested));
+  int real = 0;
+  for (const Vec3& b : o.remembered) {
+    const worlds::FlowerTruth* best = nullptr;
+    for (const auto& f : world.data.truth.flowers)
+      if (!best || (f.center - b).norm() < (best->center - b).norm()) best = &f;
+    ASSERT_NE(best, nullptr);
+    const double d = (best->center - b).norm();
+    real += d < 0.08;
+    std::printf("  remembered (%.3f %.3f %.3f): %s %.0f mm off\n", b.x(), b.y(), b.z(),
+                best->id.c_str(), 1000 * d);
+  }
+  std::printf(
+      "remembered %zu blooms after the survey (%d near a true flower), %zu after the "
+      "harvest, %zu candidates; torn %d, not targeted %d, of those remembered %d\n",
+      o.remembered.size(), real, o.rememberedEnd.size(), o.survey.p_Map_Candidates.size(), o.torn,
+      o.tornUntargeted, o.tornRemembered);
+  // The survey's ripe candidates are among them, plus blooms that are no target.
+  EXPECT_GT(real, static_cast<int>(o.survey.p_Map_Candidates.size()) - 1);
+  // No bloom the harvester knew where it was is knocked off (the twin's status).
+  EXPECT_EQ(o.tornRemembered, 0);
+  EXPECT_LE(o.tornUntargeted, 1);
+  EXPECT_EQ(o.wrongInBox, 0);
+  ASSERT_GE(o.ripe, 1);
+  EXPECT_GE(o.ripeInBox * 3, o.ripe);
 }
 
 TEST(HarvestScenario, SurveyFromTheStopFindsThePlantsFlowers) {
@@ -639,8 +696,11 @@ TEST(HarvestScenario, RejectsBadChoiceArguments) {
 TEST(HarvestScenario, RejectsBadGraspOptions) {
   IdleRig rig;
   auto& [R, world, known, tw, robot, estimate] = rig;
-  for (int k = 0; k < 9; ++k) {
+  for (int k = 0; k < 12; ++k) {
     HarvestOptions o;
+    if (k == 9) o.bloomRadius = 0.0;
+    if (k == 10) o.bloomRadius = 0.5;
+    if (k == 11) o.bloomRadius = std::numeric_limits<double>::quiet_NaN();
     if (k == 7) o.planningChecks = -1;
     if (k == 8) o.forcedSafeStatePlanFailures = -1;
     if (k == 0) o.preGraspCandidates = 0;
@@ -655,6 +715,8 @@ TEST(HarvestScenario, RejectsBadGraspOptions) {
   HarvestOptions ok;
   ok.graspDepth = -0.01;
   ok.preGraspCandidates = 1;
+  ok.bloomMemory = true;
+  ok.bloomRadius = 0.1;
   EXPECT_NO_THROW(Harvester(robot, R, known, ok, estimate));
 }
 
@@ -674,8 +736,8 @@ TEST(HarvestScenario, RejectsMalformedEnvironmentOverrides) {
         Case{"FIORE_HARVEST_PLANNING_TIME", "0", "2.5"},
         Case{"FIORE_HARVEST_PLANNING_TIME", "fast", "30"},
         Case{"FIORE_HARVEST_FAST_HOME", "yes", "0"}, Case{"FIORE_HARVEST_FAST_PRE_GRASP", "2", "1"},
-        Case{"FIORE_HARVEST_LEAVE_STEM", "", "1"},
-        Case{"FIORE_HARVEST_SPHERE_CHECKER", "on", "0"}}) {
+        Case{"FIORE_HARVEST_LEAVE_STEM", "", "1"}, Case{"FIORE_HARVEST_SPHERE_CHECKER", "on", "0"},
+        Case{"FIORE_HARVEST_BLOOM_MEMORY", "true", "1"}}) {
     const char* before = std::getenv(c.name);
     const std::string saved = before ? before : "";
     setenv(c.name, c.bad, 1);
