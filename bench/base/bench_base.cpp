@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <ctime>
 #include <memory>
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
@@ -46,6 +47,16 @@ double timeMs(F&& f) {
   const auto t0 = Clock::now();
   f();
   return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
+
+// Thread CPU time of f (ms): next to the wall time it tells preemption from work.
+template <typename F>
+double cpuMs(F&& f) {
+  timespec t0{}, t1{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t0);
+  f();
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t1);
+  return (t1.tv_sec - t0.tv_sec) * 1e3 + (t1.tv_nsec - t0.tv_nsec) * 1e-6;
 }
 
 worlds::GreenhouseSpec bigSpec() {
@@ -125,7 +136,8 @@ void run(const std::string& label, const worlds::WorldData& world, int builds, i
     const Vec2 q(ux(rng), uy(rng));
     if (rm->checkPoint(q).empty()) pts.push_back(q);
   }
-  std::vector<double> tq, tr, ta, ts;
+  std::vector<double> tq, tr, ta, ts, tqc, tnf;
+  int preempted = 0;  // full plans over 1 ms wall, under 1 ms thread CPU
   int failures = 0;
   double lengthSum = 0;
   for (int k = 0; k < queries; ++k) {
@@ -137,7 +149,13 @@ void run(const std::string& label, const worlds::WorldData& world, int builds, i
       raw.checkFootprint = false;
       tr.push_back(timeMs([&] { rm->plan(a, b, raw); }));
       BasePath p;
-      tq.push_back(timeMs([&] { p = rm->plan(a, b); }));
+      double cpu = 0;
+      tq.push_back(timeMs([&] { cpu = cpuMs([&] { p = rm->plan(a, b); }); }));
+      tqc.push_back(cpu);
+      if (tq.back() >= 1.0 && cpu < 1.0) ++preempted;
+      PlanOptions nf;  // the default smoothing without the footprint checks
+      nf.checkFootprint = false;
+      tnf.push_back(cpuMs([&] { rm->plan(a, b, nf); }));
       lengthSum += p.length;
       PlanOptions sc2;
       sc2.smoothing = Smoothing::kShortcut;
@@ -148,19 +166,27 @@ void run(const std::string& label, const worlds::WorldData& world, int builds, i
       ++failures;  // e.g. a footprint that does not fit next to a corner
     }
   }
-  const Stats q = stats(tq), r = stats(tr), a = stats(ta), s = stats(ts);
+  const Stats q = stats(tq), r = stats(tr), a = stats(ta), s = stats(ts), qc = stats(tqc),
+              nfc = stats(tnf);
   std::printf("query (%d random start/goal pairs, %d rejected, mean path %.1f m):\n", queries,
               failures, lengthSum / std::max<std::size_t>(1, tq.size()));
   std::printf(
       "  full plan, moving average + footprint check: median %.3f ms, p95 %.3f ms, max %.3f ms\n",
       q.median, q.p95, q.max);
+  std::printf(
+      "  full plan, thread CPU:                       median %.3f ms, p95 %.3f ms, max %.3f ms "
+      "(%d of %zu over 1 ms wall, under 1 ms CPU: preempted)\n",
+      qc.median, qc.p95, qc.max, preempted, tq.size());
+  std::printf("  same without footprint checks, thread CPU:   median %.3f ms, p95 %.3f ms\n",
+              nfc.median, nfc.p95);
   std::printf("  full plan, shortcut smoothing:               median %.3f ms, p95 %.3f ms\n",
               s.median, s.p95);
   std::printf("  retraction + A* + assembly, no smoothing:    median %.3f ms, p95 %.3f ms\n",
               r.median, r.p95);
   std::printf("  A* between anchors only:                     median %.4f ms, p95 %.4f ms\n",
               a.median, a.p95);
-  std::printf("  query goal < 1 ms (full plan p95): %s\n", q.p95 < 1.0 ? "met" : "NOT met");
+  std::printf("  query goal < 1 ms (full plan p95): %s wall, %s thread CPU\n",
+              q.p95 < 1.0 ? "met" : "NOT met", qc.p95 < 1.0 ? "met" : "NOT met");
   std::vector<double> tstop;
   std::vector<PlantStop> stops;
   tstop.push_back(timeMs([&] { stops = plantStopPoints(*rm, world, {0.22, false}); }));
