@@ -161,6 +161,8 @@ RunOutcome executeMission(const RunOptions& in) {
       if (config.contains("pair_plants_within"))
         cfg.pairPlantsWithin = config["pair_plants_within"].get<double>();
       if (config.contains("retry_shifted")) cfg.retryShifted = config["retry_shifted"].get<bool>();
+      if (config.contains("approach_stand_off"))
+        cfg.approachStandOff = config["approach_stand_off"].get<double>();
     } catch (const json::exception& e) {
       throw Error(ErrorCode::kParseError, journalPath, "mission config",
                   std::string("cannot read the first session's settings: ") + e.what());
@@ -192,6 +194,7 @@ RunOutcome executeMission(const RunOptions& in) {
     if (cfg.lowBattery) config["low_battery"] = *cfg.lowBattery;
     if (cfg.pairPlantsWithin) config["pair_plants_within"] = *cfg.pairPlantsWithin;
     if (cfg.retryShifted) config["retry_shifted"] = *cfg.retryShifted;
+    if (cfg.approachStandOff) config["approach_stand_off"] = *cfg.approachStandOff;
   }
 
   const robots::RobotDescription robot = robots::loadRobotDescription();
@@ -250,6 +253,7 @@ RunOutcome executeMission(const RunOptions& in) {
   if (cfg.lowBattery) mo.lowBattery = *cfg.lowBattery;
   if (cfg.pairPlantsWithin) mo.pairPlantsWithin = *cfg.pairPlantsWithin;
   if (cfg.retryShifted) mo.retryShifted = *cfg.retryShifted;
+  if (cfg.approachStandOff) mo.approachStandOff = *cfg.approachStandOff;
   mo.harvest.forcedPlannerTimeouts = faults.plannerTimeouts;
   mo.harvest.seed = static_cast<unsigned>(seed);
   const std::string overlayDir = (fs::path(o.outDir) / "overlays").string();

@@ -198,10 +198,12 @@ MissionConfig parseMissionConfigText(const std::string& text, const std::string&
     } else if (k == "retry_shifted") {
       if (!v.is_boolean()) bad(k, "must be true or false");
       c.retryShifted = v.get<bool>();
+    } else if (k == "approach_stand_off") {
+      c.approachStandOff = number(v, k, 0.02, 0.5);
     } else {
       bad(k,
           "unknown key (known: faults, max_plants, battery, low_battery, seed, "
-          "pair_plants_within, retry_shifted)");
+          "pair_plants_within, retry_shifted, approach_stand_off)");
     }
   }
   return c;

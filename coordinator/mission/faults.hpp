@@ -67,7 +67,8 @@ FaultPlan parseFaults(const std::vector<std::string>& texts, const std::string& 
 //   "low_battery": 0.25,                                       // state of charge reserve
 //   "seed": 7,
 //   "pair_plants_within": 0.6,   // MissionOptions::pairPlantsWithin (0: one stop per plant)
-//   "retry_shifted": true        // MissionOptions::retryShifted
+//   "retry_shifted": true,       // MissionOptions::retryShifted
+//   "approach_stand_off": 0.10   // MissionOptions::approachStandOff, m in [0.02, 0.5]
 // }
 // Every key is optional; unknown keys are errors (named with the known ones).
 struct MissionConfig {
@@ -80,6 +81,7 @@ struct MissionConfig {
   std::optional<std::uint64_t> seed;
   std::optional<double> pairPlantsWithin;  // m, [0, 2]
   std::optional<bool> retryShifted;
+  std::optional<double> approachStandOff;  // m, [0.02, 0.5]
 };
 // Throws kFileNotFound, kParseError (malformed JSON) or kInvalidArgument (a bad field).
 MissionConfig parseMissionConfigFile(const std::string& path);

@@ -135,14 +135,14 @@ struct Mission::Impl {
     if (!(opt.controlPeriod > 0 && opt.laserPeriod > 0 && opt.posePeriod > 0 &&
           opt.approachSpeed > 0 && opt.positionTolerance > 0 && opt.approachTolerance > 0 &&
           opt.stowedTolerance > 0 && std::isfinite(opt.stowedTolerance) &&
-          opt.pairPlantsWithin >= 0 && opt.retryMinShift > 0 &&
-          opt.retryMaxShift >= opt.retryMinShift && opt.retryRadius > 0 && opt.retryRadius <= 1 &&
-          opt.maxLegAttempts >= 1 && opt.turnRateFraction > 0 && opt.turnRateFraction <= 1 &&
-          opt.lowBattery >= 0 && opt.lowBattery < opt.resumeBattery && opt.resumeBattery <= 1 &&
-          opt.batterySafety >= 1 && opt.maxPlants >= 0))
+          opt.approachStandOff >= 0 && opt.approachStandOff <= 1 && opt.pairPlantsWithin >= 0 &&
+          opt.retryMinShift > 0 && opt.retryMaxShift >= opt.retryMinShift && opt.retryRadius > 0 &&
+          opt.retryRadius <= 1 && opt.maxLegAttempts >= 1 && opt.turnRateFraction > 0 &&
+          opt.turnRateFraction <= 1 && opt.lowBattery >= 0 && opt.lowBattery < opt.resumeBattery &&
+          opt.resumeBattery <= 1 && opt.batterySafety >= 1 && opt.maxPlants >= 0))
       throw Error(ErrorCode::kInvalidArgument, "mission", "options",
                   "periods, speeds and tolerances (stowedTolerance too) must be > 0, "
-                  "pairPlantsWithin >= 0, "
+                  "0 <= approachStandOff <= 1, pairPlantsWithin >= 0, "
                   "0 < retryMinShift <= retryMaxShift, 0 < retryRadius <= 1, maxLegAttempts >= 1, "
                   "0 < turnRateFraction <= 1, "
                   "0 <= lowBattery < resumeBattery <= 1, batterySafety >= 1, maxPlants >= 0");
@@ -1012,7 +1012,10 @@ struct Mission::Impl {
     std::vector<Vec2> back;
     const int refusalsBefore = interlockRefusals;
     try {
-      const planner::LateralApproach la = planner::lateralApproach(map, footprint, start, s.side);
+      planner::LateralApproachOptions lo;
+      lo.standOff = opt.approachStandOff;
+      const planner::LateralApproach la =
+          planner::lateralApproach(map, footprint, start, s.side, lo);
       std::vector<Vec2> pts{start.position(), la.X_MapApproach.position()};
       const FollowResult r = follow(pts, s.X_MapStop.theta, opt.approachSpeed, false, nullptr,
                                     "approach", opt.approachTolerance);

@@ -83,6 +83,12 @@ struct MissionOptions {
   // m: arrival tolerance of the lateral approach, the retreat and the leg from the bed side
   // (where the base ends there only sets where the arm works from, read from the estimate).
   double approachTolerance = 0.05;
+  // m kept between the platform side and the tub at the end of the lateral approach
+  // (planner::LateralApproachOptions::standOff; the canopy is passable). Config key
+  // "approach_stand_off". Session 8: 0.20 instead of the planner's 0.10 (full missions, default
+  // world and seeds 1, 2: 201 instead of 191 of 272 ripe in the box, 0 wrong, fewer flowers
+  // knocked off; docs/MISSION.md).
+  double approachStandOff = 0.20;
   // ---- safety interlock
   // rad: before any base motion (every roadmap leg, approach, retreat, turn, escape) each
   // measured arm joint must be within this of the SRDF "home" state; else the mission calls

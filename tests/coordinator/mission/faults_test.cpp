@@ -203,6 +203,13 @@ TEST(MissionConfig, ParsesAndRejects) {
             ErrorCode::kInvalidArgument);
   EXPECT_EQ(codeOf([] { parseMissionConfigText(R"({"retry_shifted": 1})", "x.json"); }),
             ErrorCode::kInvalidArgument);
+  EXPECT_DOUBLE_EQ(
+      *parseMissionConfigText(R"({"approach_stand_off": 0.2})", "s.json").approachStandOff, 0.2);
+  EXPECT_FALSE(parseMissionConfigText("{}", "empty").approachStandOff.has_value());
+  for (const char* bad : {R"({"approach_stand_off": 0.01})", R"({"approach_stand_off": 0.51})",
+                          R"({"approach_stand_off": "0.2"})", R"({"approach_stand_off": null})"})
+    EXPECT_EQ(codeOf([bad] { parseMissionConfigText(bad, "x.json"); }), ErrorCode::kInvalidArgument)
+        << bad;
   EXPECT_EQ(codeOf([] { parseMissionConfigText("[1, 2]", "x.json"); }),
             ErrorCode::kInvalidArgument);
   EXPECT_EQ(codeOf([] { parseMissionConfigFile("/nonexistent/fiore_mission.json"); }),

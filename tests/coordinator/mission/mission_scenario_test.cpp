@@ -16,6 +16,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <optional>
@@ -24,6 +25,9 @@
 #include <thread>
 
 #include "coordinator/journal/journal.hpp"
+#include "planner/base/base_types.hpp"
+#include "planner/base/stops.hpp"
+#include "robots/robot_description.hpp"
 #include "tests/coordinator/mission/journal_poll.hpp"
 #include "worlds/spec.hpp"
 #include "worlds/world.hpp"
@@ -373,10 +377,15 @@ TEST(MissionScenario, BlockedAisleIsDetectedAndReplanned) {
   EXPECT_GT(checked, 10);
 }
 
+// This run also takes the lateral approach's stand-off from its config (0.30 m instead of the
+// default 0.20 m): wherever the base harvests from, the twin's true platform rectangle lies
+// that far from the nearest tub, less the approach's overshoot (measured 4-5 cm on the default
+// greenhouse; with 0.20 the same check read 0.152 m, with 0.10 0.058 m, and fails).
 TEST(MissionScenario, LowBatteryReturnsToChargeAndResumes) {
   const fs::path cfg = scratch() / "battery.json";
+  constexpr double kStandOff = 0.30;
   std::ofstream(cfg) << R"({"battery": {"capacity_wh": 20.0, "initial_state_of_charge": 0.30},
-                            "low_battery": 0.25})";
+                            "low_battery": 0.25, "approach_stand_off": 0.30})";
   const MissionRun& r = runMission("battery", {"--config", cfg.string(), "--max-plants", "2"});
   expectEndedAtDock(r);
   expectSound(r);
@@ -384,6 +393,40 @@ TEST(MissionScenario, LowBatteryReturnsToChargeAndResumes) {
   EXPECT_GE(eventsNamed(r, "charged"), 1);
   EXPECT_GE(eventsNamed(r, "resume_after_charge"), 1);
   EXPECT_EQ(r.report["plants"]["visited"], 2);
+
+  // The stand-off, against the twin's truth: every true pose between a "harvest" event and the
+  // stop's next "retreat" (the base stands still while the arm works).
+  const planner::PlatformFootprint footprint = planner::footprintOf(robots::loadRobotDescription());
+  const worlds::FloorMap map = worlds::loadWorld(worldDir().string()).data.floorMap;
+  auto tubDistance = [&](const Pose2D& X) {
+    double d = std::numeric_limits<double>::infinity();
+    for (const auto& o : map.obstacles)
+      if (o.kind == "tub")
+        d = std::min(d, planner::polygonDistance(footprint.corners({X.x, X.y, X.yaw}), o.vertices));
+    return d;
+  };
+  auto j = openJournal(r);
+  const auto id = j.missions().back().id;
+  const auto events = j.events(id);
+  const auto poses = j.poses(id);
+  int checked = 0;
+  for (std::size_t k = 0; k < events.size(); ++k) {
+    if (events[k].state != "harvest") continue;
+    double until = std::numeric_limits<double>::infinity();
+    for (std::size_t m = k + 1; m < events.size(); ++m)
+      if (events[m].state == "retreat" || events[m].state == "drive_to_stop") {
+        until = events[m].simTime;
+        break;
+      }
+    for (const auto& p : poses) {
+      if (!p.hasTruth || p.simTime < events[k].simTime || p.simTime > until) continue;
+      const double d = tubDistance(p.truth);
+      EXPECT_GT(d, kStandOff - 0.06) << "t = " << p.simTime;
+      EXPECT_LT(d, kStandOff + 0.01) << "t = " << p.simTime;
+      ++checked;
+    }
+  }
+  EXPECT_GT(checked, 0) << "no pose journaled while harvesting";
 }
 
 TEST(MissionScenario, BadInputIsAClearError) {
