@@ -14,6 +14,7 @@
 #include "planner/moveit/chain_sphere_checker.hpp"
 #include "planner/moveit/moveit_io.hpp"
 #include "planner/moveit/sphere_rrt.hpp"
+#include "tests/planner/moveit/mesh_sampling.hpp"
 
 namespace fs = std::filesystem;
 using namespace fiore;
@@ -93,6 +94,14 @@ struct Exact {
       state.q[R.qIndices()[k]] = q[k];
     return ws->inCollision(state, qo);
   }
+  // -1 if the straight edge a -> b is free at every step of at most `step` (rad), else the index
+  // of the first colliding step.
+  int firstCollidingStep(const Eigen::VectorXd& a, const Eigen::VectorXd& b, double step) {
+    const int steps = std::max(1, static_cast<int>(std::ceil((b - a).norm() / step)));
+    for (int s = 0; s <= steps; ++s)
+      if (collides(a + (b - a) * (static_cast<double>(s) / steps))) return s;
+    return -1;
+  }
   CheckerPtr checker;
   std::unique_ptr<CollisionWorkspace> ws;
   AllowedMatrix acm;
@@ -156,7 +165,6 @@ TEST(ChainSpheres, CoversEncloseSampledMeshSurfaces) {
   const SphereRobot& R = *pandaSpheres();
   const Model& m = *panda().model;
   std::mt19937_64 rng(7);
-  std::uniform_real_distribution<double> u(0, 1);
   int links = 0;
   for (std::size_t li = 0; li < m.links.size(); ++li) {
     if (m.links[li].collisions.empty()) continue;
@@ -167,15 +175,8 @@ TEST(ChainSpheres, CoversEncloseSampledMeshSurfaces) {
       ASSERT_TRUE(g.shape.mesh) << m.links[li].name;
       const TriangleMesh& mesh = *g.shape.mesh;
       for (int s = 0; s < 3000; ++s) {
-        const auto& t = mesh.triangles[rng() % mesh.triangles.size()];
-        double a = u(rng), b = u(rng);
-        if (a + b > 1) {
-          a = 1 - a;
-          b = 1 - b;
-        }
         const Vec3 p =
-            g.X_LinkGeom * (mesh.vertices[t[0]] + a * (mesh.vertices[t[1]] - mesh.vertices[t[0]]) +
-                            b * (mesh.vertices[t[2]] - mesh.vertices[t[0]]));
+            g.X_LinkGeom * test::pointOnRandomTriangle(mesh.vertices, mesh.triangles, rng);
         bool inside = false;
         for (const Sphere& sp : spheres)
           inside = inside || (p - sp.center).norm() <= sp.radius + 1e-9;
@@ -196,7 +197,6 @@ TEST(ChainSpheres, ConvexPiecesEncloseTheNonConvexLink) {
   const SphereRobot& R = *pandaSpheres();
   const Model& m = *panda().model;
   std::mt19937_64 rng(6);
-  std::uniform_real_distribution<double> u(0, 1);
   int withPieces = 0;
   for (std::size_t li = 0; li < m.links.size(); ++li) {
     const auto pieces = R.hullPieces(static_cast<int>(li));
@@ -210,47 +210,17 @@ TEST(ChainSpheres, ConvexPiecesEncloseTheNonConvexLink) {
     EXPECT_EQ(m.links[li].name, "panda_link6");
     EXPECT_GT(R.hullConcavity(static_cast<int>(li)), 1e-3);
     EXPECT_LE(static_cast<int>(pieces.size()), R.options().hullMaxPieces);
-    std::vector<std::vector<double>> px(pieces.size()), py(pieces.size()), pz(pieces.size());
-    for (std::size_t k = 0; k < pieces.size(); ++k) {
-      ASSERT_FALSE(pieces[k].empty());
-      for (const Vec3& p : pieces[k]) {
-        px[k].push_back(p.x());
-        py[k].push_back(p.y());
-        pz[k].push_back(p.z());
-      }
-    }
-    auto distToPieces = [&](const Vec3& p) {
-      ConvexShape pt;
-      pt.t = p;
-      const double zero = 0;
-      pt.px = pt.py = pt.pz = &zero;
-      pt.count = 1;
-      double best = 1e300;
-      for (std::size_t k = 0; k < pieces.size(); ++k) {
-        ConvexShape h;
-        h.px = px[k].data();
-        h.py = py[k].data();
-        h.pz = pz[k].data();
-        h.count = static_cast<int>(px[k].size());
-        best = std::min(best, convexDistance(h, pt).lower);
-      }
-      return best;
-    };
+    for (const auto& piece : pieces)
+      ASSERT_FALSE(piece.empty());
+    auto distToPieces = [&](const Vec3& p) { return test::distanceToHulls(pieces, p); };
     for (const Geometry& g : m.links[li].collisions) {
       ASSERT_TRUE(g.shape.mesh);
       const TriangleMesh& mesh = *g.shape.mesh;
       for (const Vec3& v : mesh.vertices)
         ASSERT_LE(distToPieces(g.X_LinkGeom * v), 1e-9) << "vertex " << v.transpose();
       for (int s = 0; s < 2000; ++s) {
-        const auto& t = mesh.triangles[rng() % mesh.triangles.size()];
-        double a = u(rng), b = u(rng);
-        if (a + b > 1) {
-          a = 1 - a;
-          b = 1 - b;
-        }
         const Vec3 p =
-            g.X_LinkGeom * (mesh.vertices[t[0]] + a * (mesh.vertices[t[1]] - mesh.vertices[t[0]]) +
-                            b * (mesh.vertices[t[2]] - mesh.vertices[t[0]]));
+            g.X_LinkGeom * test::pointOnRandomTriangle(mesh.vertices, mesh.triangles, rng);
         ASSERT_LE(distToPieces(p), 1e-9) << "surface point " << p.transpose();
       }
     }
@@ -430,12 +400,8 @@ TEST(SphereRrt, PlansTheFixtureAndThePathRechecksWithFcl) {
     EXPECT_LE((r.path.back() - f.goal).norm(), 1e-12);
     EXPECT_LE(r.length, r.initial_length + 1e-9);
     EXPECT_GT(r.state_checks, 0);
-    for (std::size_t i = 0; i + 1 < r.path.size(); ++i) {
-      const Eigen::VectorXd &a = r.path[i], &b = r.path[i + 1];
-      const int steps = std::max(1, static_cast<int>(std::ceil((b - a).norm() / 2e-3)));
-      for (int s = 0; s <= steps; ++s)
-        ASSERT_FALSE(exact.collides(a + (b - a) * (static_cast<double>(s) / steps)));
-    }
+    for (std::size_t i = 0; i + 1 < r.path.size(); ++i)
+      ASSERT_EQ(exact.firstCollidingStep(r.path[i], r.path[i + 1], 2e-3), -1) << "segment " << i;
   }
 }
 
@@ -500,13 +466,9 @@ TEST(SphereRrt, PocketGoalIsEscaped) {
     ++solved;
     EXPECT_GT(r.scaled_nodes, 0) << "solved without the pocket escape";
     EXPECT_LE((r.path.back() - f.goal).norm(), 1e-12);
-    for (std::size_t i = 0; i + 1 < r.path.size(); ++i) {
-      const Eigen::VectorXd &a = r.path[i], &b = r.path[i + 1];
-      const int steps = std::max(1, static_cast<int>(std::ceil((b - a).norm() / 2e-3)));
-      for (int s = 0; s <= steps; ++s)
-        ASSERT_FALSE(exact.collides(a + (b - a) * (static_cast<double>(s) / steps)))
-            << "seed " << seed << " segment " << i;
-    }
+    for (std::size_t i = 0; i + 1 < r.path.size(); ++i)
+      ASSERT_EQ(exact.firstCollidingStep(r.path[i], r.path[i + 1], 2e-3), -1)
+          << "seed " << seed << " segment " << i;
   }
   EXPECT_EQ(solved, 2);
 }
@@ -858,11 +820,7 @@ TEST(ChainSpheres, EdgeGroupsAgreeWithPlainSamples) {
     blocked += !g;
     if (g && dense < 20) {
       ++dense;
-      const int steps = std::max(1, static_cast<int>(std::ceil((b - a).norm() / 1e-3)));
-      for (int s = 0; s <= steps; ++s) {
-        ASSERT_FALSE(exact.collides(a + (b - a) * (static_cast<double>(s) / steps)))
-            << "grouped edge " << i << " collides at " << s << "/" << steps;
-      }
+      ASSERT_EQ(exact.firstCollidingStep(a, b, 1e-3), -1) << "grouped edge " << i << " collides";
     }
   }
   std::printf(

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "planner/moveit/convex_distance.hpp"
+#include "tests/planner/moveit/mesh_sampling.hpp"
 
 using namespace fiore;
 using namespace fiore::planner::moveit;
@@ -320,7 +321,6 @@ TEST(ConvexPieces, ConcavityOfVoxelShapes) {
 // and a convex shape stays one piece.
 TEST(ConvexPieces, PiecesPartitionAndEncloseTheSurface) {
   std::mt19937_64 rng(11);
-  std::uniform_real_distribution<double> u(0, 1);
   const VoxelMesh cube = voxelSurface({{0, 0, 0}});
   EXPECT_EQ(splitIntoConvexPieces(cube.v, cube.t, 1e-6, 16).size(), 1u);
   for (const auto& cells : std::vector<std::vector<std::array<int, 3>>>{
@@ -331,44 +331,21 @@ TEST(ConvexPieces, PiecesPartitionAndEncloseTheSurface) {
     const auto pieces = splitIntoConvexPieces(m.v, m.t, 1e-6, 256);
     EXPECT_GT(pieces.size(), 1u);
     std::vector<int> seen(m.t.size(), 0);
-    std::vector<std::vector<double>> px(pieces.size()), py(pieces.size()), pz(pieces.size());
+    std::vector<std::vector<Vec3>> hulls(pieces.size());
     for (std::size_t k = 0; k < pieces.size(); ++k) {
       EXPECT_LE(triangleSetConcavity(m.v, m.t, pieces[k]), 1e-6) << "piece " << k;
       for (int t : pieces[k]) {
         ++seen[t];
-        for (std::uint32_t v : m.t[t]) {
-          px[k].push_back(m.v[v].x());
-          py[k].push_back(m.v[v].y());
-          pz[k].push_back(m.v[v].z());
-        }
+        for (std::uint32_t v : m.t[t])
+          hulls[k].push_back(m.v[v]);
       }
     }
     for (int c : seen)
       ASSERT_EQ(c, 1);
     // Random surface points: in (within 1e-9 of) some piece's hull.
     for (int s = 0; s < 500; ++s) {
-      const auto& t = m.t[rng() % m.t.size()];
-      double a = u(rng), b = u(rng);
-      if (a + b > 1) {
-        a = 1 - a;
-        b = 1 - b;
-      }
-      const Vec3 p = m.v[t[0]] + a * (m.v[t[1]] - m.v[t[0]]) + b * (m.v[t[2]] - m.v[t[0]]);
-      ConvexShape pt;
-      pt.t = p;
-      const double zero = 0;
-      pt.px = pt.py = pt.pz = &zero;
-      pt.count = 1;
-      double best = 1e300;
-      for (std::size_t k = 0; k < pieces.size(); ++k) {
-        ConvexShape h;
-        h.px = px[k].data();
-        h.py = py[k].data();
-        h.pz = pz[k].data();
-        h.count = static_cast<int>(px[k].size());
-        best = std::min(best, convexDistance(h, pt).lower);
-      }
-      ASSERT_LE(best, 1e-9) << p.transpose();
+      const Vec3 p = test::pointOnRandomTriangle(m.v, m.t, rng);
+      ASSERT_LE(test::distanceToHulls(hulls, p), 1e-9) << p.transpose();
     }
   }
   // maxPieces caps the split.

@@ -13,6 +13,7 @@
 #include "planner/moveit/moveit_io.hpp"
 #include "planner/moveit/sphere_model.hpp"
 #include "planner/moveit/tight_sphere_checker.hpp"
+#include "tests/planner/moveit/mesh_sampling.hpp"
 
 namespace fs = std::filesystem;
 using namespace fiore;
@@ -330,7 +331,6 @@ TEST(MoveItPanda, SrdfDisabledPairsAreHonoured) {
 TEST(MoveItPanda, SphereModelEnclosesMeshes) {
   if (!havePanda()) GTEST_SKIP() << "no Panda at " << kPanda;
   std::mt19937 rng(7);
-  std::uniform_real_distribution<double> u(0, 1);
   int meshes = 0;
   for (const Link& link : panda().model->links) {
     for (const Geometry& g : link.collisions) {
@@ -341,14 +341,8 @@ TEST(MoveItPanda, SphereModelEnclosesMeshes) {
       const TriangleMesh& m = *g.shape.mesh;
       for (const auto& t : m.triangles) {
         for (int k = 0; k < 20; ++k) {
-          double a = u(rng), b = u(rng);
-          if (a + b > 1) {
-            a = 1 - a;
-            b = 1 - b;
-          }
-          const Vec3 p =
-              g.X_LinkGeom * (m.vertices[t[0]] + a * (m.vertices[t[1]] - m.vertices[t[0]]) +
-                              b * (m.vertices[t[2]] - m.vertices[t[0]]));
+          const Vec3 p = g.X_LinkGeom * test::pointOnTriangle(m.vertices[t[0]], m.vertices[t[1]],
+                                                              m.vertices[t[2]], rng);
           bool inside = false;
           for (const Sphere& s : spheres)
             inside = inside || (p - s.center).norm() <= s.radius;
@@ -432,7 +426,6 @@ TEST(MoveItPanda, TightCheckerSpheresEncloseMeshes) {
   const ScenePtr S = CollisionScene::create(panda().model, panda().srdf, {});
   const CheckerPtr c = makeTightSphereChecker(S);
   std::mt19937 rng(11);
-  std::uniform_real_distribution<double> u(0, 1);
   for (std::size_t l = 0; l < S->robotLinks().size(); ++l) {
     const auto spheres = tightCheckerLinkSpheres(*c, static_cast<int>(l));
     for (const Geometry& g : S->robotLinks()[l].geometries) {
@@ -440,14 +433,8 @@ TEST(MoveItPanda, TightCheckerSpheresEncloseMeshes) {
       const TriangleMesh& m = *g.shape.mesh;
       for (const auto& t : m.triangles) {
         for (int k = 0; k < 10; ++k) {
-          double a = u(rng), b = u(rng);
-          if (a + b > 1) {
-            a = 1 - a;
-            b = 1 - b;
-          }
-          const Vec3 p =
-              g.X_LinkGeom * (m.vertices[t[0]] + a * (m.vertices[t[1]] - m.vertices[t[0]]) +
-                              b * (m.vertices[t[2]] - m.vertices[t[0]]));
+          const Vec3 p = g.X_LinkGeom * test::pointOnTriangle(m.vertices[t[0]], m.vertices[t[1]],
+                                                              m.vertices[t[2]], rng);
           bool inside = false;
           for (const Sphere& s : spheres)
             inside = inside || (p - s.center).norm() <= s.radius;
