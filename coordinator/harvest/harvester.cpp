@@ -305,9 +305,9 @@ struct Harvester::Impl {
 
   // Measurement hooks (documented in README.md): FIORE_HARVEST_PLANNING_CHECKS=<n>,
   // FIORE_HARVEST_PLANNING_TIME=<s>, FIORE_HARVEST_SPHERE_CHECKER=0|1,
-  // FIORE_HARVEST_LEAVE_STEM=0|1, FIORE_HARVEST_FAST_HOME=0|1, FIORE_HARVEST_FAST_PRE_GRASP=0|1
-  // override the options of every harvester of the process (e.g. `fiore run`). A malformed value
-  // is an error.
+  // FIORE_HARVEST_LEAVE_STEM=0|1, FIORE_HARVEST_FAST_HOME=0|1, FIORE_HARVEST_FAST_PRE_GRASP=0|1,
+  // FIORE_HARVEST_BLOOM_MEMORY=0|1 override the options of every harvester of the process (e.g.
+  // `fiore run`). A malformed value is an error.
   static void applyEnvironmentOverrides(HarvestOptions& o) {
     auto get = [](const char* name) -> std::optional<std::string> {
       const char* e = std::getenv(name);
@@ -321,32 +321,30 @@ struct Harvester::Impl {
         v = *e == "1";
       }
     };
-    if (auto e = get("FIORE_HARVEST_PLANNING_CHECKS")) {
+    // The whole value must be a number that `accept` takes; else an error naming `what`.
+    auto number = [&](const char* name, auto accept, const char* what) -> std::optional<double> {
+      auto e = get(name);
+      if (!e) return std::nullopt;
       std::size_t used = 0;
-      long n = -1;
+      double v = 0;
       try {
-        n = std::stol(*e, &used);
+        v = std::stod(*e, &used);
       } catch (const std::exception&) {
         used = 0;
       }
-      if (used != e->size() || n < 0)
-        throw Error(ErrorCode::kInvalidArgument, kSrc, "FIORE_HARVEST_PLANNING_CHECKS",
-                    "must be a count >= 0, got '" + *e + "'");
-      o.planningChecks = n;
-    }
-    if (auto e = get("FIORE_HARVEST_PLANNING_TIME")) {
-      std::size_t used = 0;
-      double t = -1;
-      try {
-        t = std::stod(*e, &used);
-      } catch (const std::exception&) {
-        used = 0;
-      }
-      if (used != e->size() || !(t > 0))
-        throw Error(ErrorCode::kInvalidArgument, kSrc, "FIORE_HARVEST_PLANNING_TIME",
-                    "must be seconds > 0, got '" + *e + "'");
-      o.planningTime = t;
-    }
+      if (used == 0 || used != e->size() || !accept(v))
+        throw Error(ErrorCode::kInvalidArgument, kSrc, name,
+                    std::string("must be ") + what + ", got '" + *e + "'");
+      return v;
+    };
+    if (auto n = number(
+            "FIORE_HARVEST_PLANNING_CHECKS",
+            [](double v) { return v >= 0 && v == std::floor(v) && v < 1e15; }, "a count >= 0"))
+      o.planningChecks = static_cast<long>(*n);
+    if (auto t = number(
+            "FIORE_HARVEST_PLANNING_TIME", [](double v) { return v > 0 && std::isfinite(v); },
+            "seconds > 0"))
+      o.planningTime = *t;
     flag("FIORE_HARVEST_SPHERE_CHECKER", o.sphereChecker);
     flag("FIORE_HARVEST_LEAVE_STEM", o.leaveStemContact);
     flag("FIORE_HARVEST_FAST_HOME", o.fastHome);
